@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
     Adder,
@@ -24,9 +24,10 @@ from pydrake.systems.primitives import (
     VectorLogSink,
 )
 
-from diagrams.scenario import Scenario
+from diagrams.scenario import Scenario, ValidateScenario
 from diagrams.sources import AddDesiredTrajectory, AddExternalDisturbance
 from models import ResolveModelPath
+from systems.fixed_time_laws import RequireInstance
 from systems.free_flying_plant import AddFreeFlyingPlant
 from systems.hybrid_robust_controller import HybridRobustFixedTimeController
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
@@ -84,7 +85,9 @@ def _check_sizes(scenario: Scenario, n: int, meaning: str) -> None:
 
 
 def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
-    """Adds the closed loop of `scenario` to `builder`; returns the handles."""
+    """Adds the closed loop of `scenario` to `builder`; returns the handles. The
+    scenario is checked again (it may have been changed since it was built)."""
+    scenario = ValidateScenario(RequireInstance("scenario", scenario, Scenario))
     actual_handles = AddFreeFlyingPlant(
         builder, sdf_path=ResolveModelPath(scenario.plant_model), name="plant"
     )
@@ -250,12 +253,10 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
 
 def MakeClosedLoop(scenario: Scenario) -> ClosedLoop:
     """Builds the closed-loop Diagram of `scenario`; returns it with handles."""
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     builder = DiagramBuilder()
     closed_loop = AddClosedLoop(builder, scenario)
     closed_loop.diagram = builder.Build()
-    closed_loop.diagram.set_name(f"closed_loop_{scenario.controller}")
+    closed_loop.diagram.set_name(f"closed_loop_{closed_loop.scenario.controller}")
     return closed_loop
 
 
@@ -270,6 +271,9 @@ class SimulationResult:
     metrics: dict
     integrator: dict
     wall_seconds: float
+    #: False if the monitor stopped the simulation early (`stopped` says why).
+    complete: bool = True
+    stopped: str | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -285,8 +289,12 @@ def SimulateClosedLoop(
     """Simulates `closed_loop` from its scenario's initial conditions for
     `duration` (default the scenario's) with the scenario's SimulatorConfig.
     `monitor(context)` is called after every step (e.g. to report progress).
+    A monitor may stop the simulation (by returning
+    `EventStatus.ReachedTermination`): the result then holds what was computed,
+    with `complete` False and the monitor's message in `stopped`.
     `detail` = (seconds, max_step_size) caps the step size over the first
-    seconds (the observer's transient), so that the per-step log resolves it for
+    seconds (the observer's transient) at max_step_size or the scenario's own
+    max_step_size, whichever is smaller, so that the per-step log resolves it for
     figures."""
     scenario = closed_loop.scenario
     duration = scenario.duration if duration is None else duration
@@ -306,16 +314,21 @@ def SimulateClosedLoop(
     start = time.perf_counter()
     simulator.Initialize()
     end = scenario.simulator_config.start_time + duration
-    phases = [(end, scenario.simulator_config.max_step_size)]
+    max_step_size = scenario.simulator_config.max_step_size
+    phases = [(end, max_step_size)]
     if detail is not None:
-        seconds, max_step_size = detail
+        seconds, detail_step = detail
         phases.insert(0, (min(end, scenario.simulator_config.start_time + seconds),
-                          max_step_size))  # fmt: skip
-    for target, max_step_size in phases:
+                          min(detail_step, max_step_size)))  # fmt: skip
+    stopped = None
+    for target, phase_step in phases:
         if target <= context.get_time():
             continue
-        simulator.get_mutable_integrator().set_maximum_step_size(max_step_size)
+        simulator.get_mutable_integrator().set_maximum_step_size(phase_step)
         status = simulator.AdvanceTo(target)
+        if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+            stopped = status.message()
+            break
         if not status.succeeded():
             raise RuntimeError(f"simulation stopped early: {status.FormatMessage()}")
     wall = time.perf_counter() - start
@@ -351,5 +364,11 @@ def SimulateClosedLoop(
     metrics["final_abs_q_error"] = np.abs(q_e[-1]).tolist()
     metrics["max_abs_tau"] = np.abs(signals["tau"]).max(axis=0).tolist()
     return SimulationResult(
-        t=t, signals=signals, metrics=metrics, integrator=stats, wall_seconds=wall
+        t=t,
+        signals=signals,
+        metrics=metrics,
+        integrator=stats,
+        wall_seconds=wall,
+        complete=stopped is None,
+        stopped=stopped,
     )

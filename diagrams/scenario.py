@@ -1,11 +1,17 @@
 """The closed-loop scenario: everything a simulation of the paper's benchmark
 needs, as a dataclass that loads from YAML (`LoadScenario`)."""
 
+import copy
 import dataclasses
 import math
+import types
+import typing
+import warnings
+from pathlib import Path
 
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
@@ -14,10 +20,17 @@ from systems.fixed_time_laws import (
     RequireInstance,
     SlidingModeParameters,
 )
-from systems.sliding_modes import EventDrivenIntegration
+from systems.sliding_modes import LOOSEST_SUPPORTED_ACCURACY, EventDrivenIntegration
 
 CONTROLLERS = ("robust", "pd_like", "sliding_mode")
 ROBUST_INTEGRATIONS = ("event_driven", "raw", "sampled_data")
+
+# LOOSEST_SUPPORTED_ACCURACY (systems.sliding_modes) is the loosest integrator
+# accuracy the convergence study (python -m studies.convergence: 1e-3 to 1e-8
+# against a 1e-9 reference) checks; a Scenario refuses a looser one for every
+# controller. Looser ones silently give wrong physics: with the event-driven
+# robust loop, accuracy 0.1 ends case 1 with |q_e| = 1.6 rad after torques of
+# 17,000 N m (the converged solution: 93 N m).
 
 # The paper's four initial conditions (Section 4.2); case 1 is Section 4.1's.
 PAPER_CASES = {
@@ -183,12 +196,55 @@ class Scenario:
                 raise ValueError(
                     f"Scenario.{name}={value!r} must be a finite number {bound}"
                 )
-        config = self.simulator_config
-        if not (config.accuracy > 0.0 and config.max_step_size > 0.0):
-            raise ValueError(
-                f"Scenario.simulator_config: accuracy={config.accuracy!r} and "
-                f"max_step_size={config.max_step_size!r} must be > 0"
-            )
+        _CheckSimulatorConfig(self.simulator_config)
+
+
+def _CheckSimulatorConfig(config: SimulatorConfig) -> None:
+    owner = "Scenario.simulator_config"
+    schemes = GetIntegrationSchemes()
+    if config.integration_scheme not in schemes:
+        raise ValueError(
+            f"{owner}.integration_scheme={config.integration_scheme!r} is not one "
+            f"of Drake's integration schemes {schemes}"
+        )
+    accuracy = config.accuracy
+    if not (math.isfinite(accuracy) and accuracy > 0.0):
+        raise ValueError(f"{owner}.accuracy={accuracy!r} must be a finite number > 0")
+    if accuracy > LOOSEST_SUPPORTED_ACCURACY:
+        raise ValueError(
+            f"{owner}.accuracy={accuracy!r} is looser than "
+            f"{LOOSEST_SUPPORTED_ACCURACY:g}, the loosest accuracy the convergence "
+            "study (python -m studies.convergence: accuracies 1e-3 to 1e-8 against a "
+            "1e-9 reference) checks for every controller; a looser accuracy can "
+            "silently give wrong physics. Use an accuracy in "
+            f"(0, {LOOSEST_SUPPORTED_ACCURACY:g}]"
+        )
+    step = config.max_step_size
+    # Infinity is Drake's "no limit"; NaN, zero and negative steps mean nothing.
+    if not step > 0.0:
+        raise ValueError(
+            f"{owner}.max_step_size={step!r} must be a number > 0 (.inf: no limit)"
+        )
+    if not math.isfinite(config.start_time):
+        raise ValueError(
+            f"{owner}.start_time={config.start_time!r} must be a finite number"
+        )
+    rate = config.target_realtime_rate
+    if not (math.isfinite(rate) and rate >= 0.0):
+        raise ValueError(
+            f"{owner}.target_realtime_rate={rate!r} must be a finite number >= 0 "
+            "(0: as fast as possible)"
+        )
+    if not config.use_error_control:
+        # Accepted as before, but nothing checks its results.
+        warnings.warn(
+            f"{owner}.use_error_control=False: fixed-step integration (steps of "
+            f"max_step_size={step!r} s) is outside what the convergence study "
+            "(python -m studies.convergence) supports; the accuracy of the results "
+            "is unchecked",
+            UserWarning,
+            stacklevel=4,
+        )
 
 
 def Revalidate(value):
@@ -204,15 +260,179 @@ def Revalidate(value):
     return value
 
 
+def ValidateScenario(scenario: Scenario) -> Scenario:
+    """A validated copy of `scenario`: every check of the Scenario and of its
+    nested parameters (simulator_config included) re-run, for a scenario whose
+    fields may have been changed after it was built. Raises ValueError or
+    TypeError naming the bad value."""
+    RequireInstance("scenario", scenario, Scenario)
+    # The copy shares nothing mutable with `scenario`, so what was checked is
+    # what the caller simulates.
+    return Revalidate(copy.deepcopy(scenario))
+
+
+class ScenarioError(ValueError, RuntimeError):
+    """A scenario file or string that cannot be loaded; the message starts with
+    the file name (when loading a file), names the key and the value. It is also
+    a RuntimeError, what yaml_load_typed raised for such errors before."""
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A SafeLoader that refuses a key given twice in one mapping (PyYAML keeps
+    the last one silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            lines = {}
+            for key_node, _ in node.value:
+                # "<<" merges (which explicit keys may override) are no duplicates.
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                line = key_node.start_mark.line + 1
+                try:
+                    if key in lines:
+                        raise _DuplicateKeyError(key, line, lines[key])
+                    lines[key] = line
+                except TypeError:
+                    continue  # An unhashable key; SafeLoader itself refuses it.
+        return super().construct_mapping(node, deep=deep)
+
+
+class _DuplicateKeyError(Exception):
+    def __init__(self, key, line: int, first: int):
+        super().__init__(
+            f"duplicate key {key!r} at line {line} (first given at line {first})"
+        )
+
+
+def _SchemaFields(schema) -> dict:
+    """{name: type} of a dataclass, or of a Drake struct bound for YAML (as
+    SimulatorConfig is, with its `__fields__`)."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: hints[f.name] for f in dataclasses.fields(schema) if f.init}
+    return {field.name: field.type for field in schema.__fields__}
+
+
+def _TypeName(schema) -> str:
+    if typing.get_origin(schema) is list:
+        return f"list of {_TypeName(typing.get_args(schema)[0])}s"
+    return {float: "number", int: "integer", bool: "boolean", str: "string"}.get(
+        schema, f"mapping of {getattr(schema, '__name__', schema)} keys"
+    )
+
+
+def _CheckYamlValue(path: str, value, schema) -> None:
+    """Raises a ScenarioError naming `path` (a dotted key path) if the parsed
+    YAML `value` cannot be read as `schema` (the conversions yaml_load_typed
+    makes are accepted: int to float, numeric strings to numbers)."""
+    if typing.get_origin(schema) in (typing.Union, types.UnionType):
+        options = [a for a in typing.get_args(schema) if a is not type(None)]
+        if value is None and len(options) < len(typing.get_args(schema)):
+            return
+        (schema,) = options
+    if value is None:
+        raise ScenarioError(
+            f"{path}: null is not allowed; give a {_TypeName(schema)} or leave "
+            f"{path} out to keep its default"
+        )
+    if typing.get_origin(schema) is list:
+        if not isinstance(value, list):
+            raise ScenarioError(f"{path}: {value!r} is not a {_TypeName(schema)}")
+        (item_schema,) = typing.get_args(schema)
+        for i, item in enumerate(value):
+            _CheckYamlValue(f"{path}[{i}]", item, item_schema)
+        return
+    if schema in (float, int):
+        if isinstance(value, bool) or not isinstance(value, int | float | str):
+            raise ScenarioError(f"{path}: {value!r} is not a {_TypeName(schema)}")
+        if isinstance(value, float) and schema is int and not value.is_integer():
+            raise ScenarioError(f"{path}: {value!r} is not an integer")
+        if isinstance(value, str):
+            try:
+                schema(value)
+            except ValueError:
+                raise ScenarioError(
+                    f"{path}: {value!r} is not a {_TypeName(schema)}"
+                ) from None
+        return
+    if schema is bool:
+        if not (isinstance(value, bool) or value in ("true", "false")):
+            raise ScenarioError(f"{path}: {value!r} is not a boolean (true or false)")
+        return
+    if schema is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{path}: {value!r} is not a string")
+        return
+    _CheckYamlMapping(path, value, schema)
+
+
+def _CheckYamlMapping(path: str, value, schema) -> None:
+    fields = _SchemaFields(schema)
+    if not isinstance(value, dict):
+        what = f"{path}: {value!r} is" if path else "the document is"
+        raise ScenarioError(f"{what} not a mapping of {schema.__name__} keys")
+    for key, item in value.items():
+        # yaml_load_typed drops top-level keys starting with "_" (for anchors).
+        if not path and isinstance(key, str) and key.startswith("_"):
+            continue
+        key_path = f"{path}.{key}" if path else str(key)
+        if key not in fields:
+            raise ScenarioError(
+                f"{key_path}: unknown key; {schema.__name__} has the keys "
+                f"{', '.join(fields)}"
+            )
+        _CheckYamlValue(key_path, item, fields[key])
+
+
 def LoadScenario(*, filename: str | None = None, data: str | None = None) -> Scenario:
     """Loads a Scenario from a YAML file or string; missing keys keep their
-    defaults, unknown keys are an error, and every value is validated."""
+    defaults, and every value is validated. Unknown or duplicate keys, a null
+    section and values of the wrong type or out of range raise a ScenarioError
+    naming the file (if any), the key and the value."""
     if (filename is None) == (data is None):
         raise ValueError("LoadScenario needs exactly one of filename= or data=")
-    scenario = yaml_load_typed(
-        schema=Scenario, filename=filename, data=data, defaults=Scenario()
-    )
-    return Revalidate(scenario)
+    if filename is not None:
+        try:
+            text = Path(filename).read_text(encoding="utf-8")
+        except UnicodeDecodeError as error:
+            raise ScenarioError(f"{filename}: not UTF-8 text ({error})") from None
+    else:
+        # A stream, as yaml_load_typed also takes, is read whole.
+        text = data.read() if hasattr(data, "read") else data
+        RequireInstance("LoadScenario data", text, str)
+    try:
+        return _LoadScenarioText(text)
+    except (ValueError, TypeError) as error:
+        if filename is None:
+            raise
+        raise ScenarioError(f"{filename}: {error}") from error
+
+
+def _LoadScenarioText(text: str) -> Scenario:
+    try:
+        document = yaml.load(text, Loader=_UniqueKeyLoader)
+    except _DuplicateKeyError as error:
+        raise ScenarioError(str(error)) from None
+    except yaml.YAMLError as error:
+        # One line (PyYAML's own message spans several, quoting the input).
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        parts = (getattr(error, "context", None), getattr(error, "problem", None))
+        problem = ", ".join(part for part in parts if part)
+        raise ScenarioError(f"invalid YAML{where}: {problem or error}") from None
+    if document is None:
+        raise ScenarioError("the document is empty, not a mapping of Scenario keys")
+    _CheckYamlMapping("", document, Scenario)
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
+    except (RuntimeError, AssertionError) as error:
+        raise ScenarioError(str(error)) from error
+    try:
+        return Revalidate(scenario)
+    except (ValueError, TypeError) as error:
+        raise ScenarioError(str(error)) from error
 
 
 def DumpScenario(scenario: Scenario) -> str:

@@ -1,5 +1,6 @@
 """SDF models of the benchmark and the paths to them."""
 
+import os
 from pathlib import Path
 
 MODELS_DIR = Path(__file__).resolve().parent
@@ -13,12 +14,17 @@ PLANAR_ACTUAL_SDF = str(MODELS_DIR / "planar_free_flyer_actual.sdf")
 def ResolveModelPath(name: str) -> str:
     """Returns `name` as an existing file path.
 
-    A bare file name (e.g. ``planar_free_flyer_actual.sdf``) is looked up in this
-    package's directory; any other path is taken as given.
+    A bare file name (e.g. ``planar_free_flyer_actual.sdf``) that names a packaged
+    model is that model, in this package's directory, wherever the program runs
+    (a same-named file in the current directory does not replace it; give
+    ``./name.sdf`` for that). Any other bare name or path is taken as given.
     """
     path = Path(name)
-    if not path.is_absolute() and path.parent == Path(".") and not path.exists():
-        path = MODELS_DIR / name
+    # The raw string, not the Path: Path("./x.sdf") would drop the "./".
+    if "/" not in name and os.sep not in name:
+        packaged = MODELS_DIR / name
+        if packaged.is_file():
+            return str(packaged)
     if not path.is_file():
         raise FileNotFoundError(
             f"model file {name!r} not found (looked at {str(path)!r}); give an "

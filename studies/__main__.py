@@ -8,17 +8,17 @@ import sys
 import time
 
 from studies import comparison, convergence, fixed_time, sampled_data
-from studies.common import RunFromCommandLine
+from studies.common import DEFAULT_OPTIONS, RunFromCommandLine, RunOptions
 
 
-def run(*, scenario, out, progress: bool = True) -> dict[str, float]:
+def run(*, scenario, out, options: RunOptions = DEFAULT_OPTIONS) -> dict[str, float]:
     """Runs the four studies; returns the wall time of each."""
     walls = {}
     for name, study in (("comparison", comparison), ("fixed_time", fixed_time),
                         ("sampled_data", sampled_data),
                         ("convergence", convergence)):  # fmt: skip
         start = time.perf_counter()
-        study.run(scenario=scenario, out=out, progress=progress)
+        study.run(scenario=scenario, out=out, options=options)
         walls[name] = time.perf_counter() - start
         print(f"{name}: {walls[name]:.1f} s wall", file=sys.stderr, flush=True)
     return walls

@@ -40,6 +40,7 @@ from studies.common import (
     Jsonable,
     LoadStudyScenario,
 )
+from studies.run_store import WriteAtomically
 
 METRICS = ("iae_q", "iae_v", "itae_q", "itae_v")
 
@@ -257,7 +258,9 @@ def run(
         "short_horizon_rows": rows,
     }
     out.mkdir(parents=True, exist_ok=True)
-    (out / "benchmark.json").write_text(json.dumps(Jsonable(summary), indent=2))
+    WriteAtomically(
+        out / "benchmark.json", json.dumps(Jsonable(summary), indent=2).encode()
+    )
     Print(summary)
     return summary
 

@@ -1,19 +1,23 @@
 """What the study scripts share: the command line, running and saving a run,
-the metrics file."""
+the metrics index. Storage guarantees are in studies.run_store."""
 
 import argparse
 import dataclasses
-import json
 import math
-import os
 import sys
-import tempfile
+import time
+import traceback
 from pathlib import Path
 
 import numpy as np
+from pydrake.systems.framework import EventStatus
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop, SimulationResult
 from diagrams.scenario import PAPER_CASES, DumpScenario, LoadScenario, Scenario
+from studies import run_store
+from studies.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics, Warn
+
+__all__ = ["Jsonable", "PrepareOutputFolder", "UpdateMetrics"]
 
 #: Where the studies write unless told otherwise (git ignores it).
 DEFAULT_OUT = Path("output")
@@ -32,8 +36,37 @@ RUN_ARRAYS = {
     "arrived": "arrived",
 }
 
+#: The first DETAIL[0] s of every study run (the observer's transient) are
+#: integrated with steps of at most DETAIL[1] s (or the scenario's max_step_size,
+#: if smaller), so that the figures resolve it.
+DETAIL = (0.3, 1e-3)
 
-def ParseArguments(description: str) -> argparse.Namespace:
+
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """How a study runs its simulations (not part of any result)."""
+
+    progress: bool = True
+    #: Wall-clock seconds a single run may take; None: no limit.
+    max_wall: float | None = None
+
+    def __post_init__(self):
+        limit = self.max_wall
+        if limit is not None and not (
+            isinstance(limit, int | float) and math.isfinite(limit) and limit > 0
+        ):
+            raise ValueError(f"max_wall={limit!r} must be a number of seconds > 0")
+
+
+#: Progress on stderr, no wall-clock limit.
+DEFAULT_OPTIONS = RunOptions()
+
+
+class RunStoppedError(RuntimeError):
+    """A run hit its wall-clock limit; what it computed was kept."""
+
+
+def ParseArguments(description: str, argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, help="output folder (default: output)"
@@ -52,23 +85,51 @@ def ParseArguments(description: str) -> argparse.Namespace:
         help="simulated seconds per run (default: the scenario's, 30 s)",
     )
     parser.add_argument(
+        "--max-wall",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="stop a run that takes longer than this wall-clock time, keeping "
+        "what it computed (marked incomplete; a rerun simulates it again)",
+    )
+    parser.add_argument(
         "--quiet", action="store_true", help="do not report progress on stderr"
     )
-    arguments = parser.parse_args()
-    if arguments.duration is not None and not arguments.duration > 0:
-        parser.error(f"--duration {arguments.duration} must be > 0")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the full traceback of an error"
+    )
+    arguments = parser.parse_args(argv)
+    if arguments.duration is not None and not (
+        math.isfinite(arguments.duration) and arguments.duration > 0
+    ):
+        parser.error(f"--duration {arguments.duration} must be a finite number > 0")
+    if arguments.max_wall is not None and not (
+        math.isfinite(arguments.max_wall) and arguments.max_wall > 0
+    ):
+        parser.error(f"--max-wall {arguments.max_wall} must be a finite number > 0")
     return arguments
 
 
-def RunFromCommandLine(run, description: str):
-    """A study's main(): parses --out, --config, --duration, --quiet and calls
-    `run(scenario=..., out=..., progress=...)`; returns what `run` returns."""
-    arguments = ParseArguments(description)
-    return run(
-        scenario=LoadStudyScenario(arguments.config, arguments.duration),
-        out=arguments.out,
-        progress=not arguments.quiet,
-    )
+def RunFromCommandLine(run, description: str, argv=None):
+    """A study's main(): parses --out, --config, --duration, --max-wall, --quiet,
+    --debug and calls `run(scenario=..., out=..., options=...)`; returns what `run`
+    returns. An error is one line on stderr (exit status 1; 3 for a run stopped by
+    --max-wall) unless --debug asks for the traceback."""
+    arguments = ParseArguments(description, argv)
+    try:
+        scenario = LoadStudyScenario(arguments.config, arguments.duration)
+        out = PrepareOutputFolder(arguments.out)
+        options = RunOptions(progress=not arguments.quiet, max_wall=arguments.max_wall)
+        return run(scenario=scenario, out=out, options=options)
+    except KeyboardInterrupt:
+        print("interrupted; the runs that ended are kept", file=sys.stderr)
+        raise SystemExit(130) from None
+    except Exception as error:
+        if arguments.debug:
+            traceback.print_exc()
+        else:
+            print(f"error: {error}", file=sys.stderr)
+        raise SystemExit(3 if isinstance(error, RunStoppedError) else 1) from None
 
 
 def LoadStudyScenario(config: Path | None, duration: float | None) -> Scenario:
@@ -85,123 +146,147 @@ def CaseScenario(base: Scenario, case: str, controller: str) -> Scenario:
 
 
 class ProgressReporter:
-    """A Simulator monitor that reports every tenth of the horizon on stderr."""
+    """A Simulator monitor: reports each tenth of the horizon (and, on a slow run,
+    after its first second and then every `interval` wall seconds) on stderr with
+    an estimate of the wall time left, and stops the simulation once it has taken
+    `max_wall` seconds."""
 
-    def __init__(self, name: str, duration: float, *, enabled: bool = True):
+    def __init__(
+        self,
+        name: str,
+        duration: float,
+        *,
+        enabled: bool = True,
+        max_wall: float | None = None,
+        interval: float = 10.0,
+    ):
         self._name, self._duration, self._enabled = name, duration, enabled
+        self._max_wall, self._interval = max_wall, interval
         self._next = 0.1
+        self._start = self._last = None
 
     def __call__(self, context):
-        if self._enabled and context.get_time() >= self._next * self._duration:
+        now = time.perf_counter()
+        if self._start is None:
+            # The first slow-run report comes after one second.
+            self._start, self._last = now, now + 1.0 - self._interval
+        t = context.get_time()
+        elapsed = now - self._start
+        if self._enabled and (
+            t >= self._next * self._duration or now - self._last >= self._interval
+        ):
+            left = elapsed * (self._duration - t) / t if t > 0 else math.inf
             print(
-                f"  {self._name}: t = {context.get_time():6.2f} / {self._duration:g} s",
+                f"  {self._name}: t = {t:6.2f} / {self._duration:g} s, "
+                f"{elapsed:.1f} s wall, about {_Seconds(left)} left",
                 file=sys.stderr,
                 flush=True,
             )
-            self._next += 0.1
+            self._last = now
+            while self._next * self._duration <= t:
+                self._next += 0.1
+        if self._max_wall is not None and elapsed > self._max_wall:
+            return EventStatus.ReachedTermination(
+                None,
+                f"stopped at t = {t:g} s of {self._duration:g} s after "
+                f"{elapsed:.1f} s wall (--max-wall {self._max_wall:g})",
+            )
+        return EventStatus.Succeeded()
 
 
-#: The first DETAIL[0] s of every study run (the observer's transient) are
-#: integrated with steps of at most DETAIL[1] s, so that the figures resolve it.
-DETAIL = (0.3, 1e-3)
+def _Seconds(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "? s"
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 172800:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.0f} days"
 
 
 def Simulate(
-    name: str, scenario: Scenario, *, progress: bool = True
+    name: str, scenario: Scenario, *, options: RunOptions = DEFAULT_OPTIONS
 ) -> SimulationResult:
-    if progress:
+    if options.progress:
         print(
             f"{name}: simulating {scenario.duration:g} s", file=sys.stderr, flush=True
         )
     return SimulateClosedLoop(
         MakeClosedLoop(scenario),
-        monitor=ProgressReporter(name, scenario.duration, enabled=progress),
+        monitor=ProgressReporter(
+            name, scenario.duration, enabled=options.progress, max_wall=options.max_wall
+        ),
         detail=DETAIL,
     )
 
 
-def SaveRun(out: Path, name: str, result: SimulationResult) -> Path:
-    """Writes out/<name>.npz: t (N,), the integrator's step times, and (N, n)
-    arrays in reduced coordinates, SI units; delta_hat is NaN for controllers
-    without an observer."""
-    out.mkdir(parents=True, exist_ok=True)
+def RunArrays(result: SimulationResult) -> dict[str, np.ndarray]:
+    """t (N,), the integrator's step times, and (N, n) arrays in reduced
+    coordinates, SI units; delta_hat is NaN for controllers without an observer."""
     arrays = {"t": result.t}
     for key, signal in RUN_ARRAYS.items():
         if signal in result.signals:
             arrays[key] = result.signals[signal]
     if "delta_hat" not in arrays:
         arrays["delta_hat"] = np.full_like(result.signals["q"], np.nan)
-    path = out / f"{name}.npz"
-    np.savez(path, **arrays)
-    return path
-
-
-def LoadRun(out: Path, name: str) -> dict[str, np.ndarray]:
-    with np.load(out / f"{name}.npz") as data:
-        return {key: data[key] for key in data.files}
+    return arrays
 
 
 def MetricsRecord(result: SimulationResult, scenario: Scenario) -> dict:
-    """The metrics.json entry of one run (with the scenario that made it)."""
+    """The metrics of one run, with its integrator statistics, wall time, the
+    scenario that made it and whether it ran to the end."""
     return {
         **result.metrics,
         "integrator": dict(result.integrator),
         "wall_seconds": result.wall_seconds,
+        "complete": result.complete,
+        "stopped": result.stopped,
         "scenario": DumpScenario(scenario),
     }
 
 
 def LoadMetrics(out: Path) -> dict:
-    path = out / "metrics.json"
-    return json.loads(path.read_text()) if path.exists() else {}
+    return run_store.LoadMetrics(out)
 
 
-def Jsonable(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: Jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [Jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return Jsonable(value.item())
-    return value
-
-
-def UpdateMetrics(out: Path, records: dict[str, dict]) -> Path:
-    """Merges `records` into out/metrics.json (written atomically, so that a study
-    that fails part-way keeps what it already wrote)."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "metrics.json"
-    existing = LoadMetrics(out)
-    existing.update(Jsonable(records))
-    handle, temporary = tempfile.mkstemp(dir=out, suffix=".json")
-    with os.fdopen(handle, "w") as file:
-        json.dump(existing, file, indent=2, sort_keys=True)
-    os.replace(temporary, path)
-    return path
+def Identify(name: str, scenario: Scenario) -> run_store.RunIdentity:
+    return run_store.Identify(name, scenario, detail=list(DETAIL))
 
 
 def RunAndSave(
-    out: Path, name: str, scenario: Scenario, *, progress: bool = True
+    out: Path, name: str, scenario: Scenario, *, options: RunOptions = DEFAULT_OPTIONS
 ) -> dict:
-    """Simulates, writes the run's npz and its metrics.json entry at once, and
-    returns the entry. A run that `out` already holds for the same scenario (e.g.
-    case1_robust, shared by two studies) is not simulated again."""
-    previous = LoadMetrics(out).get(name)
-    if (
-        previous is not None
-        and previous.get("scenario") == DumpScenario(scenario)
-        and (out / f"{name}.npz").exists()
-    ):
-        if progress:
+    """Simulates `scenario` as run `name` and writes its run file (arrays, record,
+    scenario and hashes, atomically) and its metrics.json entry; returns the
+    record. A complete run of the same inputs already in `out` is reused (e.g.
+    case1_robust, shared by two studies). A run stopped by `options.max_wall` is
+    kept, marked incomplete, and raises RunStoppedError."""
+    identity = Identify(name, scenario)
+    found = run_store.FindRun(out, identity)
+    if found is not None:
+        record, _ = found
+        if options.progress:
             print(f"{name}: up to date in {out}", file=sys.stderr, flush=True)
-        return previous
-    result = Simulate(name, scenario, progress=progress)
-    SaveRun(out, name, result)
-    record = MetricsRecord(result, scenario)
+        UpdateMetrics(out, {name: record})
+        return record
+    result = Simulate(name, scenario, options=options)
+    record = {
+        **MetricsRecord(result, scenario),
+        "run": identity.Describe(),
+        "run_file": str(run_store.RunPath(out, identity).relative_to(out)),
+    }
+    run_store.SaveRun(
+        out, identity, RunArrays(result), record, complete=result.complete
+    )
+    if not result.complete:
+        raise RunStoppedError(
+            f"{name}: {result.stopped}; the partial run is kept in "
+            f"{out / record['run_file']}"
+        )
     UpdateMetrics(out, {name: record})
-    if progress:
+    if options.progress:
         print(
             f"{name}: {result.integrator['steps']} steps, "
             f"{result.wall_seconds:.2f} s wall",
@@ -209,3 +294,25 @@ def RunAndSave(
             flush=True,
         )
     return record
+
+
+def LoadRun(out: Path, record: dict) -> dict[str, np.ndarray]:
+    """The arrays of the run that `record` (as RunAndSave returned it) describes;
+    refuses a file that holds another run."""
+    return run_store.LoadRun(out / record["run_file"], key=record["run"]["key"])
+
+
+def ReportReplacedFigures(out: Path, study: str, records: dict[str, dict]) -> None:
+    """Notes which runs `study`'s figures and tables in `out` are drawn from, and
+    says so when they replace ones drawn from other runs (another configuration
+    written into the same folder)."""
+    keys = {name: record["run"]["key"] for name, record in records.items()}
+    path = out / f".{study}.runs.json"
+    previous = run_store.ReadJson(path)
+    if previous is not None and previous != keys:
+        Warn(
+            f"the {study} figures and tables in {str(out)!r} were drawn from other "
+            "runs; they now show this configuration's (the earlier runs stay in "
+            f"{str(out / 'runs')!r})"
+        )
+    run_store.WriteAtomically(path, (run_store.Dumps(keys) + "\n").encode())

@@ -10,11 +10,15 @@ in tables/).
 from pathlib import Path
 
 from diagrams.scenario import CONTROLLERS, Scenario
+from studies import run_store
 from studies.common import (
+    DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
+    ReportReplacedFigures,
     RunAndSave,
     RunFromCommandLine,
+    RunOptions,
 )
 from studies.figures import (
     CONTROLLER_LABELS,
@@ -29,8 +33,10 @@ from studies.tables import WriteTable
 RUNS = {f"case1_{controller}": controller for controller in CONTROLLERS}
 
 
-def WriteFigures(out: Path, names: list[str]) -> None:
-    runs = {RUNS[name]: LoadRun(out, name) for name in names}
+def WriteFigures(out: Path, records: dict[str, dict]) -> None:
+    """Figures 4-7 from the runs `records` describe (each file checked to be
+    that run)."""
+    runs = {RUNS[name]: LoadRun(out, record) for name, record in records.items()}
     figures = out / "figures"
     SaveFigure(
         PlotTracking(runs, CONTROLLER_STYLES, CONTROLLER_LABELS, signal="q",
@@ -75,17 +81,21 @@ def WriteTables(out: Path, records: dict[str, dict]) -> None:
         WriteTable(out / "tables", stem, header, rows)
 
 
-def run(*, scenario: Scenario, out: Path, progress: bool = True) -> dict[str, dict]:
+def run(
+    *, scenario: Scenario, out: Path, options: RunOptions = DEFAULT_OPTIONS
+) -> dict[str, dict]:
     """Simulates the three controllers from `scenario` (their controller and
     initial state set per run) and writes everything into `out`. Each run is
     saved as soon as it ends."""
     records = {}
     for name, controller in RUNS.items():
         records[name] = RunAndSave(
-            out, name, CaseScenario(scenario, "case1", controller), progress=progress
+            out, name, CaseScenario(scenario, "case1", controller), options=options
         )
-    WriteFigures(out, list(records))
-    WriteTables(out, records)
+    with run_store.Locked(out, ".figures.lock"):
+        ReportReplacedFigures(out, "comparison", records)
+        WriteFigures(out, records)
+        WriteTables(out, records)
     return records
 
 

@@ -27,12 +27,17 @@ import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.scenario import Scenario
-from studies import comparison, fixed_time
+from studies import comparison, fixed_time, run_store
 from studies.common import (
+    DEFAULT_OPTIONS,
     CaseScenario,
+    Identify,
     Jsonable,
     MetricsRecord,
+    PrepareOutputFolder,
     RunFromCommandLine,
+    RunOptions,
+    RunStoppedError,
     Simulate,
     UpdateMetrics,
 )
@@ -127,30 +132,48 @@ def run(
     schemes=SCHEMES,
     accuracies=ACCURACIES,
     reference=REFERENCE,
-    progress: bool = True,
+    options: RunOptions = DEFAULT_OPTIONS,
 ) -> dict:
     """Runs the grid (plus the reference), writes metrics, table and figure into
-    out/convergence as it goes, and returns the summary."""
-    folder = out / "convergence"
+    out/convergence as it goes, and returns the summary. Each simulation's record
+    is kept in out/convergence/runs as soon as it ends, keyed by its inputs, so an
+    interrupted study resumes where it stopped."""
+    folder = PrepareOutputFolder(out / "convergence")
     settings = [reference] + [(s, a) for s in schemes for a in accuracies]
     records: dict[str, dict[str, dict]] = {}
+    quiet = dataclasses.replace(options, progress=False)
     for scheme, accuracy in settings:
         key = _Key(scheme, accuracy)
         if key in records:
             continue
         records[key] = {}
+        reused = 0
         for name, (case, controller) in RUNS.items():
             run_scenario = _WithConfig(
                 CaseScenario(scenario, case, controller), scheme, accuracy
             )
-            result = Simulate(f"{name} [{key}]", run_scenario, progress=False)
-            records[key][name] = MetricsRecord(result, run_scenario)
-            UpdateMetrics(folder, {f"{name}@{key}": records[key][name]})
-        if progress:
+            identity = Identify(f"{name}@{key}", run_scenario)
+            record = run_store.FindRecord(folder, identity)
+            if record is None:
+                result = Simulate(f"{name} [{key}]", run_scenario, options=quiet)
+                if not result.complete:
+                    raise RunStoppedError(f"{name} [{key}]: {result.stopped}")
+                record = {**MetricsRecord(result, run_scenario),
+                          "run": identity.Describe()}  # fmt: skip
+                run_store.SaveRecord(folder, identity, record)
+            else:
+                reused += 1
+            records[key][name] = record
+            UpdateMetrics(folder, {f"{name}@{key}": record})
+        if options.progress:
             wall = sum(r["wall_seconds"] for r in records[key].values())
-            print(f"convergence: {key} done ({wall:.1f} s wall)", file=sys.stderr)
+            note = f", {reused} reused" if reused else ""
+            print(f"convergence: {key} done ({wall:.1f} s wall{note})",
+                  file=sys.stderr)  # fmt: skip
     summary = Jsonable(Summarize(records, reference, scenario))
-    (folder / "summary.json").write_text(json.dumps(summary, indent=2))
+    run_store.WriteAtomically(
+        folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode()
+    )
     WriteConvergenceTable(folder, summary)
     WriteConvergenceFigure(folder, summary)
     return summary

@@ -10,11 +10,15 @@ max_i |q_e,i| stays below 1e-3 rad and 1e-4 rad; CSV and Markdown, in tables/).
 from pathlib import Path
 
 from diagrams.scenario import PAPER_CASES, Scenario
+from studies import run_store
 from studies.common import (
+    DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
+    ReportReplacedFigures,
     RunAndSave,
     RunFromCommandLine,
+    RunOptions,
 )
 from studies.figures import CASE_STYLES, PlotTorques, PlotTracking, SaveFigure
 from studies.tables import WriteTable
@@ -27,8 +31,9 @@ def _Label(case: str) -> str:
     return f"{case}: q(0) = {q0}, v(0) = {v0}"
 
 
-def WriteFigures(out: Path, names: list[str]) -> None:
-    runs = {RUNS[name]: LoadRun(out, name) for name in names}
+def WriteFigures(out: Path, records: dict[str, dict]) -> None:
+    """Figures 8-10 from the runs `records` describe."""
+    runs = {RUNS[name]: LoadRun(out, record) for name, record in records.items()}
     labels = {case: _Label(case) for case in runs}
     figures = out / "figures"
     SaveFigure(
@@ -65,17 +70,21 @@ def WriteSettlingTable(out: Path, records: dict[str, dict]) -> None:
     WriteTable(out / "tables", "settling_times", header, rows)
 
 
-def run(*, scenario: Scenario, out: Path, progress: bool = True) -> dict[str, dict]:
+def run(
+    *, scenario: Scenario, out: Path, options: RunOptions = DEFAULT_OPTIONS
+) -> dict[str, dict]:
     """Simulates the robust controller from the four cases of `scenario`'s
     settings and writes everything into `out`; each run is saved when it ends."""
     records = {
         name: RunAndSave(
-            out, name, CaseScenario(scenario, case, "robust"), progress=progress
+            out, name, CaseScenario(scenario, case, "robust"), options=options
         )
         for name, case in RUNS.items()
     }
-    WriteFigures(out, list(records))
-    WriteSettlingTable(out, records)
+    with run_store.Locked(out, ".figures.lock"):
+        ReportReplacedFigures(out, "fixed_time", records)
+        WriteFigures(out, records)
+        WriteSettlingTable(out, records)
     return records
 
 

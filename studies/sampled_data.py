@@ -13,11 +13,15 @@ import dataclasses
 from pathlib import Path
 
 from diagrams.scenario import Scenario
+from studies import run_store
 from studies.common import (
+    DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
+    ReportReplacedFigures,
     RunAndSave,
     RunFromCommandLine,
+    RunOptions,
 )
 from studies.figures import PlotTracking, SaveFigure
 from studies.tables import WriteTable
@@ -45,12 +49,21 @@ def RunScenario(base: Scenario, rate: int | None) -> Scenario:
     )
 
 
-def run(*, scenario: Scenario, out: Path, progress: bool = True) -> dict[str, dict]:
+def run(
+    *, scenario: Scenario, out: Path, options: RunOptions = DEFAULT_OPTIONS
+) -> dict[str, dict]:
     records = {
-        name: RunAndSave(out, name, RunScenario(scenario, rate), progress=progress)
+        name: RunAndSave(out, name, RunScenario(scenario, rate), options=options)
         for name, rate in RUNS.items()
     }
-    runs = {name: LoadRun(out, name) for name in records}
+    with run_store.Locked(out, ".figures.lock"):
+        ReportReplacedFigures(out, "sampled_data", records)
+        WriteOutputs(out, records)
+    return records
+
+
+def WriteOutputs(out: Path, records: dict[str, dict]) -> None:
+    runs = {name: LoadRun(out, record) for name, record in records.items()}
     figures = out / "figures"
     SaveFigure(
         PlotTracking(
@@ -103,7 +116,6 @@ def run(*, scenario: Scenario, out: Path, progress: bool = True) -> dict[str, di
         for name, record in records.items()
     ]
     WriteTable(out / "tables", "sampled_data", header, rows)
-    return records
 
 
 def main():

@@ -18,6 +18,10 @@ The loader gives the base one of three joints to the world:
   it because its four attitude coordinates have three velocities).
 
 Gravity is always zero: the manipulator flies in orbit.
+
+Every link's inertia is checked on the file's own values before Drake parses
+it (`CheckPhysicalInertias`): Drake only warns about a non-physical inertia and
+simulates a substitute.
 """
 
 import dataclasses
@@ -51,6 +55,128 @@ class FreeFlyingPlant:
     base_joint: Joint
 
 
+_INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+
+# Values an omitted element or attribute stands for, as the formats define them
+# and Drake 1.51.1 applies them: SDFormat gives a link without <inertial> (or
+# without <mass> / <inertia> inside it) mass 1 kg and identity inertia; URDF
+# (urdfdom) reads missing values as 0.
+_DEFAULTS = {
+    "sdf": {"mass": 1.0, "ixx": 1.0, "iyy": 1.0, "izz": 1.0},
+    "robot": {},
+}
+_FORMAT_NAMES = {"sdf": "SDF", "robot": "URDF"}
+
+# Relative tolerance of the triangle inequality: a planar disc (I/2, I/2, I)
+# sits exactly on the boundary, and rounding of the principal moments must not
+# refuse it.
+_TRIANGLE_RTOL = 1e-12
+
+
+def _Number(element, key, default, where):
+    """The value of `key` in `element`: URDF puts it in an attribute
+    (<mass value="..."/>, <inertia ixx="..."/>), SDF in a child's text
+    (<mass>...</mass>, <inertia><ixx>...</ixx></inertia>)."""
+    if element is None:
+        return default
+    if key == "mass":
+        text = element.get("value", element.text)
+    else:
+        child = element.find(key)
+        text = element.get(key, child.text if child is not None else None)
+    if text is None or not text.strip():
+        return default
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{where}: {key}={text.strip()!r} is not a number") from None
+
+
+def _Links(element, model):
+    """Yields (model name, link element) for every link, in nested models too."""
+    for child in element:
+        if child.tag == "link":
+            yield model, child
+        elif child.tag == "model":
+            yield from _Links(child, child.get("name"))
+        elif child.tag == "world":
+            yield from _Links(child, model)
+
+
+def _CheckInertias(root, path: Path) -> None:
+    kind = _FORMAT_NAMES[root.tag]
+    defaults = _DEFAULTS[root.tag]
+    for model, link in _Links(root, root.get("name")):
+        inertial = link.find("inertial")
+        if inertial is None and root.tag == "robot":
+            # URDF's way to write a massless frame (Drake makes it massless and
+            # checks the tree itself); there is no value of the file to refuse.
+            continue
+        # An SDF link without <inertial> gets the SDFormat defaults (mass 1 kg,
+        # identity inertia), which are physical; such files stay accepted.
+        where = f"{kind} file {str(path)!r}, link {link.get('name')!r}"
+        if model is not None:
+            where += f" of model {model!r}"
+        mass_element = inertial.find("mass") if inertial is not None else None
+        mass = _Number(mass_element, "mass", defaults.get("mass", 0.0), where)
+        if not (np.isfinite(mass) and mass > 0.0):
+            raise ValueError(
+                f"{where} has mass {mass}; expected a finite mass > 0 kg (Drake "
+                "would only warn and simulate a substitute mass)"
+            )
+        inertia = inertial.find("inertia") if inertial is not None else None
+        values = {
+            key: _Number(inertia, key, defaults.get(key, 0.0), where)
+            for key in _INERTIA_KEYS
+        }
+        listed = ", ".join(f"{key}={value}" for key, value in values.items())
+        if not all(np.isfinite(value) for value in values.values()):
+            raise ValueError(
+                f"{where} has rotational inertia {listed}; expected finite values"
+            )
+        ixx, iyy, izz, ixy, ixz, iyz = values.values()
+        moments = np.linalg.eigvalsh(
+            np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        )
+        if moments[0] <= 0.0:
+            raise ValueError(
+                f"{where} has rotational inertia about its COM {listed}, with "
+                f"principal moments {moments.tolist()}; expected a positive "
+                "definite inertia (all principal moments > 0)"
+            )
+        # Sorted ascending, so the largest moment is the only one that can
+        # exceed the sum of the other two.
+        if moments[2] - (moments[0] + moments[1]) > _TRIANGLE_RTOL * moments.sum():
+            raise ValueError(
+                f"{where} has rotational inertia about its COM {listed}, with "
+                f"principal moments {moments.tolist()} that violate the triangle "
+                f"inequality ({moments[2]} > {moments[0]} + {moments[1]}); "
+                "expected each principal moment <= the sum of the other two"
+            )
+
+
+def CheckPhysicalInertias(path) -> None:
+    """Raises ValueError, naming the file, the link and the value, unless every
+    link of the SDF or URDF file at `path` has a finite mass > 0 and a
+    symmetric positive definite rotational inertia about its COM whose
+    principal moments satisfy the triangle inequality. Omitted values count as
+    the format's defaults (see `_DEFAULTS`); a URDF link without <inertial> is
+    a massless frame and is not checked."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model file {str(path)!r} does not exist")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise ValueError(f"model file {str(path)!r} is not well-formed XML: {e}") from e
+    if root.tag not in _FORMAT_NAMES:
+        raise ValueError(
+            f"model file {str(path)!r} has root element <{root.tag}>, expected "
+            "<sdf> or <robot> (URDF)"
+        )
+    _CheckInertias(root, path)
+
+
 def _check_sdf(sdf_path) -> Path:
     path = Path(sdf_path)
     if not path.is_file():
@@ -73,6 +199,7 @@ def _check_sdf(sdf_path) -> Path:
                     f"{world.get('name')!r}; a free-flying manipulator model must "
                     "be gravity-free (gravity [0, 0, 0] or no <gravity> element)"
                 )
+    _CheckInertias(root, path)
     return path
 
 

@@ -54,9 +54,11 @@ from systems.fixed_time_laws import (
     RequireInstance,
     ValidatedArgument,
 )
+from systems.nominal_terms import EvalFiniteInput
 from systems.plant_acceleration_model import AffineAcceleration, AffineAccelerationRate
 from systems.reduced_dynamics import ReducedDynamics
 from systems.sliding_modes import (
+    MAX_ARRIVAL_POSITION_BAND,
     ApproachWitness,
     CalcFreeObserverRates,
     CanSlide,
@@ -317,8 +319,8 @@ class HybridRobustFixedTimeController(LeafSystem):
 
     def _Inputs(self, context: Context):
         return (
-            self._q.Eval(context),
-            self._v.Eval(context),
+            EvalFiniteInput(self, self._q, context),
+            EvalFiniteInput(self, self._v, context),
             self._q_d.Eval(context),
             self._v_d.Eval(context),
             self._a_d.Eval(context),
@@ -485,15 +487,26 @@ class HybridRobustFixedTimeController(LeafSystem):
         stiffness ~ |v_e|^(-1/2). Once |v_e| on that curve falls to the
         integrator's resolution (~ accuracy), the computed v_e is noise and the
         arrival stalls; the position band is therefore at least the |q_e| where
-        the curve's |v_e| equals the accuracy (8e-9 rad at 1e-6)."""
+        the curve's |v_e| equals the accuracy (8e-9 rad at 1e-6), and the velocity
+        band at least ten times the accuracy.
+
+        Bound on their effect: the accuracy is at most
+        LOOSEST_SUPPORTED_ACCURACY (ContextAccuracy refuses a looser one) and the
+        accuracy-derived position band at most MAX_ARRIVAL_POSITION_BAND, so the
+        bands derived from the accuracy never exceed 1e-3 rad and 1e-2 rad/s
+        (2.5e-4 rad and 1e-2 rad/s at 1e-3 with the paper's gains; the settings'
+        own bands apply as given). From errors (P, V) within the bands the exact
+        solution is zero, and the holding law with rate w (v_e' = u there, the
+        observer sliding) keeps |q_e| <= P + V / (e w) and |v_e| <= V + w P / e:
+        with the paper's gains at 1e-3, 4.4e-4 rad and 0.012 rad/s."""
         accuracy = ContextAccuracy(context)
         settings = self._settings
-        alpha1, alpha2, _, _ = self._pd.Exponents()
+        alpha1, alpha2, _, _ = self._exponents
         stall = (accuracy * (self._pd.k2 / self._pd.k1) ** (1.0 / alpha2)) ** (
             alpha2 / alpha1
         )
         return (
-            max(settings.arrival_position_band, stall),
+            max(settings.arrival_position_band, min(stall, MAX_ARRIVAL_POSITION_BAND)),
             max(settings.arrival_velocity_band, 10.0 * accuracy),
         )
 

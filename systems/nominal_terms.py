@@ -24,6 +24,20 @@ class NominalTerms:
         return np.linalg.solve(self.cholesky.T, y)
 
 
+def EvalFiniteInput(system: LeafSystem, port: InputPort, context) -> np.ndarray:
+    """`port`'s value at `context`, refused (ValueError naming the system, the port
+    and the value) unless finite. Guards the dynamics models: a non-finite q or
+    v would otherwise reach a Drake assertion, which ends the process
+    (SystemExit) instead of raising an ordinary exception."""
+    value = port.Eval(context)
+    if not np.isfinite(value).all():
+        raise ValueError(
+            f"{system.get_name()}: input {port.get_name()} = {value.tolist()} is not "
+            "finite (the dynamics model is evaluated at it)"
+        )
+    return value
+
+
 def DeclareNominalTermsCache(
     system: LeafSystem, nominal: ReducedDynamics, q: InputPort, v: InputPort
 ) -> CacheEntry:
@@ -32,7 +46,7 @@ def DeclareNominalTermsCache(
 
     def calc(context, value):
         M, bias = nominal.CalcMassMatrixAndBiasTermUnchecked(
-            q.Eval(context), v.Eval(context)
+            EvalFiniteInput(system, q, context), EvalFiniteInput(system, v, context)
         )
         value.set_value(NominalTerms(M, bias, np.linalg.cholesky(M)))
 

@@ -11,6 +11,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
 from systems.fixed_time_laws import IsNumber, RequireInstance
+from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_dynamics import ReducedDynamics
 from systems.sliding_modes import EventDrivenIntegration
 
@@ -127,28 +128,39 @@ class PlantAccelerationModel(LeafSystem):
         return self._vdot
 
     def CalcAffineAcceleration(self, q, v, d) -> AffineAcceleration:
-        M, bias = self._dynamics.CalcMassMatrixAndBiasTermUnchecked(q, v)
-        gain = np.linalg.inv(M)
-        return AffineAcceleration(gain @ (d - bias), gain)
+        """The affine map at reduced q, v and disturbance d (each checked)."""
+        M, bias = self._dynamics.CalcMassMatrixAndBiasTerm(q, v)
+        d = np.asarray(d, dtype=float)
+        if d.shape != (self._n,):
+            raise ValueError(f"d has shape {d.shape}, expected ({self._n},)")
+        return _Affine(M, bias, d)
+
+    def _AffineUnchecked(self, q, v, d) -> AffineAcceleration:
+        return _Affine(*self._dynamics.CalcMassMatrixAndBiasTermUnchecked(q, v), d)
 
     def _CalcModel(self, context: Context, value: AbstractValue) -> None:
         value.set_value(
-            self.CalcAffineAcceleration(
-                self._q.Eval(context), self._v.Eval(context), self._d.Eval(context)
+            self._AffineUnchecked(
+                EvalFiniteInput(self, self._q, context),
+                EvalFiniteInput(self, self._v, context),
+                self._d.Eval(context),
             )
         )
 
     def _CalcRate(self, context: Context, value: AbstractValue) -> None:
-        q, v, d = self._q.Eval(context), self._v.Eval(context), self._d.Eval(context)
-        vdot, d_rate, h = (
-            self._vdot.Eval(context),
-            self._d_rate.Eval(context),
-            (self._time_step),
-        )
+        q = EvalFiniteInput(self, self._q, context)
+        v = EvalFiniteInput(self, self._v, context)
+        # The shifted states also reach the model.
+        vdot = EvalFiniteInput(self, self._vdot, context)
+        d, d_rate = self._d.Eval(context), self._d_rate.Eval(context)
+        h = self._time_step
         minus, plus = (
-            self.CalcAffineAcceleration(
-                q + s * h * v, v + s * h * vdot, d + s * h * d_rate
-            )
+            self._AffineUnchecked(q + s * h * v, v + s * h * vdot, d + s * h * d_rate)
             for s in (-1.0, 1.0)
         )
         value.set_value(AffineAccelerationRate(minus, plus, h))
+
+
+def _Affine(M: np.ndarray, bias: np.ndarray, d: np.ndarray) -> AffineAcceleration:
+    gain = np.linalg.inv(M)
+    return AffineAcceleration(gain @ (d - bias), gain)

@@ -40,6 +40,7 @@ from systems.fixed_time_laws import (
     ValidatedArgument,
     sig,
 )
+from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_dynamics import ReducedDynamics
 from systems.sliding_modes import ObserverEstimateVector
 
@@ -194,7 +195,8 @@ class SampledRobustFixedTimeController(LeafSystem):
 
     def _Torque(self, context: Context, deltahat: np.ndarray):
         """(tau_c, drift) at the current measurement and estimate."""
-        q, v = self._q.Eval(context), self._v.Eval(context)
+        q = EvalFiniteInput(self, self._q, context)
+        v = EvalFiniteInput(self, self._v, context)
         a_d = self._a_d.Eval(context)
         M, bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)
         u = CalcFixedTimePDAcceleration(
@@ -216,7 +218,7 @@ class SampledRobustFixedTimeController(LeafSystem):
         return EventStatus.Succeeded()
 
     def _Sample(self, context: Context, discrete_state: DiscreteValues):
-        v_e = self._v.Eval(context) - self._v_d.Eval(context)
+        v_e = EvalFiniteInput(self, self._v, context) - self._v_d.Eval(context)
         vhat_e, deltahat, _ = ImplicitObserverStep(
             self._observer, self._period, self._Block(context, 0),
             self._Block(context, 1), self._Block(context, 3), v_e,

@@ -92,6 +92,15 @@ def test_bad_arguments_are_rejected():
         dut.SetInitialEstimate(
             dut.CreateDefaultContext(), vhat_e=np.zeros(3), deltahat=np.zeros(2)
         )
+    # A NaN estimate would make a standalone simulation hang.
+    with pytest.raises(ValueError, match=r"vhat_e=\[nan, 0.0, 0.0\] must be finite"):
+        dut.SetInitialEstimate(
+            dut.CreateDefaultContext(), vhat_e=[np.nan, 0, 0], deltahat=np.zeros(3)
+        )
+    with pytest.raises(ValueError, match=r"deltahat=\[0.0, inf, 0.0\] must be fin"):
+        dut.SetInitialEstimate(
+            dut.CreateDefaultContext(), vhat_e=np.zeros(3), deltahat=[0, np.inf, 0]
+        )
     with pytest.raises(ValueError, match=r"mu2=-27.0 must be a finite number > 0"):
         FixedTimeObserverParameters(mu2=-27.0)
     with pytest.raises(TypeError, match="parameters must be of type FixedTimeObserver"):
@@ -168,6 +177,20 @@ def test_observer_alone_estimates_a_smooth_disturbance_within_two_seconds():
     assert np.all(log["sliding"][t >= 0.05] == 1.0)
     assert error[t >= 0.05].max() < 1e-12
     assert error[0] > 0.1  # deltahat(0) = 0: there was something to estimate
+
+
+def test_exact_observer_refuses_an_accuracy_looser_than_the_convergence_study():
+    """The entry tolerance scales with the accuracy: at 0.1 it would change the
+    observer, not only its integration error. 1e-3 is still supported."""
+    refused = "accuracy 0.1 is looser than 0.001, the loosest accuracy the"
+    with pytest.raises(ValueError, match=refused + " convergence study checks"):
+        _simulate_open_loop(
+            _sine_source(*SMOOTH), exact=True, duration=0.5, accuracy=0.1
+        )
+    t, log = _simulate_open_loop(
+        _sine_source(*SMOOTH), exact=True, duration=0.5, accuracy=1e-3
+    )
+    assert t[-1] == 0.5 and np.isfinite(log["deltahat"]).all()
 
 
 def test_raw_observer_agrees_with_the_exact_one_to_its_integration_error():

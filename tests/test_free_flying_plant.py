@@ -1,5 +1,8 @@
 """The free-flying plant: conservation laws, planarity, and bad input."""
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -7,7 +10,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
-from systems.free_flying_plant import AddFreeFlyingPlant, MakeFreeFlyingPlant
+from systems.free_flying_plant import (
+    AddFreeFlyingPlant,
+    CheckPhysicalInertias,
+    MakeFreeFlyingPlant,
+)
 from systems.reduced_dynamics import ReducedDynamics
 
 Q0 = np.array([0.2, -0.3, 0.4])
@@ -200,3 +207,116 @@ def test_loader_builds_in_a_callers_diagram_with_scene_graph():
     assert handles.base_body.name() == "base"
     diagram = builder.Build()
     assert diagram.num_continuous_states() == 10
+
+
+def _nominal_with(tmp_path, name, old, new):
+    """The committed nominal SDF with the one occurrence of `old` replaced."""
+    text = Path(PLANAR_NOMINAL_SDF).read_text()
+    assert text.count(old) == 1, old
+    return _write(tmp_path, name, text.replace(old, new))
+
+
+LINK_2_INERTIA = (
+    "<ixx>0.9375</ixx><iyy>0.9375</iyy><izz>0.9375</izz>\n          <ixy>0</ixy>"
+)
+
+
+@pytest.mark.parametrize(
+    "old, new, link, message",
+    [
+        ("<mass>6.0</mass>", "<mass>-6.0</mass>", "link_1",
+         r"has mass -6.0; expected a finite mass > 0 kg"),
+        ("<mass>10.0</mass>", "<mass>0</mass>", "target",
+         r"has mass 0.0; expected a finite mass > 0 kg"),
+        ("<mass>60.0</mass>", "<mass>nan</mass>", "base",
+         r"has mass nan; expected a finite mass > 0 kg"),
+        ("<mass>5.0</mass>", "<mass>heavy</mass>", "link_2",
+         r"mass='heavy' is not a number"),
+        # |ixy| > ixx = iyy: principal moments 0.9375 -+ 1, one negative.
+        (LINK_2_INERTIA, LINK_2_INERTIA.replace("<ixy>0</ixy>", "<ixy>1.0</ixy>"),
+         "link_2", r"ixy=1.0.*principal moments \[-0.0625.*expected a positive "
+         r"definite inertia"),
+        ("<izz>22.5</izz>", "<izz>50.0</izz>", "base",
+         r"izz=50.0.*violate the triangle inequality \(50.0 > 22.5 \+ 22.5\); "
+         r"expected each principal moment <= the sum of the other two"),
+    ],
+    ids=["negative_mass", "zero_mass", "nan_mass", "non_numeric_mass",
+         "not_positive_definite", "triangle_inequality"],
+)  # fmt: skip
+def test_non_physical_inertia_is_refused_naming_link_and_file(
+    tmp_path, old, new, link, message
+):
+    """Drake 1.51.1 only warns about these and simulates a substitute (a
+    negative mass becomes about 1 kg): the loader must refuse them instead."""
+    path = _nominal_with(tmp_path, "bad_inertia.sdf", old, new)
+    expected = (
+        f"SDF file {re.escape(repr(path))}, link '{link}' of model "
+        f"'planar_free_flyer'.*{message}"
+    )
+    with pytest.raises(ValueError, match=expected):
+        MakeFreeFlyingPlant(path)
+    with pytest.raises(ValueError, match=expected):
+        AddFreeFlyingPlant(DiagramBuilder(), sdf_path=path)
+    with pytest.raises(ValueError, match=expected):
+        CheckPhysicalInertias(path)
+
+
+def test_physical_inertias_on_the_boundary_and_defaults_are_accepted(tmp_path):
+    for sdf in (PLANAR_NOMINAL_SDF, PLANAR_ACTUAL_SDF):
+        CheckPhysicalInertias(sdf)
+        assert MakeFreeFlyingPlant(sdf).plant.num_bodies() == 5
+    # A planar disc (I/2, I/2, I) meets the triangle inequality with equality;
+    # rotated about x by 29 deg, rounding puts its largest principal moment
+    # 1e-16 above the sum of the other two, which must not refuse it.
+    c, s = np.cos(np.deg2rad(29.0)), np.sin(np.deg2rad(29.0))
+    R = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    inertia = R @ np.diag([0.5, 0.5, 1.0]) @ R.T
+    iyy, izz, iyz = (float(inertia[i, j]) for i, j in [(1, 1), (2, 2), (1, 2)])
+    disc = (
+        f"<ixx>0.5</ixx><iyy>{iyy!r}</iyy><izz>{izz!r}</izz>\n"
+        f"          <ixy>0</ixy><ixz>0</ixz><iyz>{iyz!r}</iyz>"
+    )
+    path = _nominal_with(
+        tmp_path,
+        "disc.sdf",
+        LINK_2_INERTIA + "<ixz>0</ixz><iyz>0</iyz>",
+        disc,
+    )
+    MakeFreeFlyingPlant(path)
+    # SDF links without <inertial>, or with <mass> only, get SDFormat's mass
+    # 1 kg and identity inertia (as Drake does): physical, so accepted.
+    no_inertial = MINIMAL.format(
+        world_open="", world_close="", extra='<link name="loose"/>'
+    )
+    CheckPhysicalInertias(_write(tmp_path, "no_inertial.sdf", no_inertial))
+
+
+URDF = """<?xml version="1.0"?>
+<robot name="r">
+  <link name="frame"/>
+  <link name="arm">
+    <inertial>
+      <origin xyz="0.5 0 0"/>
+      <mass value="{mass}"/>
+      <inertia ixx="0.1" iyy="{iyy}" izz="0.1" ixy="0" ixz="0" iyz="0"/>
+    </inertial>
+  </link>
+</robot>
+"""
+
+
+def test_urdf_inertias_are_read_from_attributes(tmp_path):
+    # A URDF link without <inertial> is a massless frame: not refused.
+    CheckPhysicalInertias(_write(tmp_path, "good.urdf", URDF.format(mass=2, iyy=0.1)))
+    path = _write(tmp_path, "negative.urdf", URDF.format(mass=-2, iyy=0.1))
+    with pytest.raises(
+        ValueError,
+        match=f"URDF file {re.escape(repr(path))}, link 'arm' of model 'r' has "
+        r"mass -2.0; expected",
+    ):
+        CheckPhysicalInertias(path)
+    path = _write(tmp_path, "triangle.urdf", URDF.format(mass=2, iyy=0.3))
+    with pytest.raises(ValueError, match=r"link 'arm' .*iyy=0.3.*triangle"):
+        CheckPhysicalInertias(path)
+    with pytest.raises(ValueError, match=r"root element <model>, expected <sdf>"):
+        CheckPhysicalInertias(_write(tmp_path, "other.xml", "<model/>"))

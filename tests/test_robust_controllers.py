@@ -7,6 +7,7 @@ import copy
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
 
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
@@ -24,7 +25,11 @@ from systems.plant_acceleration_model import (
 )
 from systems.reduced_dynamics import ReducedDynamics
 from systems.robust_controller import RobustFixedTimeController
-from systems.sliding_modes import EventDrivenIntegration
+from systems.sliding_modes import (
+    LOOSEST_SUPPORTED_ACCURACY,
+    MAX_ARRIVAL_POSITION_BAND,
+    EventDrivenIntegration,
+)
 
 NOMINAL = ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)
 ACTUAL = ReducedDynamics.FromSdf(PLANAR_ACTUAL_SDF)
@@ -320,3 +325,92 @@ def test_hybrid_mode_logic_around_an_arrived_coordinate():
     assert departed.velocity_error_sign[0] == np.sign(v_e[0])
     context.SetAbstractState(0, departed)
     assert "error_crossing" in _witness_kinds(dut, context, 0)
+
+
+def test_robust_controllers_refuse_non_finite_initial_estimates():
+    for dut in (
+        RobustFixedTimeController(
+            nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
+        ),
+        HybridRobustFixedTimeController(
+            nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
+        ),
+    ):
+        context = dut.CreateDefaultContext()
+        with pytest.raises(ValueError, match=r"vhat_e=\[0.0, nan, 0.0\] must be fin"):
+            dut.SetInitialEstimate(context, vhat_e=[0, np.nan, 0], deltahat=np.zeros(3))
+        with pytest.raises(ValueError, match=r"deltahat=\[inf, 0.0, 0.0\] must be fi"):
+            dut.SetInitialEstimate(context, vhat_e=np.zeros(3), deltahat=[np.inf, 0, 0])
+
+
+def test_non_finite_measurements_are_value_errors_not_drake_assertions():
+    hybrid = HybridRobustFixedTimeController(
+        nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
+    )
+    context, _, _ = _hybrid_context(np.random.default_rng(6), hybrid)
+    hybrid.GetInputPort("v").FixValue(context, [0.0, 0.0, np.nan])
+    with pytest.raises(
+        ValueError,
+        match=r"hybrid_robust_fixed_time_controller: input v = \[0.0, 0.0, nan\] "
+        "is not finite",
+    ):
+        hybrid.get_tau_c_output_port().Eval(context)
+    model = PlantAccelerationModel(plant_dynamics=ACTUAL)
+    context = model.CreateDefaultContext()
+    for name in ("q", "v", "d", "d_rate", "vdot"):
+        model.GetInputPort(name).FixValue(context, np.zeros(3))
+    model.get_q_input_port().FixValue(context, [np.nan, 0.0, 0.0])
+    for port in (
+        model.get_acceleration_model_output_port(),
+        model.get_acceleration_model_rate_output_port(),
+    ):
+        with pytest.raises(
+            ValueError, match=r"plant_acceleration_model: input q = \[nan, 0.0, 0.0\]"
+        ):
+            port.Eval(context)
+    with pytest.raises(ValueError, match=r"q=\[nan, 0.0, 0.0\] must be finite"):
+        model.CalcAffineAcceleration([np.nan, 0, 0], np.zeros(3), np.zeros(3))
+
+
+def _simulate_hybrid_alone(accuracy):
+    """The hybrid controller alone on fixed inputs, the context at `accuracy`."""
+    dut = HybridRobustFixedTimeController(
+        nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
+    )
+    context, _, _ = _hybrid_context(np.random.default_rng(7), dut)
+    context.SetAccuracy(accuracy)
+    simulator = Simulator(dut, context)
+    simulator.get_mutable_integrator().set_target_accuracy(accuracy)
+    simulator.AdvanceTo(0.05)
+    return simulator
+
+
+def test_hybrid_controller_refuses_an_accuracy_looser_than_the_convergence_study():
+    """At 0.1 the velocity arrival band would be 1 rad/s: the numerical setting
+    would change the controller. 1e-3 (the loosest the study checks) runs."""
+    assert LOOSEST_SUPPORTED_ACCURACY == 1e-3
+    refused = "integrator accuracy 0.1 is looser than 0.001, the loosest accuracy"
+    with pytest.raises(ValueError, match=refused + " the convergence study checks"):
+        _simulate_hybrid_alone(0.1)
+    assert _simulate_hybrid_alone(1e-3).get_context().get_time() == 0.05
+
+
+def test_arrival_bands_stay_small_whatever_the_gains():
+    """The accuracy-derived bands are bounded at the loosest supported accuracy,
+    and unchanged for the paper's gains (the stall band 2.5e-4 rad at 1e-3)."""
+
+    def bands(pd_parameters):
+        dut = HybridRobustFixedTimeController(
+            nominal=NOMINAL, pd_parameters=pd_parameters, observer_parameters=OBSERVER
+        )
+        context = dut.CreateDefaultContext()
+        context.SetAccuracy(1e-3)
+        return dut._ArrivalBands(context)
+
+    position, velocity = bands(PD)
+    assert position == pytest.approx((1e-3 * 2.0**2) ** 1.5, rel=1e-12)
+    assert velocity == pytest.approx(1e-2, rel=1e-12)
+    # k2 / k1 = 100: the stall estimate alone would be 31.6 rad.
+    position, velocity = bands(FixedTimePDParameters(k1=0.01, k2=1.0))
+    assert position == MAX_ARRIVAL_POSITION_BAND == 1e-3
+    assert velocity == pytest.approx(1e-2, rel=1e-12)

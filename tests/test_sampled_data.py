@@ -4,6 +4,7 @@ closed loop at 1 kHz against the continuous-time controller."""
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import Scenario
@@ -93,6 +94,26 @@ def test_sampled_controller_ports_and_validation():
         )
     with pytest.raises(ValueError, match="sampling_period=-1.0 must be a finite"):
         Scenario(sampling_period=-1.0)
+
+
+def test_sampled_controller_refuses_non_finite_estimates_and_measurements():
+    dut = SampledRobustFixedTimeController(
+        nominal=ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF),
+        pd_parameters=FixedTimePDParameters(),
+        observer_parameters=P,
+    )
+    context = dut.CreateDefaultContext()
+    with pytest.raises(ValueError, match=r"deltahat=\[nan, nan, nan\] must be fin"):
+        dut.SetInitialEstimate(context, vhat_e=np.zeros(3), deltahat=np.full(3, np.nan))
+    for i in range(dut.num_input_ports()):
+        dut.get_input_port(i).FixValue(context, np.zeros(3))
+    dut.get_q_input_port().FixValue(context, [0.0, np.nan, 0.0])
+    simulator = Simulator(dut, context)
+    with pytest.raises(
+        ValueError,
+        match=r"sampled_robust_fixed_time_controller: input q = \[0.0, nan, 0.0\]",
+    ):
+        simulator.Initialize()
 
 
 def test_sampled_closed_loop_at_1khz_tracks_the_continuous_time_one():

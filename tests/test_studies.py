@@ -11,6 +11,9 @@ import pytest
 
 from diagrams.scenario import Scenario
 from studies import common, comparison, convergence, fixed_time
+from studies.common import RunOptions
+
+QUIET = RunOptions(progress=False)
 
 METRIC_KEYS = {
     "iae_q",
@@ -44,14 +47,15 @@ def _study(module, out, duration):
     )
 
 
-def _check_run_file(out, name, duration):
-    with np.load(out / f"{name}.npz") as data:
+def _check_run_file(out, record, duration):
+    with np.load(out / record["run_file"]) as data:
+        assert json.loads(str(data["meta"]))["key"] == record["run"]["key"]
         t = data["t"]
         assert t.ndim == 1 and t[0] == 0.0 and t[-1] == pytest.approx(duration)
         assert np.all(np.diff(t) > 0)
         for key in ("q", "v", "tau", "delta", "delta_hat"):
             assert data[key].shape == (len(t), 3), key
-        return {key: data[key] for key in data.files}
+        return {key: data[key] for key in data.files if key != "meta"}
 
 
 def _check_record(record):
@@ -71,7 +75,7 @@ def test_comparison_smoke(tmp_path):
     assert set(metrics) == {"case1_robust", "case1_pd_like", "case1_sliding_mode"}
     for name, record in metrics.items():
         _check_record(record)
-        data = _check_run_file(tmp_path, name, duration)
+        data = _check_run_file(tmp_path, record, duration)
         if name == "case1_robust":
             assert np.isfinite(data["delta_hat"]).all()
         else:
@@ -94,9 +98,9 @@ def test_fixed_time_smoke_and_reuse(tmp_path):
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert set(metrics) == {f"case{k}_robust" for k in range(1, 5)}
     starts = set()
-    for name, record in metrics.items():
+    for record in metrics.values():
         _check_record(record)
-        data = _check_run_file(tmp_path, name, duration)
+        data = _check_run_file(tmp_path, record, duration)
         starts.add(tuple(data["q"][0]))
     assert len(starts) == 4  # four different initial states
     assert (tmp_path / "tables" / "settling_times.md").exists()
@@ -104,9 +108,10 @@ def test_fixed_time_smoke_and_reuse(tmp_path):
                  "fig10_control_torques_cases"):  # fmt: skip
         assert (tmp_path / "figures" / f"{stem}.png").exists()
     # A second study with the same settings reuses case1_robust.
-    before = (tmp_path / "case1_robust.npz").stat().st_mtime_ns
+    run_file = tmp_path / metrics["case1_robust"]["run_file"]
+    before = run_file.stat().st_mtime_ns
     result = _study("studies.comparison", tmp_path, duration)
-    assert (tmp_path / "case1_robust.npz").stat().st_mtime_ns == before
+    assert run_file.stat().st_mtime_ns == before
     assert result.returncode == 0
     assert len(json.loads((tmp_path / "metrics.json").read_text())) == 6
 
@@ -119,7 +124,7 @@ def test_convergence_smoke(tmp_path):
         schemes=("runge_kutta3", "bogacki_shampine3"),
         accuracies=(1e-3,),
         reference=("runge_kutta3", 1e-5),
-        progress=False,
+        options=QUIET,
     )
     rows = summary["rows"]
     assert {(r["scheme"], r["accuracy"]) for r in rows} == {
@@ -158,17 +163,17 @@ def test_deviation_counts_round_off_as_zero_and_none_as_unsettled():
 def test_a_study_that_fails_part_way_keeps_what_it_wrote(tmp_path, monkeypatch):
     original = common.Simulate
 
-    def failing(name, scenario, *, progress=True):
+    def failing(name, scenario, *, options):
         if scenario.controller == "pd_like":
             raise RuntimeError("simulated failure")
-        return original(name, scenario, progress=progress)
+        return original(name, scenario, options=options)
 
     monkeypatch.setattr(common, "Simulate", failing)
     with pytest.raises(RuntimeError, match="simulated failure"):
-        comparison.run(scenario=Scenario(duration=0.2), out=tmp_path, progress=False)
+        comparison.run(scenario=Scenario(duration=0.2), out=tmp_path, options=QUIET)
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert list(metrics) == ["case1_robust"]
-    assert (tmp_path / "case1_robust.npz").exists()
+    assert (tmp_path / metrics["case1_robust"]["run_file"]).exists()
 
 
 def test_main_entry_points_have_help():
@@ -185,8 +190,8 @@ def paper_runs(tmp_path_factory):
     """Both studies at full length (30 s) with the default scenario."""
     out = tmp_path_factory.mktemp("paper")
     scenario = Scenario()
-    comparison.run(scenario=scenario, out=out, progress=False)
-    fixed_time.run(scenario=scenario, out=out, progress=False)
+    comparison.run(scenario=scenario, out=out, options=QUIET)
+    fixed_time.run(scenario=scenario, out=out, options=QUIET)
     return json.loads((out / "metrics.json").read_text())
 
 

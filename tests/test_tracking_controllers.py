@@ -195,3 +195,23 @@ def test_nominal_terms_are_computed_once_per_context():
     dut.get_input_port(0).FixValue(context, np.zeros(3))
     dut.get_output_port().Eval(context)
     assert len(calls) == 2
+
+
+@pytest.mark.parametrize(
+    "port, value, shown",
+    [("q", [np.nan, 0, 0], r"q = \[nan, 0.0, 0.0\]"),
+     ("v", [0, 0, -np.inf], r"v = \[0.0, 0.0, -inf\]")],
+)  # fmt: skip
+def test_non_finite_measurement_is_a_value_error_not_a_drake_assertion(
+    port, value, shown
+):
+    """A NaN q would reach MultibodyPlant::SetPositions, whose assertion ends the
+    process with SystemExit (not caught by `except Exception`)."""
+    dut = FixedTimePDController(nominal=NOMINAL, parameters=FixedTimePDParameters())
+    context = dut.CreateDefaultContext()
+    _fix_random_inputs(dut, context, np.random.default_rng(4))
+    dut.GetInputPort(port).FixValue(context, value)
+    with pytest.raises(
+        ValueError, match=rf"fixed_time_pd_controller: input {shown} is not finite"
+    ):
+        dut.get_output_port().Eval(context)
