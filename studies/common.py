@@ -49,13 +49,17 @@ class RunOptions:
     progress: bool = True
     #: Wall-clock seconds a single run may take; None: no limit.
     max_wall: float | None = None
+    #: Seconds of each run to check against brute force (studies.verify); None:
+    #: no check.
+    verify: float | None = None
 
     def __post_init__(self):
-        limit = self.max_wall
-        if limit is not None and not (
-            isinstance(limit, int | float) and math.isfinite(limit) and limit > 0
-        ):
-            raise ValueError(f"max_wall={limit!r} must be a number of seconds > 0")
+        for name in ("max_wall", "verify"):
+            value = getattr(self, name)
+            if value is not None and not (
+                isinstance(value, int | float) and math.isfinite(value) and value > 0
+            ):
+                raise ValueError(f"{name}={value!r} must be a number of seconds > 0")
 
 
 #: Progress on stderr, no wall-clock limit.
@@ -93,6 +97,17 @@ def ParseArguments(description: str, argv=None) -> argparse.Namespace:
         "what it computed (marked incomplete; a rerun simulates it again)",
     )
     parser.add_argument(
+        "--verify",
+        type=float,
+        nargs="?",
+        const=1.0,
+        default=None,
+        metavar="SECONDS",
+        help="check the first SECONDS (default 1) of every run against a "
+        "brute-force integration of the raw equations (python -m studies.verify); "
+        "results in OUT/verify.json",
+    )
+    parser.add_argument(
         "--quiet", action="store_true", help="do not report progress on stderr"
     )
     parser.add_argument(
@@ -103,10 +118,10 @@ def ParseArguments(description: str, argv=None) -> argparse.Namespace:
         math.isfinite(arguments.duration) and arguments.duration > 0
     ):
         parser.error(f"--duration {arguments.duration} must be a finite number > 0")
-    if arguments.max_wall is not None and not (
-        math.isfinite(arguments.max_wall) and arguments.max_wall > 0
-    ):
-        parser.error(f"--max-wall {arguments.max_wall} must be a finite number > 0")
+    for flag, value in (("--max-wall", arguments.max_wall),
+                        ("--verify", arguments.verify)):  # fmt: skip
+        if value is not None and not (math.isfinite(value) and value > 0):
+            parser.error(f"{flag} {value} must be a finite number > 0")
     return arguments
 
 
@@ -119,7 +134,11 @@ def RunFromCommandLine(run, description: str, argv=None):
     try:
         scenario = LoadStudyScenario(arguments.config, arguments.duration)
         out = PrepareOutputFolder(arguments.out)
-        options = RunOptions(progress=not arguments.quiet, max_wall=arguments.max_wall)
+        options = RunOptions(
+            progress=not arguments.quiet,
+            max_wall=arguments.max_wall,
+            verify=arguments.verify,
+        )
         return run(scenario=scenario, out=out, options=options)
     except KeyboardInterrupt:
         print("interrupted; the runs that ended are kept", file=sys.stderr)
@@ -270,6 +289,7 @@ def RunAndSave(
         if options.progress:
             print(f"{name}: up to date in {out}", file=sys.stderr, flush=True)
         UpdateMetrics(out, {name: record})
+        Verify(out, name, scenario, options)
         return record
     result = Simulate(name, scenario, options=options)
     record = {
@@ -293,7 +313,25 @@ def RunAndSave(
             file=sys.stderr,
             flush=True,
         )
+    Verify(out, name, scenario, options)
     return record
+
+
+def Verify(out: Path, name: str, scenario: Scenario, options: RunOptions) -> None:
+    """With options.verify, checks run `name` against brute force (studies.verify)
+    and records the result in out/verify.json; a deviation beyond the brute
+    force's own error is a warning."""
+    if options.verify is None:
+        return
+    from studies import verify  # verify builds on this module
+
+    result = verify.VerifyScenario(scenario, seconds=options.verify)
+    verify.RecordVerification(out, name, result)
+    message = f"{name}: {verify.Describe(result)}"
+    if not result["consistent"]:
+        Warn(message)
+    elif options.progress:
+        print(message, file=sys.stderr, flush=True)
 
 
 def LoadRun(out: Path, record: dict) -> dict[str, np.ndarray]:
