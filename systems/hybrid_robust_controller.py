@@ -69,6 +69,7 @@ from systems.sliding_modes import (
     InitialObserverModes,
     ObserverEstimateVector,
     ObserverModes,
+    OnSlidingSet,
 )
 
 
@@ -281,8 +282,10 @@ class HybridRobustFixedTimeController(LeafSystem):
 
     # The law and the sliding solve.
 
-    def _state(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        x = context.get_continuous_state_vector().value()
+    def _state(self, context: Context, x=None) -> tuple[np.ndarray, np.ndarray]:
+        """(vhat_e, deltahat) of the context's state, or of `x`."""
+        if x is None:
+            x = context.get_continuous_state_vector().value()
         return x[: self._n], x[self._n :]
 
     def _CalcLaw(self, q_e, v_e, arrived) -> np.ndarray:
@@ -334,10 +337,12 @@ class HybridRobustFixedTimeController(LeafSystem):
             )
         )
 
-    def _FreeRates(self, context: Context, solution: _Solution):
-        """(vhat_e', deltahat') of the observer with the held signs."""
-        vhat_e, deltahat = self._state(context)
-        sign = self.GetModes(context).observer.sign
+    def _FreeRates(self, context: Context, solution: _Solution, sign=None, x=None):
+        """(vhat_e', deltahat') of the observer with the held signs (the
+        context's, or `sign`) at the context's state (or `x`)."""
+        vhat_e, deltahat = self._state(context, x)
+        if sign is None:
+            sign = self.GetModes(context).observer.sign
         # (27)'s M*^-1 (tau_c - C* v) + deltahat - a_d, using tau_c = M* (u + a_d -
         # deltahat_out) + C* v: it is u on every free coordinate.
         drift = solution.u - solution.deltahat + deltahat
@@ -346,13 +351,28 @@ class HybridRobustFixedTimeController(LeafSystem):
     def _CalcDeltaRate(self, context: Context, value: AbstractValue) -> None:
         """d delta / dt along the flow (central difference, modes held)."""
         solution = self._solution.Eval(context)
+        value.set_value(self._DeltaRate(context, self.GetModes(context), solution))
+
+    def _DeltaRate(
+        self,
+        context: Context,
+        modes: HybridModes,
+        solution: _Solution | None = None,
+        x=None,
+    ) -> np.ndarray:
+        """d delta / dt along the flow of the closed loop in `modes` (which may
+        differ from the context's: the rate on a sliding coordinate depends on
+        the sliding set, since delta depends on deltahat through the torque), at
+        the context's observer state or `x` (with `solution` its solution)."""
+        q, v, q_d, v_d, a_d = self._Inputs(context)
+        deltahat = self._state(context, x)[1]
+        if solution is None:
+            solution = self._SolveIn(context, modes, x)
         rate = self._model_rate.Eval(context)
         h = rate.time_step
-        q, v, q_d, v_d, a_d = self._Inputs(context)
         j_d = self._j_d.Eval(context)
-        modes = self.GetModes(context)
-        deltahat_rate = self._FreeRates(context, solution)[1]
-        deltahat = self._state(context)[1]
+        # The free coordinates' deltahat' (the sliding ones are solved for).
+        deltahat_rate = self._FreeRates(context, solution, modes.observer.sign, x)[1]
         deltas = []
         for s, model in ((-1.0, rate.minus), (1.0, rate.plus)):
             step = s * h
@@ -367,7 +387,23 @@ class HybridRobustFixedTimeController(LeafSystem):
                 modes,
             )
             deltas.append(shifted.delta)
-        value.set_value((deltas[1] - deltas[0]) / (2.0 * h))
+        return (deltas[1] - deltas[0]) / (2.0 * h)
+
+    def _SolveIn(self, context: Context, modes: HybridModes, x=None) -> _Solution:
+        """The solution at the context's inputs and state (or `x`) in `modes`."""
+        return self._Solve(*self._Inputs(context), self._state(context, x)[1],
+                           self._model.Eval(context), modes)  # fmt: skip
+
+    def _SlidingRate(
+        self, context: Context, modes: HybridModes, i: int
+    ) -> tuple[float, _Solution]:
+        """d delta_i / dt with coordinate i sliding (the other coordinates as in
+        `modes`), the rate the equivalent sgn must balance (it is -2 / mu2 times
+        it), and the solution with coordinate i sliding."""
+        candidate = copy.deepcopy(modes)
+        candidate.observer.sliding[i] = True
+        solution = self._SolveIn(context, candidate)
+        return float(self._DeltaRate(context, candidate, solution)[i]), solution
 
     # Outputs and derivatives.
 
@@ -518,6 +554,7 @@ class HybridRobustFixedTimeController(LeafSystem):
                 modes.arrived[i] = False
                 modes.departing[i] = True
             self._ResetToSlidingSet(context, state, i)
+            self._LeaveInadmissible(context, state, modes)
         elif kind == "departure":
             modes.departing[i] = False
             self._SyncErrorSigns(context, modes, i)
@@ -532,18 +569,39 @@ class HybridRobustFixedTimeController(LeafSystem):
                 modes.error_sign[i] = -modes.error_sign[i]
         else:
             vtilde, deltatilde = self._ObserverErrors(context)
-            can_slide = CanSlide(self._observer, self._settings, vtilde, deltatilde,
-                                 self._rate.Eval(context), i,
-                                 accuracy=ContextAccuracy(context))  # fmt: skip
+            accuracy = ContextAccuracy(context)
+            can_slide = OnSlidingSet(self._observer, self._settings, vtilde,
+                                     deltatilde, i, accuracy=accuracy)  # fmt: skip
+            on_set = can_slide
+            if on_set:
+                # Admissible with the rate of delta_i on the sliding motion, not
+                # the free one: deltahat_i' changes from -sigma_i mu2 / 2 to the
+                # equivalent value, and delta depends on deltahat through tau_c.
+                rate = np.zeros(self._n)
+                rate[i], on_set_solution = self._SlidingRate(context, modes, i)
+                can_slide = CanSlide(self._observer, self._settings, vtilde,
+                                     deltatilde, rate, i,
+                                     accuracy=accuracy)  # fmt: skip
             transition = FreeTransition(
                 kind, modes.observer, vtilde, deltatilde, i, can_slide=can_slide
             )
-            if transition == "slide":
+            if on_set and not can_slide:
+                # On the sliding set where the equivalent sgn is not admissible
+                # (the observer's condition fails): the exact solution touches
+                # the set and leaves it at once, to the side -sgn(d delta_i / dt),
+                # where deltatilde_i then moves whatever the held sign (as at an
+                # exit). Leaving from the set itself, not from the integrator's
+                # noise in vtilde_i, keeps the crossing that follows exact.
+                modes.observer.sign[i] = -np.sign(rate[i])
+                self._ResetToSlidingSet(context, state, i, on_set_solution)
+            elif transition == "slide":
                 modes.observer.sliding[i] = True
                 self._ResetToSlidingSet(context, state, i)
                 # Already within the arrival band, the arrival witness cannot fire.
                 if self._HasArrived(context, i):
                     modes.arrived[i], modes.departing[i] = True, False
+                # The entry changes the other sliding coordinates' rates.
+                self._LeaveInadmissible(context, state, modes)
             elif transition == "flip":
                 modes.observer.sign[i] = -modes.observer.sign[i]
         abstract.set_value(modes)
@@ -561,26 +619,60 @@ class HybridRobustFixedTimeController(LeafSystem):
             if direction != 0.0:
                 signs[i] = np.sign(direction)
 
-    def _ResetToSlidingSet(self, context: Context, state: State, i: int) -> None:
-        """Writes coordinate i's Filippov values into the observer state."""
-        solution = self._solution.Eval(context)
+    def _LeaveInadmissible(
+        self, context: Context, state: State, modes: HybridModes
+    ) -> None:
+        """Ends the sliding of every coordinate whose equivalent sgn is outside
+        [-1, 1] in `modes` (|d delta_i / dt| >= mu2 / 2 on the sliding motion),
+        the largest violation first: each exit changes the others' rates. The
+        Drake exit witnesses cannot do it, as they fire only on a sign change
+        within a step, not on a violation already present when a mode starts."""
+        limit = 0.5 * self._observer.mu2
+        # The event's state: the coordinates that left have fresh values there.
+        x = state.get_continuous_state().get_vector().value()
+        while modes.observer.sliding.any():
+            solution = self._SolveIn(context, modes, x)
+            rate = self._DeltaRate(context, modes, solution, x)
+            excess = np.where(modes.observer.sliding, np.abs(rate) - limit, -1.0)
+            j = int(np.argmax(excess))
+            if excess[j] < 0.0:
+                return
+            modes.observer.sliding[j] = False
+            modes.observer.sign[j] = -np.sign(rate[j])
+            if modes.arrived[j]:
+                modes.arrived[j], modes.departing[j] = False, True
+            self._ResetToSlidingSet(context, state, j, solution)
+            x = state.get_continuous_state().get_vector().value()
+
+    def _ResetToSlidingSet(
+        self, context: Context, state: State, i: int, solution: _Solution = None
+    ) -> None:
+        """Writes coordinate i's Filippov values (of the context's modes, or of
+        `solution`) into the observer state."""
+        if solution is None:
+            solution = self._solution.Eval(context)
         x = state.get_mutable_continuous_state().get_mutable_vector()
         x.SetAtIndex(i, solution.v_e[i])
         x.SetAtIndex(self._n + i, solution.delta[i])
 
     def _Initialize(self, context: Context, state: State):
         vtilde, deltatilde = self._ObserverErrors(context)
-        observer = InitialObserverModes(
-            self._observer, vtilde, deltatilde, self._rate.Eval(context)
-        )
         n = self._n
-        modes = HybridModes(observer, np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
-                            np.ones(n), np.ones(n))  # fmt: skip
+        free = np.zeros(n, dtype=bool)
+        modes = HybridModes(ObserverModes.AllFree(n), free, free.copy(), np.ones(n),
+                            np.ones(n))  # fmt: skip
+        # The rate on the sliding motion of the coordinates on the sliding set.
+        modes.observer = InitialObserverModes(
+            self._observer, vtilde, deltatilde, np.zeros(n)
+        )
+        rate = self._DeltaRate(context, modes)
+        modes.observer = InitialObserverModes(self._observer, vtilde, deltatilde, rate)
         for i in range(n):
             self._SyncErrorSigns(context, modes, i)
-            if observer.sliding[i]:
+            if modes.observer.sliding[i]:
                 self._ResetToSlidingSet(context, state, i)
                 modes.arrived[i] = self._HasArrived(context, i)
+        self._LeaveInadmissible(context, state, modes)
         state.get_mutable_abstract_state(int(self._modes)).set_value(modes)
         return EventStatus.Succeeded()
 

@@ -216,6 +216,24 @@ def ExitWitness(
     return float(0.5 * p.mu2 - abs(delta_rate[i]))
 
 
+def OnSlidingSet(
+    p: FixedTimeObserverParameters,
+    settings: EventDrivenIntegration,
+    vtilde: np.ndarray,
+    deltatilde: np.ndarray,
+    i: int,
+    *,
+    accuracy: float,
+) -> bool:
+    """Whether coordinate i is on the sliding set: deltatilde_i is within the
+    entry tolerance and vtilde_i is zero as far as the integrator resolves it (an
+    arrival has vtilde_i ~ (deltatilde_i / mu1)^2, far below the integrator's
+    `accuracy`, so its computed value is integration noise of that size)."""
+    tolerance = EntryTolerance(p, settings, accuracy)
+    vtilde_zero = max(100.0 * (tolerance / p.mu1) ** 2, 100.0 * accuracy)
+    return bool(abs(deltatilde[i]) <= tolerance and abs(vtilde[i]) <= vtilde_zero)
+
+
 def CanSlide(
     p: FixedTimeObserverParameters,
     settings: EventDrivenIntegration,
@@ -226,12 +244,9 @@ def CanSlide(
     *,
     accuracy: float,
 ) -> bool:
-    """Whether coordinate i may start sliding: deltatilde_i is within the entry
-    tolerance, vtilde_i is zero as far as the integrator resolves it (an arrival
-    has vtilde_i ~ (deltatilde_i / mu1)^2, far below the integrator's `accuracy`,
-    so its computed value is integration noise of that size), and the equivalent
-    sgn is admissible."""
-    tolerance = EntryTolerance(p, settings, accuracy)
-    vtilde_zero = max(100.0 * (tolerance / p.mu1) ** 2, 100.0 * accuracy)
-    on_set = abs(deltatilde[i]) <= tolerance and abs(vtilde[i]) <= vtilde_zero
+    """Whether coordinate i may start sliding: it is on the sliding set
+    (`OnSlidingSet`) and the equivalent sgn is admissible, |d delta_i / dt| <
+    mu2 / 2, with `delta_rate` the rate of delta along the motion WITH coordinate
+    i sliding (where delta depends on deltahat, the rate with it free differs)."""
+    on_set = OnSlidingSet(p, settings, vtilde, deltatilde, i, accuracy=accuracy)
     return bool(on_set and abs(delta_rate[i]) < 0.5 * p.mu2)
