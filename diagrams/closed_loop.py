@@ -11,6 +11,7 @@ plant's generalized velocities (zero on the base translation).
 import dataclasses
 import math
 import time
+import warnings
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
@@ -114,7 +115,12 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
         plant.get_generalized_acceleration_output_port(), to_vdot.get_input_port()
     )
 
-    desired = AddDesiredTrajectory(builder, scenario.desired, size=n)
+    desired = AddDesiredTrajectory(
+        builder,
+        scenario.desired,
+        size=n,
+        start_time=scenario.simulator_config.start_time,
+    )
     disturbance = AddExternalDisturbance(builder, scenario.disturbance, size=n)
 
     if scenario.controller == "robust" and scenario.robust_integration == "raw":
@@ -227,7 +233,7 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
         for name in ("deltahat", "vhat_e"):
             ports[name] = controller.GetOutputPort(name)
         if scenario.robust_integration == "event_driven":
-            for name in ("observer_sliding", "arrived"):
+            for name in ("observer_sliding", "arrived", "observer_condition"):
                 ports[name] = controller.GetOutputPort(name)
     loggers = {}
     for name, port in ports.items():
@@ -275,6 +281,41 @@ class SimulationResult:
         return self.signals[name]
 
 
+def _Crossing(t: np.ndarray, excess: np.ndarray, k: int, k1: int) -> float:
+    """Where `excess` crosses zero between samples k and k1 (linearly)."""
+    if excess[k] == excess[k1]:
+        return float(t[k])
+    return float(t[k] + (t[k1] - t[k]) * excess[k] / (excess[k] - excess[k1]))
+
+
+def ObserverConditionViolations(t: np.ndarray, ratio: np.ndarray) -> dict:
+    """Where the logged `observer_condition` (|d delta_i / dt| / (mu2 / 2) on the
+    motion with coordinate i sliding) exceeds 1, per coordinate i (a key "i" only
+    for coordinates that violate it): "intervals" [[start, end], ...] (s, the
+    crossings of 1 interpolated linearly between the logged steps), their
+    "total_time" and the "peak_ratio" over the logged steps."""
+    violations = {}
+    for i in range(ratio.shape[1]):
+        excess = ratio[:, i] - 1.0
+        above = excess > 0.0
+        if not above.any():
+            continue
+        edges = np.flatnonzero(np.diff(above.astype(int)))
+        starts = ([0] if above[0] else []) + [k + 1 for k in edges if above[k + 1]]
+        ends = [k for k in edges if above[k]] + ([len(t) - 1] if above[-1] else [])
+        intervals = [
+            [_Crossing(t, excess, a - 1, a) if a > 0 else float(t[0]),
+             _Crossing(t, excess, b, b + 1) if b < len(t) - 1 else float(t[-1])]
+            for a, b in zip(starts, ends, strict=True)
+        ]  # fmt: skip
+        violations[str(i)] = {
+            "intervals": intervals,
+            "total_time": float(sum(end - start for start, end in intervals)),
+            "peak_ratio": float(ratio[above, i].max()),
+        }
+    return violations
+
+
 def SimulateClosedLoop(
     closed_loop: ClosedLoop,
     *,
@@ -287,7 +328,9 @@ def SimulateClosedLoop(
     `monitor(context)` is called after every step (e.g. to report progress).
     `detail` = (seconds, max_step_size) caps the step size over the first
     seconds (the observer's transient), so that the per-step log resolves it for
-    figures."""
+    figures. For an event-driven robust controller, metrics has
+    "observer_condition_violations" (see `ObserverConditionViolations`), and a
+    warning is issued when it is not empty."""
     scenario = closed_loop.scenario
     duration = scenario.duration if duration is None else duration
     if not (math.isfinite(duration) and duration > 0.0):
@@ -350,6 +393,20 @@ def SimulateClosedLoop(
         metrics[f"settling_time_{label}"] = CalcSettlingTime(t, q_e, v_e, threshold)
     metrics["final_abs_q_error"] = np.abs(q_e[-1]).tolist()
     metrics["max_abs_tau"] = np.abs(signals["tau"]).max(axis=0).tolist()
+    if "observer_condition" in signals:
+        violations = ObserverConditionViolations(t, signals["observer_condition"])
+        metrics["observer_condition_violations"] = violations
+        if violations:
+            warnings.warn(
+                "the disturbance violates the observer's condition |d delta_i/dt| "
+                "<= mu2/2 (no sliding there): "
+                + "; ".join(
+                    f"q{i} for {v['total_time']:.6g} s, peak "
+                    f"{v['peak_ratio']:.4g} x mu2/2"
+                    for i, v in violations.items()
+                ),  # fmt: skip
+                stacklevel=2,
+            )
     return SimulationResult(
         t=t, signals=signals, metrics=metrics, integrator=stats, wall_seconds=wall
     )

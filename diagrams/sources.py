@@ -5,7 +5,14 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, Sine
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Integrator,
+    MatrixGain,
+    Multiplexer,
+    Sine,
+)
 
 from diagrams.scenario import DesiredTrajectory, ExternalDisturbance
 
@@ -63,11 +70,31 @@ def AddExternalDisturbance(
 
 
 def AddDesiredTrajectory(
-    builder: DiagramBuilder, config: DesiredTrajectory, *, size: int
+    builder: DiagramBuilder,
+    config: DesiredTrajectory,
+    *,
+    size: int,
+    start_time: float = 0.0,
+    filter_rate: float = 10.0,
 ) -> DesiredTrajectoryPorts:
-    """Adds q_d(t) = offset + amplitude sin(frequency t + phase) with its exact
-    derivatives (Drake's Sine outputs two; the jerk is -frequency^2 v_d, a
-    MatrixGain); constant sources when it is constant. Returns the ports."""
+    """Adds q_d(t) = offset + amplitude sin(frequency t + phase) with its
+    derivatives v_d, a_d and the jerk j_d; constant sources when it is constant.
+    Returns the ports.
+
+    A moving q_d is integrated with the plant (two Integrators holding q_d -
+    offset and v_d, started on the sinusoid at `start_time`), driven by
+
+        a_d = a_s - w^2 (q_d - q_s) - 2 w (v_d - v_s),   w = filter_rate,
+
+    with (q_s, v_s, a_s) the analytic sinusoid (Drake's Sine). Its exact solution
+    is the sinusoid itself; numerically the feedback holds it there to the
+    integrator's truncation error (as the plant follows q_d). Why not the
+    sinusoid itself: the plant integrates vdot = a_d + u with the same stages as
+    q_d, so the tracking error q - q_d is integrated as its own error system;
+    after the fixed-time law's arrival that is e'' = u(e, e') from e = 0, and
+    the error stays zero to round-off (the exact solution), where against the
+    analytic sinusoid it would be the integrator's truncation error of the
+    trajectory (~1e-8 rad at accuracy 1e-5)."""
     if len(config.offset) != size:
         raise ValueError(
             f"the desired trajectory has {len(config.offset)} components, the "
@@ -82,24 +109,50 @@ def AddDesiredTrajectory(
         )
         rates = zeros.get_output_port()
         return DesiredTrajectoryPorts(offset.get_output_port(), rates, rates, rates)
-    sine = builder.AddNamedSystem(
-        "desired_sine",
-        Sine(
-            np.array(config.amplitude, float),
-            np.array(config.frequency, float),
-            np.array(config.phase, float),
-        ),
+    amplitude, frequency, phase = (
+        np.array(values, float)
+        for values in (config.amplitude, config.frequency, config.phase)
     )
+    sine = builder.AddNamedSystem("desired_sine", Sine(amplitude, frequency, phase))
+    angle = frequency * start_time + phase
+    p = builder.AddNamedSystem("desired_oscillation", Integrator(size))
+    p.set_default_integral_value(amplitude * np.sin(angle))
+    w = builder.AddNamedSystem("desired_velocity", Integrator(size))
+    w.set_default_integral_value(amplitude * frequency * np.cos(angle))
+    eye = np.eye(size)
+    rate, square = filter_rate * eye, filter_rate**2 * eye
+    # a_d from [p, w, q_s, v_s, a_s]; j_d from [w, v_s, a_d, a_s].
+    inputs = builder.AddNamedSystem(
+        "desired_acceleration_inputs", Multiplexer([size] * 5)
+    )
+    acceleration = builder.AddNamedSystem(
+        "desired_acceleration",
+        MatrixGain(np.hstack([-square, -2 * rate, square, 2 * rate, eye])),
+    )
+    jerk_inputs = builder.AddNamedSystem("desired_jerk_inputs", Multiplexer([size] * 4))
+    jerk = builder.AddNamedSystem(
+        "desired_jerk",
+        MatrixGain(np.hstack([-square, square - np.diag(np.square(frequency)),
+                              -2 * rate, 2 * rate])),
+    )  # fmt: skip
+    for k, port in enumerate((p.get_output_port(), w.get_output_port(),
+                              sine.GetOutputPort("y0"), sine.GetOutputPort("y1"),
+                              sine.GetOutputPort("y2"))):  # fmt: skip
+        builder.Connect(port, inputs.get_input_port(k))
+    builder.Connect(inputs.get_output_port(), acceleration.get_input_port())
+    builder.Connect(w.get_output_port(), p.get_input_port())
+    builder.Connect(acceleration.get_output_port(), w.get_input_port())
+    for k, port in enumerate((w.get_output_port(), sine.GetOutputPort("y1"),
+                              acceleration.get_output_port(),
+                              sine.GetOutputPort("y2"))):  # fmt: skip
+        builder.Connect(port, jerk_inputs.get_input_port(k))
+    builder.Connect(jerk_inputs.get_output_port(), jerk.get_input_port())
     q_d = builder.AddNamedSystem("desired_position", Adder(2, size))
     builder.Connect(offset.get_output_port(), q_d.get_input_port(0))
-    builder.Connect(sine.GetOutputPort("y0"), q_d.get_input_port(1))
-    jerk = builder.AddNamedSystem(
-        "desired_jerk", MatrixGain(-np.diag(np.square(np.array(config.frequency))))
-    )
-    builder.Connect(sine.GetOutputPort("y1"), jerk.get_input_port())
+    builder.Connect(p.get_output_port(), q_d.get_input_port(1))
     return DesiredTrajectoryPorts(
         q_d.get_output_port(),
-        sine.GetOutputPort("y1"),
-        sine.GetOutputPort("y2"),
+        w.get_output_port(),
+        acceleration.get_output_port(),
         jerk.get_output_port(),
     )

@@ -111,8 +111,12 @@ class HybridRobustFixedTimeController(LeafSystem):
     jerk (d a_d / dt, zero for a constant q_d), used only for the sliding exit
     test; acceleration_model and acceleration_model_rate come from a
     `PlantAccelerationModel` of the simulated plant. Outputs: tau_c, deltahat,
-    vhat_e (the Filippov values while sliding), and per-coordinate flags
-    observer_sliding and arrived (1.0 or 0.0).
+    vhat_e (the Filippov values while sliding), per-coordinate flags
+    observer_sliding and arrived (1.0 or 0.0), and observer_condition:
+    |d delta_i / dt| / (mu2 / 2) on the motion with coordinate i sliding, the
+    magnitude of the equivalent sgn, above 1 where the observer's condition
+    fails and coordinate i cannot slide (for a logger: it costs a central
+    difference per free coordinate).
 
     .. pydrake_system::
 
@@ -132,6 +136,7 @@ class HybridRobustFixedTimeController(LeafSystem):
         - vhat_e
         - observer_sliding
         - arrived
+        - observer_condition
     """
 
     def __init__(
@@ -238,6 +243,12 @@ class HybridRobustFixedTimeController(LeafSystem):
                 self.GetModes(context).arrived.astype(float)
             ),
             prerequisites_of_calc={modes_ticket},
+        )
+        self._condition = self.DeclareVectorOutputPort(
+            "observer_condition",
+            n,
+            self._CalcObserverCondition,
+            prerequisites_of_calc={self._rate.ticket(), modes_ticket},
         )
         self._DeclareModeLogic()
 
@@ -406,6 +417,13 @@ class HybridRobustFixedTimeController(LeafSystem):
         return float(self._DeltaRate(context, candidate, solution)[i]), solution
 
     # Outputs and derivatives.
+
+    def _CalcObserverCondition(self, context: Context, output: BasicVector) -> None:
+        modes = self.GetModes(context)
+        rate = self._rate.Eval(context).copy()
+        for i in np.flatnonzero(~modes.observer.sliding):
+            rate[i] = self._SlidingRate(context, modes, i)[0]
+        output.SetFromVector(np.abs(rate) / (0.5 * self._observer.mu2))
 
     def _CalcTauC(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._solution.Eval(context).tau_c)

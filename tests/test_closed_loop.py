@@ -44,7 +44,7 @@ def test_the_diagram_builds_for_every_controller(controller, integration, kind):
     if controller == "robust":
         expected |= {"deltahat", "vhat_e"}
         if integration == "event_driven":
-            expected |= {"observer_sliding", "arrived"}
+            expected |= {"observer_sliding", "arrived", "observer_condition"}
     assert set(closed_loop.loggers) == expected
     context = closed_loop.diagram.CreateDefaultContext()
     closed_loop.SetInitialConditions(context)
