@@ -129,7 +129,14 @@ def test_hybrid_controller_in_free_mode_is_equations_30_and_27():
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     names = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
-    assert names == ["tau_c", "deltahat", "vhat_e", "observer_sliding", "arrived"]
+    assert names == [
+        "tau_c",
+        "deltahat",
+        "vhat_e",
+        "observer_sliding",
+        "arrived",
+        "observer_condition",
+    ]
     rng = np.random.default_rng(1)
     for _ in range(20):
         context, x, _ = _hybrid_context(rng, dut)
