@@ -7,6 +7,7 @@ import math
 import sys
 import time
 import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -232,13 +233,23 @@ def Simulate(
         print(
             f"{name}: simulating {scenario.duration:g} s", file=sys.stderr, flush=True
         )
-    return SimulateClosedLoop(
-        MakeClosedLoop(scenario),
-        monitor=ProgressReporter(
-            name, scenario.duration, enabled=options.progress, max_wall=options.max_wall
-        ),
-        detail=DETAIL,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = SimulateClosedLoop(
+            MakeClosedLoop(scenario),
+            monitor=ProgressReporter(
+                name,
+                scenario.duration,
+                enabled=options.progress,
+                max_wall=options.max_wall,
+            ),
+            detail=DETAIL,
+        )
+    # What the simulation warns about (e.g. where the observer's condition
+    # fails) is said once, naming the run, whatever --quiet says.
+    for warning in caught:
+        Warn(f"{name}: {warning.message}")
+    return result
 
 
 def RunArrays(result: SimulationResult) -> dict[str, np.ndarray]:

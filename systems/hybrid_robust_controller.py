@@ -464,8 +464,8 @@ class HybridRobustFixedTimeController(LeafSystem):
         # the arrival bands), which rises through zero.
         falls = WitnessFunctionDirection.kPositiveThenNonPositive
         kinds = {kind: falls for kind in ("crossing", "approach", "exit",
-                                          "error_crossing", "velocity_error_crossing",
-                                          "arrival")}  # fmt: skip
+                                          "error_crossing",
+                                          "velocity_error_crossing")}  # fmt: skip
         kinds["departure"] = WitnessFunctionDirection.kNegativeThenNonNegative
         self._witnesses = {}
         for kind, direction in kinds.items():
@@ -481,6 +481,14 @@ class HybridRobustFixedTimeController(LeafSystem):
                     ),
                 )
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
+        # Arrivals are checked at every step start, not located by a witness:
+        # q_e = q - q_d carries the round-off of q and q_d, so a witness on the
+        # band crossing at the slow end of an arrival (|v_e| ~ 1e-7 rad/s) cannot
+        # be isolated to the Simulator's time tolerance at tight accuracies (it
+        # thrashed in steps of 1e-10 s at accuracy 1e-8 on a moving reference).
+        # Nothing is lost: until the switch the law in force is (17) itself, and
+        # the steps near an arrival are far shorter than the band is wide.
+        self.DeclarePerStepUnrestrictedUpdateEvent(self._CheckArrivals)
 
     def DoGetWitnessFunctions(self, context: Context):
         modes = self.GetModes(context)
@@ -493,8 +501,6 @@ class HybridRobustFixedTimeController(LeafSystem):
                 kinds.append("departure")
             elif not modes.arrived[i]:
                 kinds += ["error_crossing", "velocity_error_crossing"]
-                if modes.observer.sliding[i]:
-                    kinds.append("arrival")
             witnesses += [self._witnesses[kind, i] for kind in kinds]
         return witnesses
 
@@ -527,11 +533,8 @@ class HybridRobustFixedTimeController(LeafSystem):
                              abs(solution.v_e[i]) / velocity) - 1.0)  # fmt: skip
         if kind == "velocity_error_crossing":
             return float(modes.velocity_error_sign[i] * solution.v_e[i])
-        held = modes.error_sign[i] * solution.q_e[i]
-        if kind == "error_crossing":
-            return float(held)
-        # Signed, so that a step jumping over [-band, band] still triggers.
-        return float(held - self._ArrivalBands(context)[0])
+        # kind == "error_crossing"
+        return float(modes.error_sign[i] * solution.q_e[i])
 
     def _ArrivalBands(self, context: Context) -> tuple[float, float]:
         """(position, velocity) bands of an arrival at the context's accuracy.
@@ -591,12 +594,10 @@ class HybridRobustFixedTimeController(LeafSystem):
             self._SyncErrorSigns(context, modes, i)
         elif kind == "velocity_error_crossing":
             modes.velocity_error_sign[i] = -modes.velocity_error_sign[i]
-        elif kind in ("arrival", "error_crossing"):
-            q_e = self._solution.Eval(context).q_e
+        elif kind == "error_crossing":
             if modes.observer.sliding[i] and self._HasArrived(context, i):
-                modes.arrived[i] = True
-            elif kind == "error_crossing" or modes.error_sign[i] * q_e[i] < 0.0:
-                # A crossing, or a step that jumped over the band and zero.
+                modes.arrived[i] = True  # a step that jumped over the band
+            else:
                 modes.error_sign[i] = -modes.error_sign[i]
         else:
             vtilde, deltatilde = self._ObserverErrors(context)
@@ -628,7 +629,7 @@ class HybridRobustFixedTimeController(LeafSystem):
             elif transition == "slide":
                 modes.observer.sliding[i] = True
                 self._ResetToSlidingSet(context, state, i)
-                # Already within the arrival band, the arrival witness cannot fire.
+                # Already within the arrival band: arrived now.
                 if self._HasArrived(context, i):
                     modes.arrived[i], modes.departing[i] = True, False
                 # The entry changes the other sliding coordinates' rates.
@@ -636,6 +637,24 @@ class HybridRobustFixedTimeController(LeafSystem):
             elif transition == "flip":
                 modes.observer.sign[i] = -modes.observer.sign[i]
         abstract.set_value(modes)
+        return EventStatus.Succeeded()
+
+    def _CheckArrivals(self, context: Context, state: State):
+        """Per-step update: the coordinates of the law whose observer coordinate
+        slides and whose errors are within the arrival bands have arrived."""
+        modes = self.GetModes(context)
+        arriving = [
+            i
+            for i in range(self._n)
+            if modes.observer.sliding[i]
+            and not (modes.arrived[i] or modes.departing[i])
+            and self._HasArrived(context, i)
+        ]
+        if not arriving:
+            return EventStatus.DidNothing()
+        modes = copy.deepcopy(modes)
+        modes.arrived[arriving] = True
+        state.get_mutable_abstract_state(int(self._modes)).set_value(modes)
         return EventStatus.Succeeded()
 
     def _SyncErrorSigns(self, context: Context, modes: HybridModes, i: int) -> None:

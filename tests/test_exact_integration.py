@@ -14,9 +14,12 @@ Python floats keep a step at ~80 us.
 """
 
 import math
+import warnings
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.framework import EventStatus
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import DesiredTrajectory, ExternalDisturbance, Scenario
@@ -24,6 +27,8 @@ from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
 
 STEP = 1e-5
+# Steps of the moving-reference run at accuracy 1e-8 to 7.2 s (measured).
+BUDGET_MOVING_1E8 = 6_000
 Q0, V0 = [0.2, -0.3, 0.4], [0.04, 0.02, -0.03]
 STRONG = ExternalDisturbance(
     amplitude=[10.0, 10.0, 10.0], frequency=[15.0, 15.0, 15.0], offset=[0.1] * 3
@@ -252,3 +257,33 @@ def test_a_moving_reference_is_tracked_exactly_after_arrival():
     fine = _BruteForce(scenario, 1.0, STEP)[1][-1]
     coarse = _BruteForce(scenario, 1.0, 2 * STEP)[1][-1]
     np.testing.assert_allclose(first["q"][-1], 2 * fine - coarse, rtol=0, atol=1e-5)
+
+
+def test_arrivals_on_a_moving_reference_cost_no_round_off_steps():
+    """At accuracy 1e-8 the arrivals on a moving reference are taken in ordinary
+    steps. (A witness on the arrival band, which q_e = q - q_d resolves only to
+    the round-off of q and q_d, thrashed there in steps of 1e-10 s: 9,646 of
+    them around two arrivals.) The run stops early if it needs twice the steps
+    it takes now."""
+    config = SimulatorConfig(
+        integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.1
+    )
+    scenario = Scenario(
+        q0=Q0, v0=V0, desired=MOVING, duration=7.2, simulator_config=config
+    )
+    budget = 2 * BUDGET_MOVING_1E8
+    steps_taken = 0
+
+    def monitor(context):
+        nonlocal steps_taken
+        steps_taken += 1
+        if steps_taken > budget:
+            return EventStatus.ReachedTermination(None, f"{steps_taken} steps")
+        return EventStatus.Succeeded()
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = SimulateClosedLoop(MakeClosedLoop(scenario), monitor=monitor)
+    assert result.complete, result.stopped
+    assert result["arrived"][-1].all()  # all three have arrived by 7.2 s
+    assert (np.diff(result.t) < 1e-9).sum() < 100  # 9,646 before

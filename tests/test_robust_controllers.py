@@ -317,7 +317,7 @@ def test_hybrid_mode_logic_around_an_arrived_coordinate():
     context.SetAbstractState(0, modes)
     assert _witness_kinds(dut, context, 0) == ["exit"]
     assert _witness_kinds(dut, context, 1) == [
-        "arrival", "error_crossing", "exit", "velocity_error_crossing"
+        "error_crossing", "exit", "velocity_error_crossing"
     ]  # fmt: skip
     after_exit = _modes_after(dut, context, "exit", 0)
     assert not after_exit.observer.sliding[0]
