@@ -1,18 +1,27 @@
-"""Numerical convergence of the paper's Section 4 results: every run of the
-comparison and fixed-time studies (case1_robust, case1_pd_like,
-case1_sliding_mode, case2..4_robust) recomputed with several Drake
+"""Numerical convergence: the metrics of two sets of runs recomputed with Drake's
 error-controlled integration schemes at a sequence of accuracies.
 
-For each (scheme, accuracy) it reports the largest relative deviation of any
-metric (IAE and ITAE of q_e and v_e per coordinate, settling times to 1e-3 and
-1e-4 rad, final |q_e| with errors below 1e-8 rad counted as zero) from the
+- The paper set: every run of the comparison and fixed-time studies
+  (case1_robust, case1_pd_like, case1_sliding_mode, case2..4_robust), with three
+  schemes at accuracies 1e-3 to 1e-8.
+- The broader set (BROAD_RUNS): scenarios the paper does not run, where an
+  integration can fail differently: moving references for all three
+  controllers, tiny and large initial errors, a disturbance near the observer's
+  condition and one past it; with the default scheme at accuracies 1e-4 to 1e-8.
+
+For each set and (scheme, accuracy) it reports the largest relative deviation of
+any metric (IAE and ITAE of q_e and v_e per coordinate, settling times to 1e-3
+and 1e-4 rad, final |q_e| with errors below 1e-8 rad counted as zero) from the
 reference (the tightest accuracy, runge_kutta3 at 1e-9; final errors as a
 vector, relative to its largest entry), with the cost (steps, derivative
-evaluations, wall time). Converged means: every metric of every run
-within 0.1% of the reference; the cheapest converged setting is named, and the
-scenario's own setting (the one the figures use) is checked.
+evaluations, wall time). Converged means: every metric of every run of the set
+within 0.1% of the reference; the cheapest setting converged on both sets is
+named, and the scenario's own setting (the one the figures use) is checked.
 
-Writes convergence/metrics.json, convergence/tables/convergence.{csv,md} and
+Writes convergence/metrics.json, convergence/runs/ (one record per simulation,
+so an interrupted study resumes), convergence/summary.json,
+convergence/tables/convergence.{csv,md} (paper set),
+convergence/tables/convergence_broad.{csv,md} (broader set, per scenario) and
 convergence/figures/convergence.{png,pdf} under the output folder.
 """
 
@@ -26,7 +35,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
-from diagrams.scenario import Scenario
+from diagrams.scenario import DesiredTrajectory, ExternalDisturbance, Scenario
 from studies import comparison, fixed_time, run_store
 from studies.common import (
     DEFAULT_OPTIONS,
@@ -46,6 +55,7 @@ from studies.tables import WriteTable
 
 SCHEMES = ("runge_kutta3", "bogacki_shampine3", "runge_kutta5")
 ACCURACIES = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
+BROAD_ACCURACIES = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
 REFERENCE = ("runge_kutta3", 1e-9)
 TOLERANCE = 1e-3
 # Final errors below this are round-off of a zero error (rad).
@@ -55,6 +65,62 @@ RUNS = {
     **{name: ("case1", controller) for name, controller in comparison.RUNS.items()},
     **{name: (case, "robust") for name, case in fixed_time.RUNS.items()},
 }
+
+#: A moving reference within the arm's reach: 0.1-0.2 rad at 0.5-0.9 rad/s.
+MOVING_REFERENCE = DesiredTrajectory(
+    offset=[0.0, 0.0, 0.0],
+    amplitude=[0.1, 0.15, 0.2],
+    frequency=[0.5, 0.7, 0.9],
+    phase=[0.0, 0.0, 0.0],
+)
+_CASE1 = ([0.2, -0.3, 0.4], [0.04, 0.02, -0.03])
+
+
+def _Disturbance(amplitude: float) -> ExternalDisturbance:
+    """amplitude cos(15 t) + 0.1 N m on every coordinate: at 5 N m the rate of the
+    lumped disturbance stays below the observer's mu2 / 2 (but at the law's
+    velocity-error crossings, as in Section 4); at 10 N m it exceeds it on q2 for
+    most of every period."""
+    return ExternalDisturbance(
+        amplitude=[amplitude] * 3, frequency=[15.0] * 3, offset=[0.1] * 3
+    )
+
+
+#: The broader set: name -> (changes to the case-1 scenario, longest duration).
+BROAD_RUNS = {
+    "moving_reference_robust": (dict(desired=MOVING_REFERENCE), None),
+    "moving_reference_pd_like": (
+        dict(desired=MOVING_REFERENCE, controller="pd_like"), None),
+    "moving_reference_sliding_mode": (
+        dict(desired=MOVING_REFERENCE, controller="sliding_mode"), None),
+    "tiny_initial_error_robust": (
+        dict(q0=[x / 100 for x in _CASE1[0]], v0=[x / 100 for x in _CASE1[1]]), None),
+    "large_initial_error_robust": (
+        dict(q0=[x * 5 for x in _CASE1[0]], v0=[x * 5 for x in _CASE1[1]]), None),
+    "near_observer_condition_robust": (dict(disturbance=_Disturbance(5.0)), None),
+    # Past the condition the observer leaves and re-enters sliding every period
+    # (tens of events per second): 3 s show it at a bearable cost.
+    "past_observer_condition_robust": (dict(disturbance=_Disturbance(10.0)), 3.0),
+}  # fmt: skip
+
+SETS = ("paper", "broad")
+
+
+def BroadScenario(base: Scenario, name: str) -> Scenario:
+    changes, longest = BROAD_RUNS[name]
+    scenario = CaseScenario(base, "case1", changes.get("controller", "robust"))
+    duration = scenario.duration if longest is None else min(longest, base.duration)
+    return dataclasses.replace(scenario, **changes, duration=duration)
+
+
+def SetScenarios(base: Scenario, which: str) -> dict[str, Scenario]:
+    """The scenarios of set `which` ("paper" or "broad") built on `base`."""
+    if which == "paper":
+        return {
+            name: CaseScenario(base, case, controller)
+            for name, (case, controller) in RUNS.items()
+        }
+    return {name: BroadScenario(base, name) for name in BROAD_RUNS}
 
 
 def _Vector(record: dict) -> dict[str, np.ndarray]:
@@ -131,58 +197,67 @@ def run(
     out: Path,
     schemes=SCHEMES,
     accuracies=ACCURACIES,
+    broad_accuracies=BROAD_ACCURACIES,
     reference=REFERENCE,
+    sets=SETS,
     options: RunOptions = DEFAULT_OPTIONS,
 ) -> dict:
-    """Runs the grid (plus the reference), writes metrics, table and figure into
-    out/convergence as it goes, and returns the summary. Each simulation's record
-    is kept in out/convergence/runs as soon as it ends, keyed by its inputs, so an
-    interrupted study resumes where it stopped."""
+    """Runs the grids of `sets` (each with the reference), writes metrics,
+    tables and figure into out/convergence as it goes, and returns the summary.
+    Each simulation's record is kept in out/convergence/runs as soon as it ends,
+    keyed by its inputs, so an interrupted study resumes where it stopped."""
+    for which in sets:
+        if which not in SETS:
+            raise ValueError(f"sets: {which!r} is not one of {SETS}")
     folder = PrepareOutputFolder(out / "convergence")
-    settings = [reference] + [(s, a) for s in schemes for a in accuracies]
-    records: dict[str, dict[str, dict]] = {}
+    grids = {
+        "paper": [(s, a) for s in schemes for a in accuracies],
+        "broad": [(REFERENCE[0], a) for a in broad_accuracies],
+    }
     quiet = dataclasses.replace(options, progress=False)
-    for scheme, accuracy in settings:
-        key = _Key(scheme, accuracy)
-        if key in records:
-            continue
-        records[key] = {}
-        reused = 0
-        for name, (case, controller) in RUNS.items():
-            run_scenario = _WithConfig(
-                CaseScenario(scenario, case, controller), scheme, accuracy
-            )
-            identity = Identify(f"{name}@{key}", run_scenario)
-            record = run_store.FindRecord(folder, identity)
-            if record is None:
-                result = Simulate(f"{name} [{key}]", run_scenario, options=quiet)
-                if not result.complete:
-                    raise RunStoppedError(f"{name} [{key}]: {result.stopped}")
-                record = {**MetricsRecord(result, run_scenario),
-                          "run": identity.Describe()}  # fmt: skip
-                run_store.SaveRecord(folder, identity, record)
-            else:
-                reused += 1
-            records[key][name] = record
-            UpdateMetrics(folder, {f"{name}@{key}": record})
-        if options.progress:
-            wall = sum(r["wall_seconds"] for r in records[key].values())
-            note = f", {reused} reused" if reused else ""
-            print(f"convergence: {key} done ({wall:.1f} s wall{note})",
-                  file=sys.stderr)  # fmt: skip
+    records: dict[str, dict[str, dict[str, dict]]] = {}
+    for which in sets:
+        runs = SetScenarios(scenario, which)
+        records[which] = {}
+        for scheme, accuracy in dict.fromkeys([reference] + grids[which]):
+            key = _Key(scheme, accuracy)
+            by_run = records[which][key] = {}
+            reused = 0
+            for name, base in runs.items():
+                run_scenario = _WithConfig(base, scheme, accuracy)
+                identity = Identify(f"{name}@{key}", run_scenario)
+                record = run_store.FindRecord(folder, identity)
+                if record is None:
+                    result = Simulate(f"{name} [{key}]", run_scenario, options=quiet)
+                    if not result.complete:
+                        raise RunStoppedError(f"{name} [{key}]: {result.stopped}")
+                    record = {**MetricsRecord(result, run_scenario),
+                              "run": identity.Describe()}  # fmt: skip
+                    run_store.SaveRecord(folder, identity, record)
+                else:
+                    reused += 1
+                by_run[name] = record
+                UpdateMetrics(folder, {f"{name}@{key}": record})
+            if options.progress:
+                wall = sum(r["wall_seconds"] for r in by_run.values())
+                note = f", {reused} reused" if reused else ""
+                print(f"convergence ({which} set): {key} done ({wall:.1f} s wall"
+                      f"{note})", file=sys.stderr)  # fmt: skip
     summary = Jsonable(Summarize(records, reference, scenario))
     run_store.WriteAtomically(
         folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode()
     )
-    WriteConvergenceTable(folder, summary)
+    WriteConvergenceTables(folder, summary)
     WriteConvergenceFigure(folder, summary)
     return summary
 
 
-def Summarize(records: dict, reference: tuple, scenario: Scenario) -> dict:
-    reference_records = records[_Key(*reference)]
+def _Rows(by_setting: dict, reference: tuple) -> list[dict]:
+    """One row per setting: the largest deviation of each metric over the runs,
+    the runs' deviations, and the cost."""
+    reference_records = by_setting[_Key(*reference)]
     rows = []
-    for key, by_run in records.items():
+    for key, by_run in by_setting.items():
         scheme, accuracy = key.split("@")
         deviations = {
             name: Deviation(record, reference_records[name])
@@ -198,6 +273,9 @@ def Summarize(records: dict, reference: tuple, scenario: Scenario) -> dict:
                 "accuracy": float(accuracy),
                 "max_deviation": max(worst.values()),
                 "deviation_by_metric": worst,
+                "deviation_by_run": {
+                    name: max(d.values()) for name, d in deviations.items()
+                },
                 "steps": sum(r["integrator"]["steps"] for r in by_run.values()),
                 "derivative_evaluations": sum(
                     r["integrator"]["derivative_evaluations"] for r in by_run.values()
@@ -206,75 +284,120 @@ def Summarize(records: dict, reference: tuple, scenario: Scenario) -> dict:
                 "is_reference": key == _Key(*reference),
             }
         )
-    candidates = [r for r in rows if not r["is_reference"]]
-    converged = [r for r in candidates if r["max_deviation"] <= TOLERANCE]
-    cheapest = min(converged, key=lambda r: r["derivative_evaluations"], default=None)
+    return rows
+
+
+def Summarize(records: dict, reference: tuple, scenario: Scenario) -> dict:
+    sets = {which: {"rows": _Rows(by, reference)} for which, by in records.items()}
+    # A setting is converged if it is within the tolerance on every set that ran
+    # it, and it must have run on all of them to be chosen.
+    by_setting: dict[tuple, list[dict]] = {}
+    for content in sets.values():
+        for row in content["rows"]:
+            if not row["is_reference"]:
+                by_setting.setdefault((row["scheme"], row["accuracy"]), []).append(row)
+    everywhere = {k: rows for k, rows in by_setting.items() if len(rows) == len(sets)}
+    converged = {
+        k: rows
+        for k, rows in everywhere.items()
+        if all(r["max_deviation"] <= TOLERANCE for r in rows)
+    }
+    cheapest = min(
+        converged,
+        key=lambda k: sum(r["derivative_evaluations"] for r in converged[k]),
+        default=None,
+    )
     config = scenario.simulator_config
     default = next(
-        (
-            r
-            for r in rows
-            if r["scheme"] == config.integration_scheme
-            and math.isclose(r["accuracy"], config.accuracy)
-        ),
-        None,
-    )
+        (k for k in by_setting if k[0] == config.integration_scheme
+         and math.isclose(k[1], config.accuracy)), None)  # fmt: skip
     return {
         "tolerance": TOLERANCE,
         "reference": {"scheme": reference[0], "accuracy": reference[1]},
-        "rows": rows,
-        "cheapest_converged": cheapest,
-        "scenario_default": default,
-        "scenario_default_converged": (
-            None if default is None else default["max_deviation"] <= TOLERANCE
-        ),
+        "sets": sets,
+        "cheapest_converged": None
+        if cheapest is None
+        else {
+            "scheme": cheapest[0],
+            "accuracy": cheapest[1],
+            "max_deviation": max(r["max_deviation"] for r in converged[cheapest]),
+        },
+        "scenario_default": None
+        if default is None
+        else {
+            "scheme": default[0],
+            "accuracy": default[1],
+            "max_deviation": max(r["max_deviation"] for r in by_setting[default]),
+            "sets": len(by_setting[default]),
+        },
+        "scenario_default_converged": None
+        if default is None
+        else all(r["max_deviation"] <= TOLERANCE for r in by_setting[default]),
     }
 
 
-def WriteConvergenceTable(folder: Path, summary: dict) -> None:
-    metrics = list(summary["rows"][0]["deviation_by_metric"])
-    header = ["scheme", "accuracy", "max deviation", *metrics, "steps",
-              "derivative evaluations", "wall (s)", "converged"]  # fmt: skip
-    rows = [
-        [r["scheme"], r["accuracy"], r["max_deviation"],
-         *(r["deviation_by_metric"][m] for m in metrics), r["steps"],
-         r["derivative_evaluations"], r["wall_seconds"],
-         "reference" if r["is_reference"]
-         else ("yes" if r["max_deviation"] <= summary["tolerance"] else "no")]
-        for r in sorted(summary["rows"], key=lambda r: (r["scheme"], -r["accuracy"]))
-    ]  # fmt: skip
-    WriteTable(folder / "tables", "convergence", header, rows)
+def _Verdict(row: dict, tolerance: float) -> str:
+    if row["is_reference"]:
+        return "reference"
+    return "yes" if row["max_deviation"] <= tolerance else "no"
+
+
+def WriteConvergenceTables(folder: Path, summary: dict) -> None:
+    tolerance = summary["tolerance"]
+    for which, stem in (("paper", "convergence"), ("broad", "convergence_broad")):
+        if which not in summary["sets"]:
+            continue
+        rows = sorted(summary["sets"][which]["rows"],
+                      key=lambda r: (r["scheme"], -r["accuracy"]))  # fmt: skip
+        if which == "paper":
+            columns = list(rows[0]["deviation_by_metric"])
+            values = [[r["deviation_by_metric"][c] for c in columns] for r in rows]
+        else:
+            columns = list(rows[0]["deviation_by_run"])
+            values = [[r["deviation_by_run"][c] for c in columns] for r in rows]
+        header = ["scheme", "accuracy", "max deviation", *columns, "steps",
+                  "derivative evaluations", "wall (s)", "converged"]  # fmt: skip
+        table = [
+            [r["scheme"], r["accuracy"], r["max_deviation"], *v, r["steps"],
+             r["derivative_evaluations"], r["wall_seconds"], _Verdict(r, tolerance)]
+            for r, v in zip(rows, values, strict=True)
+        ]  # fmt: skip
+        WriteTable(folder / "tables", stem, header, table)
 
 
 def WriteConvergenceFigure(folder: Path, summary: dict) -> None:
     figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))
-    for scheme in sorted({r["scheme"] for r in summary["rows"]}):
-        rows = sorted(
-            (
-                r
-                for r in summary["rows"]
-                if r["scheme"] == scheme and not r["is_reference"]
-            ),
-            key=lambda r: r["accuracy"],
-        )
-        if not rows:
+    for which, style in (("paper", "o-"), ("broad", "s--")):
+        if which not in summary["sets"]:
             continue
-        accuracy = [r["accuracy"] for r in rows]
-        deviation = [max(r["max_deviation"], 1e-12) for r in rows]
-        left.loglog(accuracy, deviation, "o-", label=scheme)
-        right.loglog([r["derivative_evaluations"] for r in rows], deviation, "o-",
-                     label=scheme)  # fmt: skip
+        all_rows = summary["sets"][which]["rows"]
+        for scheme in sorted({r["scheme"] for r in all_rows}):
+            rows = sorted(
+                (
+                    r
+                    for r in all_rows
+                    if r["scheme"] == scheme and not r["is_reference"]
+                ),
+                key=lambda r: r["accuracy"],
+            )
+            if not rows:
+                continue
+            label = f"{scheme} ({which} set)"
+            deviation = [max(r["max_deviation"], 1e-12) for r in rows]
+            left.loglog([r["accuracy"] for r in rows], deviation, style, label=label)
+            right.loglog([r["derivative_evaluations"] for r in rows], deviation,
+                         style, label=label)  # fmt: skip
     for axis in (left, right):
         axis.axhline(summary["tolerance"], color="k", linestyle=":", label="0.1%")
         axis.set_ylabel("largest relative deviation of any metric")
         axis.grid(True, which="both", alpha=0.3)
-        axis.legend(fontsize=8)
+        axis.legend(fontsize=7)
     left.set_xlabel("integrator accuracy")
     left.invert_xaxis()
-    right.set_xlabel("derivative evaluations (all six runs)")
+    right.set_xlabel("derivative evaluations (all runs of the set)")
     reference = summary["reference"]
     figure.suptitle(
-        "Convergence of the Section 4 metrics (reference: "
+        "Convergence of the metrics (reference: "
         f"{reference['scheme']} at {reference['accuracy']:g})"
     )
     figure.tight_layout()
@@ -286,9 +409,10 @@ def main():
     cheapest = summary["cheapest_converged"]
     if cheapest is not None:
         print(
-            f"cheapest converged: {cheapest['scheme']} at {cheapest['accuracy']:g} "
-            f"(max deviation {cheapest['max_deviation']:.2e}); the scenario's "
-            f"setting converged: {summary['scenario_default_converged']}"
+            f"cheapest converged on every set: {cheapest['scheme']} at "
+            f"{cheapest['accuracy']:g} (max deviation {cheapest['max_deviation']:.2e});"
+            f" the scenario's setting converged: "
+            f"{summary['scenario_default_converged']}"
         )
 
 

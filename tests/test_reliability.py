@@ -365,6 +365,7 @@ def test_the_convergence_study_resumes(tmp_path, monkeypatch):
         schemes=("runge_kutta3",),
         accuracies=(1e-3,),
         reference=("runge_kutta3", 1e-4),
+        sets=("paper",),
         options=QUIET,
     )
     first = convergence.run(**arguments)

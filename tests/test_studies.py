@@ -123,20 +123,48 @@ def test_convergence_smoke(tmp_path):
         out=tmp_path,
         schemes=("runge_kutta3", "bogacki_shampine3"),
         accuracies=(1e-3,),
+        broad_accuracies=(1e-3,),
         reference=("runge_kutta3", 1e-5),
         options=QUIET,
     )
-    rows = summary["rows"]
+    rows = summary["sets"]["paper"]["rows"]
     assert {(r["scheme"], r["accuracy"]) for r in rows} == {
         ("runge_kutta3", 1e-5), ("runge_kutta3", 1e-3), ("bogacki_shampine3", 1e-3)
     }  # fmt: skip
-    reference = next(r for r in rows if r["is_reference"])
-    assert reference["max_deviation"] == 0.0
-    assert all(r["max_deviation"] >= 0 for r in rows)
+    broad = summary["sets"]["broad"]["rows"]
+    assert {(r["scheme"], r["accuracy"]) for r in broad} == {
+        ("runge_kutta3", 1e-5), ("runge_kutta3", 1e-3)
+    }  # fmt: skip
+    assert set(broad[0]["deviation_by_run"]) == set(convergence.BROAD_RUNS)
+    for reference in (r for r in rows + broad if r["is_reference"]):
+        assert reference["max_deviation"] == 0.0
+    assert all(r["max_deviation"] >= 0 for r in rows + broad)
+    # Only runge_kutta3 at 1e-3 ran on both sets; it is the only candidate.
+    chosen = summary["cheapest_converged"]
+    assert chosen is None or (chosen["scheme"], chosen["accuracy"]) == (
+        "runge_kutta3", 1e-3)  # fmt: skip
     folder = tmp_path / "convergence"
-    assert len(json.loads((folder / "metrics.json").read_text())) == 3 * 6
-    assert (folder / "tables" / "convergence.md").exists()
+    entries = json.loads((folder / "metrics.json").read_text())
+    assert len(entries) == 3 * 6 + 2 * len(convergence.BROAD_RUNS)
+    for stem in ("convergence", "convergence_broad"):
+        assert (folder / "tables" / f"{stem}.md").exists()
     assert (folder / "figures" / "convergence.png").exists()
+
+
+def test_the_broad_set_is_what_it_says():
+    base = Scenario(duration=30.0)
+    runs = convergence.SetScenarios(base, "broad")
+    controllers = {name: s.controller for name, s in runs.items()}
+    assert {"robust", "pd_like", "sliding_mode"} == set(controllers.values())
+    moving = [s for s in runs.values() if not s.desired.is_constant()]
+    assert {s.controller for s in moving} == {"robust", "pd_like", "sliding_mode"}
+    q0 = {name: max(abs(x) for x in s.q0) for name, s in runs.items()}
+    assert q0["tiny_initial_error_robust"] == pytest.approx(0.004)
+    assert q0["large_initial_error_robust"] == pytest.approx(2.0)
+    past = runs["past_observer_condition_robust"]
+    assert past.disturbance.amplitude == [10.0] * 3 and past.duration == 3.0
+    assert convergence.SetScenarios(Scenario(duration=0.2), "broad")[
+        "past_observer_condition_robust"].duration == 0.2  # fmt: skip
 
 
 def test_deviation_counts_round_off_as_zero_and_none_as_unsettled():
