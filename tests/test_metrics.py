@@ -2,6 +2,7 @@
 TrackingMetrics, settling times located on the Hermite interpolant."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -11,6 +12,8 @@ from pydrake.systems.primitives import ConstantVectorSource, Sine
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
+from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
+from diagrams.scenario import DesiredTrajectory, Scenario
 from systems.tracking_metrics import CalcSettlingTime, TrackingMetrics
 
 AMPLITUDE = np.array([0.3, -0.2, 0.5])
@@ -81,3 +84,29 @@ def test_settling_time_edge_cases():
     assert CalcSettlingTime(t, [1.0, 0.0, 0.0], [-1.0, -1.0, 0.0], 0.25) == (
         pytest.approx(0.75, abs=1e-12)
     )
+
+
+def test_metrics_of_a_moving_reference_match_a_quadrature_of_a_tight_run():
+    """IAE and ITAE of the robust loop on a moving reference, integrated at the
+    default accuracy (1e-5), against an independent quadrature (the trapezoid of
+    the per-step samples) of the same run at accuracy 1e-8: within 1e-4
+    relative. The 12 s include 5 s after the arrivals, where the errors of an
+    inexact holding law (1e-7 rad, 3e-6 rad/s) biased ITAE by up to 0.3%."""
+    moving = DesiredTrajectory(amplitude=[0.1, 0.15, 0.2], frequency=[0.5, 0.7, 0.9])
+
+    def run(accuracy):
+        config = SimulatorConfig(
+            integration_scheme="runge_kutta3", accuracy=accuracy, max_step_size=0.1
+        )
+        scenario = Scenario(duration=12.0, desired=moving, simulator_config=config)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the observer's condition report
+            return SimulateClosedLoop(MakeClosedLoop(scenario))
+
+    default, tight = run(1e-5), run(1e-8)
+    t = tight.t
+    for key, signal, weight in (("iae_q", "q", 1.0), ("iae_v", "v", 1.0),
+                                ("itae_q", "q", t), ("itae_v", "v", t)):  # fmt: skip
+        error = np.abs(tight[signal] - tight[f"{signal}_d"])
+        expected = np.trapezoid(error * np.reshape(weight, (-1, 1)), t, axis=0)
+        np.testing.assert_allclose(default.metrics[key], expected, rtol=1e-4)
