@@ -53,6 +53,9 @@ class RunOptions:
     #: Seconds of each run to check against brute force (studies.verify); None:
     #: no check.
     verify: float | None = None
+    #: Print what a simulation warns about (it is recorded in its metrics
+    #: either way).
+    warn: bool = True
 
     def __post_init__(self):
         for name in ("max_wall", "verify"):
@@ -247,7 +250,7 @@ def Simulate(
         )
     # What the simulation warns about (e.g. where the observer's condition
     # fails) is said once, naming the run, whatever --quiet says.
-    for warning in caught:
+    for warning in caught if options.warn else ():
         Warn(f"{name}: {warning.message}")
     return result
 

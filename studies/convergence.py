@@ -214,7 +214,9 @@ def run(
         "paper": [(s, a) for s in schemes for a in accuracies],
         "broad": [(REFERENCE[0], a) for a in broad_accuracies],
     }
-    quiet = dataclasses.replace(options, progress=False)
+    # The grid's runs are recorded, not reported one by one (a condition
+    # violation is in each record and counted in the summary).
+    quiet = dataclasses.replace(options, progress=False, warn=False)
     records: dict[str, dict[str, dict[str, dict]]] = {}
     for which in sets:
         runs = SetScenarios(scenario, which)
@@ -281,6 +283,11 @@ def _Rows(by_setting: dict, reference: tuple) -> list[dict]:
                     r["integrator"]["derivative_evaluations"] for r in by_run.values()
                 ),
                 "wall_seconds": sum(r["wall_seconds"] for r in by_run.values()),
+                "runs_violating_the_observer_condition": sorted(
+                    name
+                    for name, r in by_run.items()
+                    if r.get("observer_condition_violations")
+                ),
                 "is_reference": key == _Key(*reference),
             }
         )
