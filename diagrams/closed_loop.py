@@ -9,7 +9,6 @@ plant's generalized velocities (zero on the base translation).
 """
 
 import dataclasses
-import math
 import time
 import warnings
 
@@ -28,7 +27,7 @@ from pydrake.systems.primitives import (
 from diagrams.scenario import Scenario, ValidateScenario
 from diagrams.sources import AddDesiredTrajectory, AddExternalDisturbance
 from models import ResolveModelPath
-from systems.fixed_time_laws import RequireInstance
+from systems.arguments import RequireFinitePositive, RequireInstance
 from systems.free_flying_plant import AddFreeFlyingPlant
 from systems.hybrid_robust_controller import HybridRobustFixedTimeController
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
@@ -341,10 +340,7 @@ def SimulateClosedLoop(
     warning is issued when it is not empty."""
     scenario = closed_loop.scenario
     duration = scenario.duration if duration is None else duration
-    if not (math.isfinite(duration) and duration > 0.0):
-        raise ValueError(
-            f"duration={duration!r} must be a finite number of seconds > 0"
-        )
+    RequireFinitePositive("duration", duration, what="a finite number of seconds > 0")
     simulator = Simulator(closed_loop.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     context = simulator.get_mutable_context()

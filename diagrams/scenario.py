@@ -3,7 +3,6 @@ needs, as a dataclass that loads from YAML (`LoadScenario`)."""
 
 import copy
 import dataclasses
-import math
 import types
 import typing
 import warnings
@@ -13,11 +12,14 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from systems.arguments import (
+    IsFiniteNumber,
+    RequireFinitePositive,
+    RequireInstance,
+)
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
-    IsNumber,
-    RequireInstance,
     SlidingModeParameters,
 )
 from systems.sliding_modes import LOOSEST_SUPPORTED_ACCURACY, EventDrivenIntegration
@@ -54,8 +56,7 @@ def _check_lists(owner: str, **lists) -> None:
 def _check_finite_list(owner: str, **lists) -> None:
     for name, values in lists.items():
         if not (
-            isinstance(values, list | tuple)
-            and all(IsNumber(x) and math.isfinite(x) for x in values)
+            isinstance(values, list | tuple) and all(IsFiniteNumber(x) for x in values)
         ):
             raise ValueError(f"{owner}.{name}={values!r} must be a list of numbers")
 
@@ -183,13 +184,10 @@ class Scenario:
                 f"Scenario.q0 has {len(self.q0)} entries but v0 has {len(self.v0)}"
             )
         period = self.sampling_period
-        if not (IsNumber(period) and math.isfinite(period) and period > 0.0):
-            raise ValueError(
-                f"Scenario.sampling_period={period!r} must be a finite number > 0"
-            )
+        RequireFinitePositive("Scenario.sampling_period", period)
         for name, low in (("logging_period", 0.0), ("duration", None)):
             value = getattr(self, name)
-            if not (IsNumber(value) and math.isfinite(value)) or (
+            if not IsFiniteNumber(value) or (
                 value < 0.0 if low is not None else value <= 0.0
             ):
                 bound = ">= 0" if low is not None else "> 0"
@@ -208,8 +206,7 @@ def _CheckSimulatorConfig(config: SimulatorConfig) -> None:
             f"of Drake's integration schemes {schemes}"
         )
     accuracy = config.accuracy
-    if not (math.isfinite(accuracy) and accuracy > 0.0):
-        raise ValueError(f"{owner}.accuracy={accuracy!r} must be a finite number > 0")
+    RequireFinitePositive(f"{owner}.accuracy", accuracy)
     if accuracy > LOOSEST_SUPPORTED_ACCURACY:
         raise ValueError(
             f"{owner}.accuracy={accuracy!r} is looser than "
@@ -225,12 +222,12 @@ def _CheckSimulatorConfig(config: SimulatorConfig) -> None:
         raise ValueError(
             f"{owner}.max_step_size={step!r} must be a number > 0 (.inf: no limit)"
         )
-    if not math.isfinite(config.start_time):
+    if not IsFiniteNumber(config.start_time):
         raise ValueError(
             f"{owner}.start_time={config.start_time!r} must be a finite number"
         )
     rate = config.target_realtime_rate
-    if not (math.isfinite(rate) and rate >= 0.0):
+    if not (IsFiniteNumber(rate) and rate >= 0.0):
         raise ValueError(
             f"{owner}.target_realtime_rate={rate!r} must be a finite number >= 0 "
             "(0: as fast as possible)"

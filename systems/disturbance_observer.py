@@ -15,11 +15,10 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
+from systems.arguments import RequireInstance, ValidatedArgument
 from systems.fixed_time_laws import (
     CalcObserverInjection,
     FixedTimeObserverParameters,
-    RequireInstance,
-    ValidatedArgument,
 )
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.reduced_dynamics import ReducedDynamics

@@ -6,10 +6,10 @@ model terms M*(q), C*(q, v) v come from the caller.
 """
 
 import dataclasses
-import math
-import numbers
 
 import numpy as np
+
+from systems.arguments import IsNumber, RequirePositiveFields
 
 _EXPONENT_TOLERANCE = 1e-9
 
@@ -22,17 +22,6 @@ def sig(x: np.ndarray, a: float) -> np.ndarray:
 def sat(x: np.ndarray) -> np.ndarray:
     """sat(x) = sgn(x) for |x| >= 1, x otherwise (the paper's (40) with x = s/eps)."""
     return np.clip(x, -1.0, 1.0)
-
-
-def IsNumber(value) -> bool:
-    """A real number (numpy's included), not a bool."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
-
-
-def _require_positive(owner: str, **values: float) -> None:
-    for name, value in values.items():
-        if not (IsNumber(value) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{owner}.{name}={value!r} must be a finite number > 0")
 
 
 @dataclasses.dataclass
@@ -55,7 +44,7 @@ class FixedTimePDParameters:
     beta2: float | None = None
 
     def __post_init__(self):
-        _require_positive(
+        RequirePositiveFields(
             "FixedTimePDParameters", k1=self.k1, k2=self.k2, h1=self.h1, h2=self.h2
         )
         a1 = self.alpha1
@@ -102,7 +91,7 @@ class FixedTimeObserverParameters:
     gamma: float = 1.0
 
     def __post_init__(self):
-        _require_positive(
+        RequirePositiveFields(
             "FixedTimeObserverParameters", mu1=self.mu1, mu2=self.mu2, gamma=self.gamma
         )
 
@@ -118,35 +107,13 @@ class SlidingModeParameters:
     epsilon: float = 0.01
 
     def __post_init__(self):
-        _require_positive(
+        RequirePositiveFields(
             "SlidingModeParameters",
             mu=self.mu,
             k=self.k,
             eta=self.eta,
             epsilon=self.epsilon,
         )
-
-
-def RequireInstance(name: str, value, kind: type, *, example: str = ""):
-    """Returns `value` if it is a `kind`; else raises a TypeError naming the
-    argument, the expected type and what was given."""
-    if not isinstance(value, kind):
-        hint = f" (e.g. {example})" if example else ""
-        raise TypeError(
-            f"{name} must be of type {kind.__name__}{hint}, got {type(value).__name__}"
-        )
-    return value
-
-
-def ValidatedArgument(name: str, parameters, kind: type):
-    """A re-validated copy (see `Validated`) of a parameters argument of `kind`."""
-    return Validated(RequireInstance(name, parameters, kind))
-
-
-def Validated(parameters):
-    """A re-validated copy of a parameters dataclass (running __post_init__ again,
-    e.g. after a YAML load filled the fields of a default instance)."""
-    return dataclasses.replace(parameters)
 
 
 def CalcFixedTimePDAcceleration(

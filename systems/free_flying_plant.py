@@ -41,6 +41,8 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import DiagramBuilder
 
+from systems.arguments import IsFinitePositive
+
 BASE_JOINT_TYPES = ("planar", "rpy", "quaternion")
 
 
@@ -119,7 +121,7 @@ def _CheckInertias(root, path: Path) -> None:
             where += f" of model {model!r}"
         mass_element = inertial.find("mass") if inertial is not None else None
         mass = _Number(mass_element, "mass", defaults.get("mass", 0.0), where)
-        if not (np.isfinite(mass) and mass > 0.0):
+        if not IsFinitePositive(mass):
             raise ValueError(
                 f"{where} has mass {mass}; expected a finite mass > 0 kg (Drake "
                 "would only warn and simulate a substitute mass)"

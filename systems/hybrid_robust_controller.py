@@ -47,12 +47,11 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
+from systems.arguments import RequireInstance, ValidatedArgument
 from systems.fixed_time_laws import (
     CalcFixedTimePDAcceleration,
     FixedTimeObserverParameters,
     FixedTimePDParameters,
-    RequireInstance,
-    ValidatedArgument,
 )
 from systems.nominal_terms import EvalFiniteInput
 from systems.plant_acceleration_model import AffineAcceleration, AffineAccelerationRate

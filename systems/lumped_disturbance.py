@@ -2,7 +2,7 @@
 
 from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSystem
 
-from systems.fixed_time_laws import RequireInstance
+from systems.arguments import RequireInstance
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.reduced_dynamics import ReducedDynamics
 

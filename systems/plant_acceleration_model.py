@@ -4,13 +4,12 @@ needs it to integrate the observer's sliding phases exactly; a controller in
 flight never sees it."""
 
 import dataclasses
-import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
-from systems.fixed_time_laws import IsNumber, RequireInstance
+from systems.arguments import RequireFinitePositive, RequireInstance
 from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_dynamics import ReducedDynamics
 from systems.sliding_modes import EventDrivenIntegration
@@ -74,8 +73,7 @@ class PlantAccelerationModel(LeafSystem):
             ReducedDynamics,
             example="ReducedDynamics(plant) of the simulated plant",
         )
-        if not (IsNumber(time_step) and math.isfinite(time_step) and time_step > 0):
-            raise ValueError(f"time_step={time_step!r} must be a finite number > 0")
+        RequireFinitePositive("time_step", time_step)
         self.set_name("plant_acceleration_model")
         self._dynamics = plant_dynamics
         self._time_step = float(time_step)

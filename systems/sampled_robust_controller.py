@@ -32,12 +32,11 @@ from pydrake.systems.framework import (
     OutputPort,
 )
 
+from systems.arguments import RequireFinitePositive, RequireInstance, ValidatedArgument
 from systems.fixed_time_laws import (
     CalcFixedTimePDAcceleration,
     FixedTimeObserverParameters,
     FixedTimePDParameters,
-    RequireInstance,
-    ValidatedArgument,
     sig,
 )
 from systems.nominal_terms import EvalFiniteInput
@@ -129,12 +128,7 @@ class SampledRobustFixedTimeController(LeafSystem):
     ):
         super().__init__()
         RequireInstance("nominal", nominal, ReducedDynamics)
-        if not (
-            isinstance(period, int | float) and math.isfinite(period) and period > 0
-        ):
-            raise ValueError(
-                f"period={period!r} must be a finite number of seconds > 0"
-            )
+        RequireFinitePositive("period", period, what="a finite number of seconds > 0")
         self.set_name("sampled_robust_fixed_time_controller")
         self._nominal = nominal
         self._pd = ValidatedArgument(

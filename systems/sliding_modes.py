@@ -32,10 +32,10 @@ never at a mere crossing.
 
 import copy
 import dataclasses
-import math
 
 import numpy as np
 
+from systems.arguments import IsFinitePositive, RequirePositiveFields
 from systems.fixed_time_laws import FixedTimeObserverParameters, sig
 
 
@@ -69,15 +69,13 @@ class EventDrivenIntegration:
     rate_time_step: float = 1e-6
 
     def __post_init__(self):
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if not (
-                isinstance(value, int | float) and math.isfinite(value) and value > 0
-            ):
-                raise ValueError(
-                    f"EventDrivenIntegration.{field.name}={value!r} must be a finite "
-                    "number > 0"
-                )
+        RequirePositiveFields(
+            "EventDrivenIntegration",
+            **{
+                field.name: getattr(self, field.name)
+                for field in dataclasses.fields(self)
+            },
+        )
 
 
 # The loosest integrator accuracy the event-driven integration supports: the
@@ -100,10 +98,10 @@ MAX_ARRIVAL_POSITION_BAND = 1e-3
 def RequireSupportedAccuracy(accuracy) -> float:
     """`accuracy` as a float if 0 < accuracy <= LOOSEST_SUPPORTED_ACCURACY, else
     a ValueError naming it."""
-    if not (isinstance(accuracy, int | float) and accuracy > 0.0):
+    if not IsFinitePositive(accuracy):
         raise ValueError(
-            f"integrator accuracy {accuracy!r} must be a number > 0 (the event-driven "
-            "integration isolates its witness functions to it)"
+            f"integrator accuracy {accuracy!r} must be a finite number > 0 (the "
+            "event-driven integration isolates its witness functions to it)"
         )
     if accuracy > LOOSEST_SUPPORTED_ACCURACY:
         raise ValueError(

@@ -9,13 +9,12 @@ compensated by the disturbance estimate as in (30): tau_c = tau - M*(q) deltahat
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSystem
 
+from systems.arguments import RequireInstance, ValidatedArgument
 from systems.fixed_time_laws import (
     CalcFixedTimePDAcceleration,
     CalcSlidingModeAcceleration,
     FixedTimePDParameters,
-    RequireInstance,
     SlidingModeParameters,
-    ValidatedArgument,
 )
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.reduced_dynamics import ReducedDynamics

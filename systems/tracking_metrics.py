@@ -7,8 +7,6 @@ and settling times located on the cubic Hermite interpolant of the logged
 steady-state error that oscillates around a threshold then costs an isolated
 event, tens of steps, per crossing.)"""
 
-import math
-
 import numpy as np
 from pydrake.systems.framework import (
     Context,
@@ -18,7 +16,7 @@ from pydrake.systems.framework import (
     OutputPort,
 )
 
-from systems.fixed_time_laws import IsNumber
+from systems.arguments import IsFiniteNumber
 
 
 class TrackingMetrics(LeafSystem):
@@ -46,7 +44,7 @@ class TrackingMetrics(LeafSystem):
         super().__init__()
         if not (isinstance(size, int) and size > 0):
             raise ValueError(f"size={size!r} must be a positive integer")
-        if not (IsNumber(start_time) and math.isfinite(start_time)):
+        if not IsFiniteNumber(start_time):
             raise ValueError(f"start_time={start_time!r} must be a finite number")
         self.set_name("tracking_metrics")
         self._n = size

@@ -1,0 +1,66 @@
+"""Argument checks shared by the systems, diagrams and their configurations.
+
+One meaning of each check: a "number" is a real number (numpy's included), not a
+bool; a "finite number > 0" is such a number that is also finite and positive.
+The errors name the argument and the value that was given.
+"""
+
+import dataclasses
+import math
+import numbers
+
+import numpy as np
+
+
+def IsNumber(value) -> bool:
+    """A real number (numpy's included), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def IsFiniteNumber(value) -> bool:
+    """A finite real number, not a bool."""
+    return IsNumber(value) and math.isfinite(value)
+
+
+def IsFinitePositive(value) -> bool:
+    """A finite real number > 0, not a bool."""
+    return IsFiniteNumber(value) and value > 0
+
+
+def RequireFinitePositive(
+    name: str, value, *, what: str = "a finite number > 0", hint: str = ""
+):
+    """Returns `value` if it is a finite number > 0 (`IsFinitePositive`); else
+    raises a ValueError "{name}={value!r} must be {what}{hint}" (`what` may
+    name a unit, e.g. "a finite number of seconds > 0")."""
+    if not IsFinitePositive(value):
+        raise ValueError(f"{name}={value!r} must be {what}{hint}")
+    return value
+
+
+def RequirePositiveFields(owner: str, **values) -> None:
+    """`RequireFinitePositive` on each keyword, named "{owner}.{keyword}"."""
+    for name, value in values.items():
+        RequireFinitePositive(f"{owner}.{name}", value)
+
+
+def RequireInstance(name: str, value, kind: type, *, example: str = ""):
+    """Returns `value` if it is a `kind`; else raises a TypeError naming the
+    argument, the expected type and what was given."""
+    if not isinstance(value, kind):
+        hint = f" (e.g. {example})" if example else ""
+        raise TypeError(
+            f"{name} must be of type {kind.__name__}{hint}, got {type(value).__name__}"
+        )
+    return value
+
+
+def ValidatedArgument(name: str, parameters, kind: type):
+    """A re-validated copy (see `Validated`) of a parameters argument of `kind`."""
+    return Validated(RequireInstance(name, parameters, kind))
+
+
+def Validated(parameters):
+    """A re-validated copy of a parameters dataclass (running __post_init__ again,
+    e.g. after a YAML load filled the fields of a default instance)."""
+    return dataclasses.replace(parameters)
