@@ -17,7 +17,7 @@ from pydrake.systems.framework import (
 
 from systems.arguments import RequireInstance, ValidatedArgument
 from systems.fixed_time_laws import (
-    CalcObserverInjection,
+    CalcObserverRates,
     FixedTimeObserverParameters,
 )
 from systems.nominal_terms import DeclareNominalTermsCache
@@ -214,10 +214,7 @@ class FixedTimeDisturbanceObserver(LeafSystem):
             self.CalcNominalAcceleration(context) + deltahat - self._a_d.Eval(context)
         )
         if not self._exact:
-            velocity_injection, disturbance_injection = CalcObserverInjection(
-                self._parameters, vtilde
-            )
-            rates = (drift - velocity_injection, -disturbance_injection)
+            rates = CalcObserverRates(self._parameters, vtilde, drift)
         else:
             modes = self.GetModes(context)
             vhat_rate, deltahat_rate = CalcFreeObserverRates(

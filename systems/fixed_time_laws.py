@@ -140,13 +140,59 @@ def CalcSlidingModeAcceleration(
 
 
 def CalcObserverInjection(
-    p: FixedTimeObserverParameters, v_tilde: np.ndarray
+    p: FixedTimeObserverParameters,
+    v_tilde: np.ndarray,
+    sign: np.ndarray | None = None,
+    scale: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The output-injection terms of (27) at vtilde_e = vhat_e - v_e:
-    (mu1 (sig^1/2 + gamma sig^3/2), mu2 (1/2 sgn + 2 gamma sig + 3/2 gamma^2 sig^2))."""
+    """The output-injection terms of the observer (27) at vtilde_e = vhat_e - v_e,
+
+        (mu1 (sig^1/2 + gamma sig^3/2),
+         mu2 (1/2 sgn + 2 gamma sig + 3/2 gamma^2 sig^2)),
+
+    each gain multiplied by `scale` (1: the rates' terms; the sampling period T:
+    their integral over one implicit step). `sign` is the value taken for
+    sgn(vtilde_e), the only difference between the three observers: None
+    evaluates it (the continuous observer, `FixedTimeDisturbanceObserver`), a
+    held sign in {-1, +1} (the event-driven observer's free mode), or the value
+    selected from the set-valued Sgn (the implicit sampled-data step)."""
     g = p.gamma
-    velocity = p.mu1 * (sig(v_tilde, 0.5) + g * sig(v_tilde, 1.5))
-    disturbance = p.mu2 * (
-        0.5 * np.sign(v_tilde) + 2 * g * v_tilde + 1.5 * g * g * sig(v_tilde, 2.0)
+    if sign is None:
+        sign = np.sign(v_tilde)
+    velocity = (scale * p.mu1) * (sig(v_tilde, 0.5) + g * sig(v_tilde, 1.5))
+    disturbance = (scale * p.mu2) * (
+        0.5 * sign + 2 * g * v_tilde + 1.5 * g * g * sig(v_tilde, 2.0)
     )
     return velocity, disturbance
+
+
+def CalcObserverRates(
+    p: FixedTimeObserverParameters,
+    v_tilde: np.ndarray,
+    velocity_drift: np.ndarray,
+    sign: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(vhat_e', deltahat') of the observer (27): velocity_drift minus the
+    velocity injection, and minus the disturbance injection (see
+    `CalcObserverInjection` for `sign`); velocity_drift = M*^-1 (tau - C* v) +
+    deltahat - a_d."""
+    velocity, disturbance = CalcObserverInjection(p, v_tilde, sign)
+    return velocity_drift - velocity, -disturbance
+
+
+def CalcComputedTorque(
+    M: np.ndarray, bias: np.ndarray, u: np.ndarray, a_d: np.ndarray
+) -> np.ndarray:
+    """The computed torque tau = M*(q) (u + a_d) + C*(q, v) v of the nominal law
+    (17) (u: `CalcFixedTimePDAcceleration`) and of the sliding-mode law (39)
+    (u: `CalcSlidingModeAcceleration`); bias = C*(q, v) v."""
+    return M @ (u + a_d) + bias
+
+
+def CalcRobustTorque(
+    M: np.ndarray, tau: np.ndarray, deltahat: np.ndarray
+) -> np.ndarray:
+    """The robust fixed-time integrated torque (30), tau_c = tau + tau_r with the
+    compensation tau_r = -M*(q) deltahat, tau from `CalcComputedTorque` (17):
+    tau_c = M* (u + a_d - deltahat) + C* v."""
+    return tau - M @ deltahat

@@ -49,7 +49,9 @@ from pydrake.systems.framework import (
 
 from systems.arguments import RequireInstance, ValidatedArgument
 from systems.fixed_time_laws import (
+    CalcComputedTorque,
     CalcFixedTimePDAcceleration,
+    CalcRobustTorque,
     FixedTimeObserverParameters,
     FixedTimePDParameters,
 )
@@ -312,7 +314,7 @@ class HybridRobustFixedTimeController(LeafSystem):
         M, bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)
         q_e, v_e = q - q_d, v - v_d
         u = self._CalcLaw(q_e, v_e, modes.arrived)
-        tau = M @ (u + a_d) + bias
+        tau = CalcComputedTorque(M, bias, u, a_d)
         K = model.gain
         G = K @ M
         c = model.offset + K @ tau - (u + a_d)
@@ -325,7 +327,7 @@ class HybridRobustFixedTimeController(LeafSystem):
                 F = ~S
                 rhs = c[S] - G[np.ix_(S, F)] @ deltahat[F]
                 deltahat[S] = np.linalg.solve(G[np.ix_(S, S)], rhs)
-        tau_c = tau - M @ deltahat
+        tau_c = CalcRobustTorque(M, tau, deltahat)
         delta = c + deltahat - G @ deltahat
         vdot = model.offset + K @ tau_c
         return _Solution(q_e, v_e, u, tau, deltahat, tau_c, delta, vdot)

@@ -34,10 +34,12 @@ from pydrake.systems.framework import (
 
 from systems.arguments import RequireFinitePositive, RequireInstance, ValidatedArgument
 from systems.fixed_time_laws import (
+    CalcComputedTorque,
     CalcFixedTimePDAcceleration,
+    CalcObserverInjection,
+    CalcRobustTorque,
     FixedTimeObserverParameters,
     FixedTimePDParameters,
-    sig,
 )
 from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_dynamics import ReducedDynamics
@@ -90,10 +92,8 @@ def ImplicitObserverStep(
         else:
             s[i] = math.copysign(1.0, wi)
             e[i] = s[i] * _SolveMagnitude(p, T, abs(wi) - threshold) ** 2
-    g = p.gamma
-    deltahat_next = deltahat - T * p.mu2 * (
-        0.5 * s + 2 * g * e + 1.5 * g * g * sig(e, 2)
-    )
+    _, disturbance_step = CalcObserverInjection(p, e, s, scale=T)
+    deltahat_next = deltahat - disturbance_step
     return v_e_now + e, deltahat_next, s
 
 
@@ -197,7 +197,7 @@ class SampledRobustFixedTimeController(LeafSystem):
             self._pd, q - self._q_d.Eval(context), v - self._v_d.Eval(context),
             self._exponents,
         )  # fmt: skip
-        tau_c = M @ (u + a_d - deltahat) + bias
+        tau_c = CalcRobustTorque(M, CalcComputedTorque(M, bias, u, a_d), deltahat)
         drift = np.linalg.solve(M, tau_c - bias) - a_d
         return tau_c, drift
 

@@ -36,7 +36,7 @@ import dataclasses
 import numpy as np
 
 from systems.arguments import IsFinitePositive, RequirePositiveFields
-from systems.fixed_time_laws import FixedTimeObserverParameters, sig
+from systems.fixed_time_laws import CalcObserverRates, FixedTimeObserverParameters
 
 
 @dataclasses.dataclass
@@ -165,14 +165,9 @@ def CalcFreeObserverRates(
     sign: np.ndarray,
     velocity_drift: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(vhat_e', deltahat') of (27) with sgn(vtilde) held at `sign`;
-    velocity_drift = M*^-1 (tau - C* v) + deltahat - a_d."""
-    g = p.gamma
-    vhat_rate = velocity_drift - p.mu1 * (sig(vtilde, 0.5) + g * sig(vtilde, 1.5))
-    deltahat_rate = -p.mu2 * (
-        0.5 * sign + 2 * g * vtilde + 1.5 * g * g * sig(vtilde, 2.0)
-    )
-    return vhat_rate, deltahat_rate
+    """(vhat_e', deltahat') of (27) with sgn(vtilde) held at `sign`
+    (`CalcObserverRates`); velocity_drift = M*^-1 (tau - C* v) + deltahat - a_d."""
+    return CalcObserverRates(p, vtilde, velocity_drift, sign)
 
 
 def InitialObserverModes(

@@ -11,7 +11,9 @@ from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSyste
 
 from systems.arguments import RequireInstance, ValidatedArgument
 from systems.fixed_time_laws import (
+    CalcComputedTorque,
     CalcFixedTimePDAcceleration,
+    CalcRobustTorque,
     CalcSlidingModeAcceleration,
     FixedTimePDParameters,
     SlidingModeParameters,
@@ -85,10 +87,15 @@ class _ComputedTorqueController(LeafSystem):
 
     def _CalcTau(self, context: Context, output: BasicVector) -> None:
         terms = self._nominal_terms.Eval(context)
-        acceleration = self.CalcErrorAcceleration(context) + self._a_d.Eval(context)
+        tau = CalcComputedTorque(
+            terms.mass_matrix,
+            terms.bias,
+            self.CalcErrorAcceleration(context),
+            self._a_d.Eval(context),
+        )
         if self._deltahat is not None:
-            acceleration = acceleration - self._deltahat.Eval(context)
-        output.SetFromVector(terms.mass_matrix @ acceleration + terms.bias)
+            tau = CalcRobustTorque(terms.mass_matrix, tau, self._deltahat.Eval(context))
+        output.SetFromVector(tau)
 
 
 class FixedTimePDController(_ComputedTorqueController):
