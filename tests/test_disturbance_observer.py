@@ -15,6 +15,7 @@ from pydrake.systems.primitives import (
     Multiplexer,
     Sine,
 )
+from reference_equations import sig
 from scipy.integrate import solve_ivp
 
 from models import PLANAR_NOMINAL_SDF
@@ -28,10 +29,6 @@ NOMINAL = ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)
 REFERENCE = PlanarReferenceModel(NOMINAL_PARAMETERS)
 PARAMETERS = FixedTimeObserverParameters(mu1=18.0, mu2=27.0, gamma=1.0)
 Q = np.array([0.2, -0.3, 0.4])
-
-
-def _sig(x, a):
-    return np.abs(x) ** a * np.sign(x)
 
 
 def test_ports_and_no_direct_feedthrough():
@@ -74,9 +71,9 @@ def test_derivatives_are_equation_27_and_outputs_are_the_state():
             np.linalg.solve(M, tau - bias)
             + deltahat
             - a_d
-            - 18.0 * (_sig(e, 0.5) + _sig(e, 1.5))
+            - 18.0 * (sig(e, 0.5) + sig(e, 1.5))
         )
-        deltahat_dot = -27.0 * (0.5 * np.sign(e) + 2.0 * e + 1.5 * _sig(e, 2.0))
+        deltahat_dot = -27.0 * (0.5 * np.sign(e) + 2.0 * e + 1.5 * sig(e, 2.0))
         derivatives = dut.EvalTimeDerivatives(context).CopyToVector()
         np.testing.assert_allclose(derivatives[:3], vhat_e_dot, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(derivatives[3:], deltahat_dot, rtol=1e-12)
@@ -217,8 +214,8 @@ def _reference_arrival(t0, sign, *, deltatilde0=0.0, delta_rate=None, t_max=1.0)
         e, d = x
         rate = 0.0 if delta_rate is None else delta_rate(t)
         return [
-            -mu1 * (_sig(e, 0.5) + g * _sig(e, 1.5)) + d,
-            -mu2 * (0.5 * sign + 2 * g * e + 1.5 * g * g * _sig(e, 2.0)) - rate,
+            -mu1 * (sig(e, 0.5) + g * sig(e, 1.5)) + d,
+            -mu2 * (0.5 * sign + 2 * g * e + 1.5 * g * g * sig(e, 2.0)) - rate,
         ]
 
     def arrival(t, x):

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import EventStatus
+from reference_equations import sgn, sig
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import DesiredTrajectory, ExternalDisturbance, Scenario
@@ -91,14 +92,6 @@ def _Solve3(M, b):
     )
 
 
-def _Sig(x, a):
-    return math.copysign(abs(x) ** a, x)
-
-
-def _Sgn(x):
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
-
-
 def _BruteForce(scenario: Scenario, duration: float, step: float = STEP):
     """RK4 at `step` of x = [q, v, vhat_e, deltahat] under the raw equations
     (12), (17) + (30), (27). Returns t (N,), q (N, 3), vtilde (N, 3)."""
@@ -126,8 +119,8 @@ def _BruteForce(scenario: Scenario, duration: float, step: float = STEP):
             q_d, v_d, a_d[i] = Desired(t, i)
             q_e[i], v_e[i] = q[i] - q_d, v[i] - v_d
             d[i] = dist.amplitude[i] * math.cos(dist.frequency[i] * t) + dist.offset[i]
-            u[i] = -(pd.k1 * _Sig(q_e[i], a1) + pd.k2 * _Sig(v_e[i], a2)
-                     + pd.h1 * _Sig(q_e[i], b1) + pd.h2 * _Sig(v_e[i], b2))  # fmt: skip
+            u[i] = -(pd.k1 * sig(q_e[i], a1) + pd.k2 * sig(v_e[i], a2)
+                     + pd.h1 * sig(q_e[i], b1) + pd.h2 * sig(v_e[i], b2))  # fmt: skip
         Mn, Cn = nominal.Terms(q, v)
         Ma, Ca = actual.Terms(q, v)
         # tau_c = M* (u + a_d) + C* v - M* deltahat  (17), (30)
@@ -143,9 +136,9 @@ def _BruteForce(scenario: Scenario, duration: float, step: float = STEP):
             vt = vhat_e[i] - v_e[i]
             f[i], f[3 + i] = v[i], vdot[i]
             f[6 + i] = (drift[i] + deltahat[i] - a_d[i]
-                        - ob.mu1 * (_Sig(vt, 0.5) + g * _Sig(vt, 1.5)))  # fmt: skip
+                        - ob.mu1 * (sig(vt, 0.5) + g * sig(vt, 1.5)))  # fmt: skip
             f[9 + i] = -ob.mu2 * (
-                0.5 * _Sgn(vt) + 2 * g * vt + 1.5 * g * g * vt * abs(vt)
+                0.5 * sgn(vt) + 2 * g * vt + 1.5 * g * g * vt * abs(vt)
             )
         return f
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
+from reference_equations import sig
 
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
@@ -40,16 +41,12 @@ OBSERVER = FixedTimeObserverParameters()
 INPUTS = ("q", "v", "q_d", "v_d", "a_d")
 
 
-def _sig(x, a):
-    return np.abs(x) ** a * np.sign(x)
-
-
 def _law(q_e, v_e):
     return -(
-        0.4 * _sig(q_e, 1 / 3)
-        + 0.8 * _sig(v_e, 1 / 2)
-        + 0.1 * _sig(q_e, 5 / 3)
-        + 0.2 * _sig(v_e, 5 / 4)
+        0.4 * sig(q_e, 1 / 3)
+        + 0.8 * sig(v_e, 1 / 2)
+        + 0.1 * sig(q_e, 5 / 3)
+        + 0.2 * sig(v_e, 5 / 4)
     )
 
 
@@ -60,9 +57,9 @@ def _observer_rates(M, bias, tau_c, vhat_e, deltahat, v_e, a_d):
         np.linalg.solve(M, tau_c - bias)
         + deltahat
         - a_d
-        - 18 * (_sig(e, 0.5) + _sig(e, 1.5))
+        - 18 * (sig(e, 0.5) + sig(e, 1.5))
     )
-    deltahat_dot = -27 * (0.5 * np.sign(e) + 2 * e + 1.5 * _sig(e, 2))
+    deltahat_dot = -27 * (0.5 * np.sign(e) + 2 * e + 1.5 * sig(e, 2))
     return np.concatenate([vhat_e_dot, deltahat_dot])
 
 

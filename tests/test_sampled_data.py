@@ -5,6 +5,7 @@ closed loop at 1 kHz against the continuous-time controller."""
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from reference_equations import sig
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import Scenario
@@ -20,10 +21,6 @@ P = FixedTimeObserverParameters(mu1=18.0, mu2=27.0, gamma=1.0)
 T = 1e-3
 
 
-def _sig(x, a):
-    return np.abs(x) ** a * np.sign(x)
-
-
 def test_implicit_step_solves_the_backward_euler_inclusion():
     """The step's output satisfies backward Euler on (27) with s in Sgn(e):
     s = sgn(e) where e != 0, |s| <= 1 where e = 0."""
@@ -35,13 +32,13 @@ def test_implicit_step_solves_the_backward_euler_inclusion():
         e = vhat_next - v_e
         np.testing.assert_allclose(
             vhat_next,
-            vhat + T * (drift + dhat_next - 18 * (_sig(e, 0.5) + _sig(e, 1.5))),
+            vhat + T * (drift + dhat_next - 18 * (sig(e, 0.5) + sig(e, 1.5))),
             rtol=0,
             atol=1e-13,
         )
         np.testing.assert_allclose(
             dhat_next,
-            dhat - T * 27 * (0.5 * s + 2 * e + 1.5 * _sig(e, 2)),
+            dhat - T * 27 * (0.5 * s + 2 * e + 1.5 * sig(e, 2)),
             rtol=0,
             atol=1e-15,
         )

@@ -3,6 +3,7 @@
 
 import numpy as np
 import pytest
+from reference_equations import sig
 
 from models import PLANAR_NOMINAL_SDF
 from models.parameters import NOMINAL_PARAMETERS
@@ -14,10 +15,6 @@ from systems.tracking_controllers import FixedTimePDController, SlidingModeContr
 NOMINAL = ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)
 REFERENCE = PlanarReferenceModel(NOMINAL_PARAMETERS)
 INPUTS = ("q", "v", "q_d", "v_d", "a_d")
-
-
-def _signed_power(x, a):
-    return np.abs(x) ** a * np.sign(x)
 
 
 def _fix_random_inputs(dut, context, rng, names=INPUTS, scale=0.5):
@@ -54,10 +51,10 @@ def test_pd_controller_output_is_equation_17():
         q_e, v_e = x["q"] - x["q_d"], x["v"] - x["v_d"]
         M = REFERENCE.CalcMassMatrix(x["q"])
         bracket = (
-            0.4 * _signed_power(q_e, 1 / 3)
-            + 0.8 * _signed_power(v_e, 1 / 2)
-            + 0.1 * _signed_power(q_e, 5 / 3)
-            + 0.2 * _signed_power(v_e, 5 / 4)
+            0.4 * sig(q_e, 1 / 3)
+            + 0.8 * sig(v_e, 1 / 2)
+            + 0.1 * sig(q_e, 5 / 3)
+            + 0.2 * sig(v_e, 5 / 4)
         )
         expected = -M @ bracket + M @ x["a_d"] + REFERENCE.CalcBiasTerm(x["q"], x["v"])
         np.testing.assert_allclose(
