@@ -15,11 +15,10 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
+from systems.arguments import RequireInstance, ValidatedArgument
 from systems.fixed_time_laws import (
-    CalcObserverInjection,
+    CalcObserverRates,
     FixedTimeObserverParameters,
-    RequireInstance,
-    ValidatedArgument,
 )
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.reduced_dynamics import ReducedDynamics
@@ -215,10 +214,7 @@ class FixedTimeDisturbanceObserver(LeafSystem):
             self.CalcNominalAcceleration(context) + deltahat - self._a_d.Eval(context)
         )
         if not self._exact:
-            velocity_injection, disturbance_injection = CalcObserverInjection(
-                self._parameters, vtilde
-            )
-            rates = (drift - velocity_injection, -disturbance_injection)
+            rates = CalcObserverRates(self._parameters, vtilde, drift)
         else:
             modes = self.GetModes(context)
             vhat_rate, deltahat_rate = CalcFreeObserverRates(

@@ -6,10 +6,10 @@ model terms M*(q), C*(q, v) v come from the caller.
 """
 
 import dataclasses
-import math
-import numbers
 
 import numpy as np
+
+from systems.arguments import IsNumber, RequirePositiveFields
 
 _EXPONENT_TOLERANCE = 1e-9
 
@@ -22,17 +22,6 @@ def sig(x: np.ndarray, a: float) -> np.ndarray:
 def sat(x: np.ndarray) -> np.ndarray:
     """sat(x) = sgn(x) for |x| >= 1, x otherwise (the paper's (40) with x = s/eps)."""
     return np.clip(x, -1.0, 1.0)
-
-
-def IsNumber(value) -> bool:
-    """A real number (numpy's included), not a bool."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
-
-
-def _require_positive(owner: str, **values: float) -> None:
-    for name, value in values.items():
-        if not (IsNumber(value) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{owner}.{name}={value!r} must be a finite number > 0")
 
 
 @dataclasses.dataclass
@@ -55,7 +44,7 @@ class FixedTimePDParameters:
     beta2: float | None = None
 
     def __post_init__(self):
-        _require_positive(
+        RequirePositiveFields(
             "FixedTimePDParameters", k1=self.k1, k2=self.k2, h1=self.h1, h2=self.h2
         )
         a1 = self.alpha1
@@ -102,7 +91,7 @@ class FixedTimeObserverParameters:
     gamma: float = 1.0
 
     def __post_init__(self):
-        _require_positive(
+        RequirePositiveFields(
             "FixedTimeObserverParameters", mu1=self.mu1, mu2=self.mu2, gamma=self.gamma
         )
 
@@ -118,35 +107,13 @@ class SlidingModeParameters:
     epsilon: float = 0.01
 
     def __post_init__(self):
-        _require_positive(
+        RequirePositiveFields(
             "SlidingModeParameters",
             mu=self.mu,
             k=self.k,
             eta=self.eta,
             epsilon=self.epsilon,
         )
-
-
-def RequireInstance(name: str, value, kind: type, *, example: str = ""):
-    """Returns `value` if it is a `kind`; else raises a TypeError naming the
-    argument, the expected type and what was given."""
-    if not isinstance(value, kind):
-        hint = f" (e.g. {example})" if example else ""
-        raise TypeError(
-            f"{name} must be of type {kind.__name__}{hint}, got {type(value).__name__}"
-        )
-    return value
-
-
-def ValidatedArgument(name: str, parameters, kind: type):
-    """A re-validated copy (see `Validated`) of a parameters argument of `kind`."""
-    return Validated(RequireInstance(name, parameters, kind))
-
-
-def Validated(parameters):
-    """A re-validated copy of a parameters dataclass (running __post_init__ again,
-    e.g. after a YAML load filled the fields of a default instance)."""
-    return dataclasses.replace(parameters)
 
 
 def CalcFixedTimePDAcceleration(
@@ -173,13 +140,59 @@ def CalcSlidingModeAcceleration(
 
 
 def CalcObserverInjection(
-    p: FixedTimeObserverParameters, v_tilde: np.ndarray
+    p: FixedTimeObserverParameters,
+    v_tilde: np.ndarray,
+    sign: np.ndarray | None = None,
+    scale: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The output-injection terms of (27) at vtilde_e = vhat_e - v_e:
-    (mu1 (sig^1/2 + gamma sig^3/2), mu2 (1/2 sgn + 2 gamma sig + 3/2 gamma^2 sig^2))."""
+    """The output-injection terms of the observer (27) at vtilde_e = vhat_e - v_e,
+
+        (mu1 (sig^1/2 + gamma sig^3/2),
+         mu2 (1/2 sgn + 2 gamma sig + 3/2 gamma^2 sig^2)),
+
+    each gain multiplied by `scale` (1: the rates' terms; the sampling period T:
+    their integral over one implicit step). `sign` is the value taken for
+    sgn(vtilde_e), the only difference between the three observers: None
+    evaluates it (the continuous observer, `FixedTimeDisturbanceObserver`), a
+    held sign in {-1, +1} (the event-driven observer's free mode), or the value
+    selected from the set-valued Sgn (the implicit sampled-data step)."""
     g = p.gamma
-    velocity = p.mu1 * (sig(v_tilde, 0.5) + g * sig(v_tilde, 1.5))
-    disturbance = p.mu2 * (
-        0.5 * np.sign(v_tilde) + 2 * g * v_tilde + 1.5 * g * g * sig(v_tilde, 2.0)
+    if sign is None:
+        sign = np.sign(v_tilde)
+    velocity = (scale * p.mu1) * (sig(v_tilde, 0.5) + g * sig(v_tilde, 1.5))
+    disturbance = (scale * p.mu2) * (
+        0.5 * sign + 2 * g * v_tilde + 1.5 * g * g * sig(v_tilde, 2.0)
     )
     return velocity, disturbance
+
+
+def CalcObserverRates(
+    p: FixedTimeObserverParameters,
+    v_tilde: np.ndarray,
+    velocity_drift: np.ndarray,
+    sign: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(vhat_e', deltahat') of the observer (27): velocity_drift minus the
+    velocity injection, and minus the disturbance injection (see
+    `CalcObserverInjection` for `sign`); velocity_drift = M*^-1 (tau - C* v) +
+    deltahat - a_d."""
+    velocity, disturbance = CalcObserverInjection(p, v_tilde, sign)
+    return velocity_drift - velocity, -disturbance
+
+
+def CalcComputedTorque(
+    M: np.ndarray, bias: np.ndarray, u: np.ndarray, a_d: np.ndarray
+) -> np.ndarray:
+    """The computed torque tau = M*(q) (u + a_d) + C*(q, v) v of the nominal law
+    (17) (u: `CalcFixedTimePDAcceleration`) and of the sliding-mode law (39)
+    (u: `CalcSlidingModeAcceleration`); bias = C*(q, v) v."""
+    return M @ (u + a_d) + bias
+
+
+def CalcRobustTorque(
+    M: np.ndarray, tau: np.ndarray, deltahat: np.ndarray
+) -> np.ndarray:
+    """The robust fixed-time integrated torque (30), tau_c = tau + tau_r with the
+    compensation tau_r = -M*(q) deltahat, tau from `CalcComputedTorque` (17):
+    tau_c = M* (u + a_d - deltahat) + C* v."""
+    return tau - M @ deltahat
