@@ -17,6 +17,7 @@ from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop, SimulationR
 from diagrams.scenario import PAPER_CASES, DumpScenario, LoadScenario, Scenario
 from studies import run_store
 from studies.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics, Warn
+from systems.arguments import IsFinitePositive
 
 __all__ = ["Jsonable", "PrepareOutputFolder", "UpdateMetrics"]
 
@@ -60,9 +61,7 @@ class RunOptions:
     def __post_init__(self):
         for name in ("max_wall", "verify"):
             value = getattr(self, name)
-            if value is not None and not (
-                isinstance(value, int | float) and math.isfinite(value) and value > 0
-            ):
+            if value is not None and not IsFinitePositive(value):
                 raise ValueError(f"{name}={value!r} must be a number of seconds > 0")
 
 

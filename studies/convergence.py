@@ -1,4 +1,5 @@
-"""Numerical convergence: the metrics of two sets of runs recomputed with Drake's
+"""Numerical convergence of the Section 4 results of Yao (2022) and of a broader
+set of scenarios: the metrics of both sets of runs recomputed with Drake's
 error-controlled integration schemes at a sequence of accuracies.
 
 - The paper set: every run of the comparison and fixed-time studies

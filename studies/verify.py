@@ -15,7 +15,6 @@ Writes verify.json into the output folder (one entry per scenario checked).
 
 import argparse
 import dataclasses
-import math
 import sys
 import warnings
 from pathlib import Path
@@ -33,6 +32,7 @@ from studies.run_store import (
     ReadJson,
     WriteAtomically,
 )
+from systems.arguments import IsFinitePositive
 
 #: Default seconds checked and brute-force step (s).
 SECONDS = 1.0
@@ -82,7 +82,7 @@ def VerifyScenario(
     they are consistent: the deviation within three error estimates plus ten
     times the scenario's integrator accuracy (relative to the signals' size)."""
     for name, value in (("seconds", seconds), ("step", step)):
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        if not IsFinitePositive(value):
             raise ValueError(f"{name}={value!r} must be a finite number > 0")
     seconds = min(seconds, scenario.duration)
     if 4 * step > seconds:
