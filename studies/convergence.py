@@ -319,25 +319,21 @@ def Summarize(records: dict, reference: tuple, scenario: Scenario) -> dict:
     default = next(
         (k for k in by_setting if k[0] == config.integration_scheme
          and math.isclose(k[1], config.accuracy)), None)  # fmt: skip
+
+    def Setting(key):
+        """A setting with its largest deviation over the sets that ran it."""
+        if key is None:
+            return None
+        rows = by_setting[key]
+        return {"scheme": key[0], "accuracy": key[1], "sets": len(rows),
+                "max_deviation": max(r["max_deviation"] for r in rows)}  # fmt: skip
+
     return {
         "tolerance": TOLERANCE,
         "reference": {"scheme": reference[0], "accuracy": reference[1]},
         "sets": sets,
-        "cheapest_converged": None
-        if cheapest is None
-        else {
-            "scheme": cheapest[0],
-            "accuracy": cheapest[1],
-            "max_deviation": max(r["max_deviation"] for r in converged[cheapest]),
-        },
-        "scenario_default": None
-        if default is None
-        else {
-            "scheme": default[0],
-            "accuracy": default[1],
-            "max_deviation": max(r["max_deviation"] for r in by_setting[default]),
-            "sets": len(by_setting[default]),
-        },
+        "cheapest_converged": Setting(cheapest),
+        "scenario_default": Setting(default),
         "scenario_default_converged": None
         if default is None
         else all(r["max_deviation"] <= TOLERANCE for r in by_setting[default]),

@@ -165,32 +165,31 @@ def CheckPhysicalInertias(path) -> None:
     the format's defaults (see `_DEFAULTS`); a URDF link without <inertial> is
     a massless frame and is not checked."""
     path = Path(path)
+    _CheckInertias(_ReadXml(path, "model file", _FORMAT_NAMES), path)
+
+
+def _ReadXml(path: Path, kind: str, roots) -> ET.Element:
+    """The root element of the XML file at `path` (a `kind`, e.g. "SDF file"),
+    refused unless it exists, parses and has one of the tag names `roots`."""
     if not path.is_file():
-        raise FileNotFoundError(f"model file {str(path)!r} does not exist")
+        raise FileNotFoundError(f"{kind} {str(path)!r} does not exist")
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
-        raise ValueError(f"model file {str(path)!r} is not well-formed XML: {e}") from e
-    if root.tag not in _FORMAT_NAMES:
-        raise ValueError(
-            f"model file {str(path)!r} has root element <{root.tag}>, expected "
-            "<sdf> or <robot> (URDF)"
+        raise ValueError(f"{kind} {str(path)!r} is not well-formed XML: {e}") from e
+    if root.tag not in roots:
+        expected = " or ".join(
+            f"<{tag}>" + (" (URDF)" if tag == "robot" else "") for tag in roots
         )
-    _CheckInertias(root, path)
+        raise ValueError(
+            f"{kind} {str(path)!r} has root element <{root.tag}>, expected {expected}"
+        )
+    return root
 
 
 def _check_sdf(sdf_path) -> Path:
     path = Path(sdf_path)
-    if not path.is_file():
-        raise FileNotFoundError(f"SDF file {str(sdf_path)!r} does not exist")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as e:
-        raise ValueError(f"SDF file {str(path)!r} is not well-formed XML: {e}") from e
-    if root.tag != "sdf":
-        raise ValueError(
-            f"SDF file {str(path)!r} has root element <{root.tag}>, expected <sdf>"
-        )
+    root = _ReadXml(path, "SDF file", ("sdf",))
     for world in root.iter("world"):
         gravity = world.find("gravity")
         if gravity is not None and gravity.text is not None:
