@@ -17,13 +17,16 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
-    Adder,
-    Demultiplexer,
     LogVectorOutput,
     MatrixGain,
     VectorLogSink,
 )
 
+from diagrams.composition import (
+    AddReducedStateOutputs,
+    AddReducedTorqueInput,
+    ControllerTorqueOutput,
+)
 from diagrams.scenario import Scenario, ValidateScenario
 from diagrams.sources import AddDesiredTrajectory, AddExternalDisturbance
 from models import ResolveModelPath
@@ -103,13 +106,8 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
         )
 
     # Plant state -> reduced q, v; plant acceleration -> reduced vdot.
-    to_reduced = builder.AddNamedSystem(
-        "reduced_state", MatrixGain(actual.MakeReducedStateSelector())
-    )
-    builder.Connect(plant.get_state_output_port(), to_reduced.get_input_port())
-    split = builder.AddNamedSystem("reduced_q_v", Demultiplexer(2 * n, n))
-    builder.Connect(to_reduced.get_output_port(), split.get_input_port())
-    q_port, v_port = split.get_output_port(0), split.get_output_port(1)
+    state = AddReducedStateOutputs(builder, plant=plant, reduced=actual)
+    q_port, v_port = state.q, state.v
     acceleration_selector = np.zeros((n, plant.num_velocities()))
     acceleration_selector[np.arange(n), actual.reduced_velocity_indices()] = 1.0
     to_vdot = builder.AddNamedSystem("reduced_vdot", MatrixGain(acceleration_selector))
@@ -133,7 +131,6 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
                 observer_parameters=scenario.observer,
             )
         )
-        tau_port = controller.GetOutputPort("tau_c")
     elif scenario.controller == "robust" and (
         scenario.robust_integration == "sampled_data"
     ):
@@ -145,7 +142,6 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
                 period=scenario.sampling_period,
             )
         )
-        tau_port = controller.GetOutputPort("tau_c")
     elif scenario.controller == "robust":
         controller = builder.AddSystem(
             HybridRobustFixedTimeController(
@@ -155,7 +151,6 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
                 integration=scenario.event_driven,
             )
         )
-        tau_port = controller.GetOutputPort("tau_c")
         plant_model = builder.AddSystem(
             PlantAccelerationModel(
                 plant_dynamics=actual, time_step=scenario.event_driven.rate_time_step
@@ -178,12 +173,11 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
         controller = builder.AddSystem(
             FixedTimePDController(nominal=nominal, parameters=scenario.fixed_time_pd)
         )
-        tau_port = controller.GetOutputPort("tau")
     else:
         controller = builder.AddSystem(
             SlidingModeController(nominal=nominal, parameters=scenario.sliding_mode)
         )
-        tau_port = controller.GetOutputPort("tau")
+    tau_port = ControllerTorqueOutput(controller)
     for name, port in (
         ("q", q_port),
         ("v", v_port),
@@ -194,16 +188,11 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
         builder.Connect(port, controller.GetInputPort(name))
 
     # tau_c + d -> the plant's generalized forces.
-    total = builder.AddNamedSystem("applied_torque", Adder(2, n))
-    builder.Connect(tau_port, total.get_input_port(0))
-    builder.Connect(disturbance.d, total.get_input_port(1))
-    to_plant = builder.AddNamedSystem(
-        "generalized_force_map", MatrixGain(actual.MakeGeneralizedForceMap())
+    torque = AddReducedTorqueInput(
+        builder, plant=plant, reduced=actual, external_torque=True
     )
-    builder.Connect(total.get_output_port(), to_plant.get_input_port())
-    builder.Connect(
-        to_plant.get_output_port(), plant.get_applied_generalized_force_input_port()
-    )
+    builder.Connect(tau_port, torque.tau)
+    builder.Connect(disturbance.d, torque.external_torque)
 
     monitor = builder.AddSystem(LumpedDisturbanceMonitor(nominal=nominal))
     for name, port in (
