@@ -63,12 +63,19 @@ def _check_finite_list(owner: str, **lists) -> None:
 
 @dataclasses.dataclass
 class ExternalDisturbance:
-    """d_i(t) = amplitude_i cos(frequency_i t) + offset_i (N m), on the reduced
-    coordinates; defaults: the paper's Section 4."""
+    """The external disturbance d_i(t) = amplitude_i cos(frequency_i t) +
+    offset_i on the reduced coordinates. The three lists have one entry per
+    reduced coordinate, all of the same length."""
 
+    # Whether d acts at all (true/false). False: d = 0 (the lists are still
+    # checked). Default true, as in the paper's Section 4.
     enabled: bool = True
+    # amplitude_i (N m), any finite numbers. Default [0.4, 0.2, 0.1]: Section 4.
     amplitude: list[float] = dataclasses.field(default_factory=lambda: [0.4, 0.2, 0.1])
+    # frequency_i (rad/s), any finite numbers. Default [1.2, 0.8, 0.9]: Section 4.
     frequency: list[float] = dataclasses.field(default_factory=lambda: [1.2, 0.8, 0.9])
+    # offset_i (N m), a constant bias, any finite numbers. Default
+    # [0.1, 0.1, 0.1]: Section 4.
     offset: list[float] = dataclasses.field(default_factory=lambda: [0.1, 0.1, 0.1])
 
     def __post_init__(self):
@@ -82,13 +89,19 @@ class ExternalDisturbance:
 
 @dataclasses.dataclass
 class DesiredTrajectory:
-    """q_d,i(t) = offset_i + amplitude_i sin(frequency_i t + phase_i) (rad), with
-    its exact derivatives v_d, a_d. The paper's q_d = 0 is the default; with all
-    amplitudes zero the trajectory is the constant `offset`."""
+    """The desired trajectory q_d,i(t) = offset_i + amplitude_i sin(frequency_i t
+    + phase_i), with its exact derivatives v_d, a_d. The four lists have one
+    entry per reduced coordinate, all of the same length. The defaults (all
+    zero) are the paper's regulation to q_d = 0."""
 
+    # offset_i (rad), the trajectory's mean; with all amplitudes zero the
+    # trajectory is this constant. Any finite numbers; default [0, 0, 0].
     offset: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # amplitude_i (rad), any finite numbers; default [0, 0, 0] (no motion).
     amplitude: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # frequency_i (rad/s), any finite numbers; default [0, 0, 0].
     frequency: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # phase_i (rad), any finite numbers; default [0, 0, 0].
     phase: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     def __post_init__(self):
@@ -114,46 +127,81 @@ def _default_simulator_config() -> SimulatorConfig:
 
 @dataclasses.dataclass
 class Scenario:
-    """A closed-loop simulation of the free flyer.
+    """A closed-loop simulation of the free flyer; every field is documented
+    where it is declared. The defaults are the paper's Section 4.1 benchmark
+    (case 1, the robust controller)."""
 
-    The plant is `plant_model` (the ACTUAL parameters); the controller and the
-    observer use `controller_model` (the NOMINAL ones). Model names without a
-    directory refer to files in models/. `controller` is one of CONTROLLERS:
-    "robust" (30), "pd_like" (17) or "sliding_mode" (39)-(40). The robust controller
-    is integrated "event_driven" (HybridRobustFixedTimeController: exact and fast,
-    tolerances in `event_driven`), "raw" (RobustFixedTimeController: the plain
-    right-hand side left to the integrator), or "sampled_data"
-    (SampledRobustFixedTimeController: torque held for `sampling_period` s, implicit
-    observer), the variant a flight computer runs. The reduced initial state (q0, v0)
-    starts with zero total linear momentum. `logging_period` 0 logs
-    every integrator step; a positive period also caps the step size.
-    """
-
+    # The plant's model file: the ACTUAL parameters the simulation integrates. A
+    # name without a directory is a file in models/. Default: the paper's
+    # actual values (Section 4).
     plant_model: str = "planar_free_flyer_actual.sdf"
+    # The model file the controller and the observer use: the NOMINAL
+    # parameters (same naming rule). Default: the paper's nominal
+    # values (Section 4).
     controller_model: str = "planar_free_flyer_nominal.sdf"
+    # The control law, one of CONTROLLERS: "robust" (30), fixed-time PD plus
+    # observer; "pd_like" (17), the nominal law alone; "sliding_mode" (39)-(40),
+    # the conventional comparison. Default "robust", the paper's proposal.
     controller: str = "robust"
+    # How the "robust" controller is integrated (ignored by the others), one of
+    # ROBUST_INTEGRATIONS: "event_driven" (HybridRobustFixedTimeController,
+    # exact and fast, tolerances in `event_driven`); "raw"
+    # (RobustFixedTimeController, the plain right-hand side left to the
+    # integrator); "sampled_data" (SampledRobustFixedTimeController, torque
+    # held for `sampling_period`, implicit observer: what a flight computer
+    # runs). Default "event_driven", the cheapest exact one.
     robust_integration: str = "event_driven"
+    # Tolerances of the event-driven integration (see EventDrivenIntegration
+    # for each one's unit and meaning). Default: far below the studies' error
+    # levels.
     event_driven: EventDrivenIntegration = dataclasses.field(
         default_factory=EventDrivenIntegration
     )
+    # Sampling period (s) of robust_integration "sampled_data"; a finite
+    # number > 0. Default 1e-3 s (1 kHz).
     sampling_period: float = 1e-3
+    # Gains and exponents of the fixed-time PD-like law (17), used by
+    # "robust" and "pd_like" (see FixedTimePDParameters). Default: Section 4.1.
     fixed_time_pd: FixedTimePDParameters = dataclasses.field(
         default_factory=FixedTimePDParameters
     )
+    # Gains mu1, mu2, gamma of the fixed-time observer (27), used by "robust"
+    # (see FixedTimeObserverParameters). Default: Section 4.1.
     observer: FixedTimeObserverParameters = dataclasses.field(
         default_factory=FixedTimeObserverParameters
     )
+    # Gains of the sliding-mode controller (38)-(40), used by "sliding_mode"
+    # (see SlidingModeParameters). Default: Section 4.1.
     sliding_mode: SlidingModeParameters = dataclasses.field(
         default_factory=SlidingModeParameters
     )
+    # Initial reduced positions (rad), one per reduced coordinate, finite. The
+    # free flyer starts with zero total linear momentum. Default: the paper's
+    # case 1 (PAPER_CASES; the studies set q0 per run).
     q0: list[float] = dataclasses.field(default_factory=lambda: PAPER_CASES["case1"][0])
+    # Initial reduced velocities (rad/s), as many as q0, finite. Default: the
+    # paper's case 1 (the studies set v0 per run).
     v0: list[float] = dataclasses.field(default_factory=lambda: PAPER_CASES["case1"][1])
+    # The external disturbance d(t) (see ExternalDisturbance). Default:
+    # Section 4's.
     disturbance: ExternalDisturbance = dataclasses.field(
         default_factory=ExternalDisturbance
     )
+    # The desired trajectory q_d(t) (see DesiredTrajectory). Default: q_d = 0,
+    # the paper's regulation problem.
     desired: DesiredTrajectory = dataclasses.field(default_factory=DesiredTrajectory)
+    # Period (s) of the signal loggers, a finite number >= 0. 0 logs every
+    # integrator step; a positive period also caps the step size. Default 0.
     logging_period: float = 0.0
+    # Simulated time (s), a finite number > 0. Default 30 s, the horizon of
+    # Section 4's runs.
     duration: float = 30.0
+    # Drake's SimulatorConfig: integration_scheme (one of Drake's schemes),
+    # accuracy (in (0, LOOSEST_SUPPORTED_ACCURACY]), max_step_size (s, > 0,
+    # .inf for none), use_error_control, start_time (s), target_realtime_rate
+    # (>= 0). Default: RK3 at accuracy 1e-5 with steps of at most 0.1 s, the
+    # cheapest setting python -m studies.convergence finds agreeing with the
+    # tightest to 0.1%.
     simulator_config: SimulatorConfig = dataclasses.field(
         default_factory=_default_simulator_config
     )
@@ -434,3 +482,30 @@ def _LoadScenarioText(text: str) -> Scenario:
 
 def DumpScenario(scenario: Scenario) -> str:
     return yaml_dump_typed(scenario)
+
+
+def _Merge(data: dict, overrides: dict) -> dict:
+    """`data` with `overrides` merged in: mappings key by key, anything else
+    (lists included) replaced whole."""
+    merged = dict(data)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _Merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def OverrideScenario(base: Scenario, overrides: dict) -> Scenario:
+    """`base` with `overrides` (a nested mapping of Scenario keys, as a YAML file
+    holds them) applied: nested mappings are merged key by key, lists are
+    replaced whole. The result is validated as LoadScenario validates a file,
+    so a ScenarioError names an unknown key or a bad value by its dotted path."""
+    RequireInstance("base", base, Scenario)
+    if not isinstance(overrides, dict):
+        raise ScenarioError(
+            f"the overrides {overrides!r} are not a mapping of Scenario keys"
+        )
+    _CheckYamlMapping("", overrides, Scenario)
+    data = _Merge(yaml.safe_load(DumpScenario(base)), overrides)
+    return LoadScenario(data=yaml.safe_dump(data, sort_keys=False))
