@@ -36,6 +36,7 @@ from studies import comparison, fixed_time
 from studies.common import (
     DEFAULT_OUT,
     DETAIL,
+    AddScenarioArguments,
     CaseScenario,
     Jsonable,
     LoadStudyScenario,
@@ -307,8 +308,7 @@ def Print(summary: dict) -> None:
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT / "benchmark")
-    parser.add_argument("--config", type=Path, default=None,
-                        help="a Scenario YAML file (default: the paper's)")  # fmt: skip
+    AddScenarioArguments(parser)
     parser.add_argument("--short-horizon", type=float, default=0.5)
     parser.add_argument("--full-horizon", type=float, default=30.0)
     parser.add_argument(
@@ -320,7 +320,12 @@ def main():
     parser.add_argument("--quiet", action="store_true")
     arguments = parser.parse_args()
     run(
-        scenario=LoadStudyScenario(arguments.config, None),
+        scenario=LoadStudyScenario(
+            arguments.config,
+            None,
+            scenario=arguments.scenario,
+            overrides=arguments.overrides,
+        ),
         out=arguments.out,
         short_horizon=arguments.short_horizon,
         full_horizon=arguments.full_horizon,

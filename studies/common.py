@@ -3,6 +3,7 @@ the metrics index. Storage guarantees are in studies.run_store."""
 
 import argparse
 import dataclasses
+import json
 import math
 import sys
 import time
@@ -11,10 +12,18 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.systems.framework import EventStatus
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop, SimulationResult
-from diagrams.scenario import PAPER_CASES, DumpScenario, LoadScenario, Scenario
+from diagrams.scenario import (
+    PAPER_CASES,
+    DumpScenario,
+    LoadScenario,
+    OverrideScenario,
+    Scenario,
+    ScenarioError,
+)
 from studies import run_store
 from studies.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics, Warn
 from systems.arguments import IsFinitePositive
@@ -23,6 +32,9 @@ __all__ = ["Jsonable", "PrepareOutputFolder", "UpdateMetrics"]
 
 #: Where the studies write unless told otherwise (git ignores it).
 DEFAULT_OUT = Path("output")
+
+#: The named scenarios: name -> Scenario overrides (LoadNamedScenario).
+SCENARIOS_YAML = Path(__file__).parent / "scenarios.yaml"
 
 #: npz array name -> logged signal name.
 RUN_ARRAYS = {
@@ -73,18 +85,116 @@ class RunStoppedError(RuntimeError):
     """A run hit its wall-clock limit; what it computed was kept."""
 
 
-def ParseArguments(description: str, argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=description)
-    parser.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT, help="output folder (default: output)"
-    )
+def NamedScenarios() -> dict[str, dict]:
+    """The named scenarios of studies/scenarios.yaml: name -> the Scenario
+    overrides it applies (a nested mapping of Scenario keys)."""
+    text = SCENARIOS_YAML.read_text(encoding="utf-8")
+    # The scenario module's loader refuses a name (or key) given twice.
+    from diagrams.scenario import _UniqueKeyLoader
+
+    names = yaml.load(text, Loader=_UniqueKeyLoader)
+    if not isinstance(names, dict) or not all(
+        isinstance(value, dict) for value in names.values()
+    ):
+        raise ScenarioError(
+            f"{SCENARIOS_YAML}: not a mapping of names to mappings of Scenario keys"
+        )
+    return names
+
+
+def LoadNamedScenario(name: str, *, base: Scenario | None = None) -> Scenario:
+    """The named scenario `name` of studies/scenarios.yaml: its overrides applied
+    to `base` (default: the defaults, which are the paper's), validated as a
+    YAML file is. An unknown name raises a ScenarioError listing the names."""
+    names = NamedScenarios()
+    if name not in names:
+        raise ScenarioError(
+            f"unknown scenario {name!r}; the named scenarios ({SCENARIOS_YAML.name}) "
+            f"are {', '.join(names)}"
+        )
+    try:
+        return OverrideScenario(Scenario() if base is None else base, names[name])
+    except ScenarioError as error:
+        raise ScenarioError(f"scenario {name!r}: {error}") from error
+
+
+def ParseOverride(text: str) -> tuple[tuple[str, ...], object]:
+    """KEY=VALUE, as --set takes it: a dotted key path (observer.mu2) and a YAML
+    value (30, 1e-6, [0.1, 0.2, 0.3], {mu1: 18, mu2: 30}, sampled_data)."""
+    key, equals, value = text.partition("=")
+    keys = tuple(part.strip() for part in key.split("."))
+    if not equals or not all(keys) or keys[0].startswith("_"):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not KEY=VALUE with a dotted Scenario key "
+            "(e.g. observer.mu2=30)"
+        )
+    try:
+        parsed = yaml.safe_load(value)
+    except yaml.YAMLError as error:
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise argparse.ArgumentTypeError(
+            f"{key}: {value!r} is not a YAML value ({problem})"
+        ) from None
+    return keys, parsed
+
+
+def Overrides(overrides) -> dict:
+    """The nested mapping of Scenario keys that `overrides` ((keys, value) pairs,
+    as ParseOverride returns them) set; a later one wins."""
+    nested = {}
+    for keys, value in overrides:
+        level = nested
+        for key in keys[:-1]:
+            if not isinstance(level.get(key), dict):
+                level[key] = {}
+            level = level[key]
+        level[keys[-1]] = value
+    return nested
+
+
+def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
+    """--config FILE, --scenario NAME and --set KEY=VALUE (LoadStudyScenario)."""
     parser.add_argument(
         "--config",
         type=Path,
         default=None,
-        help="a Scenario YAML file; its values replace the defaults, which "
-        "reproduce the paper (the study sets controller, q0, v0 per run)",
+        metavar="FILE",
+        help="a Scenario YAML file (studies/paper.yaml lists every key); its "
+        "values replace the defaults, which reproduce the paper",
     )
+    parser.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME",
+        help="a named scenario of studies/scenarios.yaml ("
+        + ", ".join(NamedScenarios())
+        + "), applied to the defaults or, with --config, to the file's scenario",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        type=ParseOverride,
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one Scenario value, applied last (after --config and "
+        "--scenario); KEY is dotted, VALUE is YAML, e.g. --set observer.mu2=30 "
+        "--set simulator_config.accuracy=1e-6 --set q0=[0.1,0.2,0.3]; repeatable",
+    )
+
+
+def ParseArguments(description: str, argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        description=description,
+        epilog="The scenario is --config FILE, then --scenario NAME, then each "
+        "--set, over the defaults (the paper's); the studies then set controller, "
+        "q0 and v0 per run (their cases), so --scenario case2 or --set q0=... "
+        "changes nothing in them.",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help="output folder (default: output)"
+    )
+    AddScenarioArguments(parser)
     parser.add_argument(
         "--duration",
         type=float,
@@ -129,13 +239,19 @@ def ParseArguments(description: str, argv=None) -> argparse.Namespace:
 
 
 def RunFromCommandLine(run, description: str, argv=None):
-    """A study's main(): parses --out, --config, --duration, --max-wall, --quiet,
-    --debug and calls `run(scenario=..., out=..., options=...)`; returns what `run`
-    returns. An error is one line on stderr (exit status 1; 3 for a run stopped by
-    --max-wall) unless --debug asks for the traceback."""
+    """A study's main(): parses --out, --config, --scenario, --set, --duration,
+    --max-wall, --quiet, --debug and calls `run(scenario=..., out=...,
+    options=...)`; returns what `run` returns. An error is one line on stderr
+    (exit status 1; 3 for a run stopped by --max-wall) unless --debug asks for
+    the traceback."""
     arguments = ParseArguments(description, argv)
     try:
-        scenario = LoadStudyScenario(arguments.config, arguments.duration)
+        scenario = LoadStudyScenario(
+            arguments.config,
+            arguments.duration,
+            scenario=arguments.scenario,
+            overrides=arguments.overrides,
+        )
         out = PrepareOutputFolder(arguments.out)
         options = RunOptions(
             progress=not arguments.quiet,
@@ -154,12 +270,39 @@ def RunFromCommandLine(run, description: str, argv=None):
         raise SystemExit(3 if isinstance(error, RunStoppedError) else 1) from None
 
 
-def LoadStudyScenario(config: Path | None, duration: float | None) -> Scenario:
-    """The base scenario of a study: the defaults (the paper's), or `config`."""
-    scenario = Scenario() if config is None else LoadScenario(filename=str(config))
+def LoadStudyScenario(
+    config: Path | None,
+    duration: float | None,
+    *,
+    scenario: str | None = None,
+    overrides=(),
+) -> Scenario:
+    """The base scenario of a study: the defaults (the paper's) <- the file
+    `config` <- the named scenario `scenario` <- `overrides` ((keys, value) pairs
+    of --set) <- `duration`, each validated as a YAML file is."""
+    base = Scenario() if config is None else LoadScenario(filename=str(config))
+    if scenario is not None:
+        base = LoadNamedScenario(scenario, base=base)
+    if overrides:
+        try:
+            base = OverrideScenario(base, Overrides(overrides))
+        except ScenarioError as error:
+            raise ScenarioError(f"--set: {error}") from error
+    scenario = base
     if duration is not None:
         scenario = dataclasses.replace(scenario, duration=duration)
     return scenario
+
+
+def ScenarioLabel(arguments: argparse.Namespace) -> str:
+    """How a command line chose its scenario ("default" for the defaults)."""
+    parts = [] if arguments.config is None else [str(arguments.config)]
+    if arguments.scenario is not None:
+        parts.append(f"--scenario {arguments.scenario}")
+    for keys, value in arguments.overrides:
+        parts.append(f"--set {'.'.join(keys)}={json.dumps(value)}")
+    # A bare file name stays what verify.json called it before.
+    return " ".join(parts) or "default"
 
 
 def CaseScenario(base: Scenario, case: str, controller: str) -> Scenario:

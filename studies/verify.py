@@ -24,7 +24,12 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import Scenario
-from studies.common import DEFAULT_OUT, LoadStudyScenario
+from studies.common import (
+    DEFAULT_OUT,
+    AddScenarioArguments,
+    LoadStudyScenario,
+    ScenarioLabel,
+)
 from studies.run_store import (
     Dumps,
     Locked,
@@ -135,9 +140,7 @@ def RecordVerification(out: Path, name: str, result: dict) -> None:
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument(
-        "--config", type=Path, default=None, help="a Scenario YAML file"
-    )
+    AddScenarioArguments(parser)
     parser.add_argument(
         "--seconds", type=float, default=SECONDS, help="seconds checked"
     )
@@ -146,7 +149,12 @@ def main(argv=None):
     parser.add_argument("--debug", action="store_true")
     arguments = parser.parse_args(argv)
     try:
-        scenario = LoadStudyScenario(arguments.config, None)
+        scenario = LoadStudyScenario(
+            arguments.config,
+            None,
+            scenario=arguments.scenario,
+            overrides=arguments.overrides,
+        )
         out = PrepareOutputFolder(arguments.out)
         result = VerifyScenario(
             scenario, seconds=arguments.seconds, step=arguments.step
@@ -156,7 +164,7 @@ def main(argv=None):
             raise
         print(f"error: {error}", file=sys.stderr)
         raise SystemExit(1) from None
-    name = "default" if arguments.config is None else str(arguments.config)
+    name = ScenarioLabel(arguments)
     RecordVerification(out, name, result)
     print(Describe(result))
     return result
