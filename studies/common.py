@@ -300,7 +300,7 @@ def ScenarioLabel(arguments: argparse.Namespace) -> str:
     if arguments.scenario is not None:
         parts.append(f"--scenario {arguments.scenario}")
     for keys, value in arguments.overrides:
-        parts.append(f"--set {'.'.join(keys)}={json.dumps(value)}")
+        parts.append(f"--set {'.'.join(keys)}={json.dumps(value, default=str)}")
     # A bare file name stays what verify.json called it before.
     return " ".join(parts) or "default"
 
