@@ -1,10 +1,13 @@
 """Figures of the studies: one panel per reduced coordinate, labelled axes with
 units, and a log-scale error column that shows the convergence to zero."""
 
+import io
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+
+from studies.run_store import WriteAtomically
 
 COORDINATES = ("$q_0$ (base attitude)", "$q_1$ (joint 1)", "$q_2$ (joint 2)")
 CONTROLLER_LABELS = {
@@ -32,10 +35,14 @@ def _Window(t: np.ndarray, limit: float | None) -> slice:
 
 
 def SaveFigure(figure, out: Path, stem: str) -> list[Path]:
+    """Writes out/<stem>.png and .pdf, each atomically (a kill leaves the old
+    file or the new one, never half of one)."""
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / f"{stem}.png", out / f"{stem}.pdf"]
-    figure.savefig(paths[0], dpi=130)
-    figure.savefig(paths[1])
+    paths = []
+    for suffix, options in (("png", {"dpi": 130}), ("pdf", {})):
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format=suffix, **options)
+        paths.append(WriteAtomically(out / f"{stem}.{suffix}", buffer.getvalue()))
     plt.close(figure)
     return paths
 

@@ -1,7 +1,10 @@
 """Tables of the studies, written as CSV and as Markdown."""
 
 import csv
+import io
 from pathlib import Path
+
+from studies.run_store import WriteAtomically
 
 
 def _Format(value) -> str:
@@ -13,17 +16,19 @@ def _Format(value) -> str:
 
 
 def WriteTable(out: Path, stem: str, header: list[str], rows: list[list]) -> list[Path]:
-    """out/<stem>.csv (full precision) and out/<stem>.md (6 significant digits)."""
+    """out/<stem>.csv (full precision) and out/<stem>.md (6 significant digits),
+    each written atomically."""
     out.mkdir(parents=True, exist_ok=True)
-    csv_path, md_path = out / f"{stem}.csv", out / f"{stem}.md"
-    with csv_path.open("w", newline="") as file:
-        writer = csv.writer(file)
-        writer.writerow(header)
-        writer.writerows([["" if x is None else x for x in row] for row in rows])
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(header)
+    writer.writerows([["" if x is None else x for x in row] for row in rows])
     lines = [
         "| " + " | ".join(header) + " |",
         "|" + "---|" * len(header),
         *("| " + " | ".join(_Format(x) for x in row) + " |" for row in rows),
     ]
-    md_path.write_text("\n".join(lines) + "\n")
-    return [csv_path, md_path]
+    return [
+        WriteAtomically(out / f"{stem}.csv", text.getvalue().encode()),
+        WriteAtomically(out / f"{stem}.md", ("\n".join(lines) + "\n").encode()),
+    ]

@@ -375,3 +375,27 @@ def test_the_convergence_study_resumes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(convergence, "Simulate", no_simulation)
     assert convergence.run(**arguments) == first
+
+
+def test_figures_and_tables_are_written_atomically(tmp_path, monkeypatch):
+    """A write that dies half-way keeps the previous table and figure whole."""
+    import matplotlib.pyplot as plt
+
+    from studies.figures import SaveFigure
+    from studies.tables import WriteTable
+
+    WriteTable(tmp_path, "table", ["a", "b"], [[1.0, 2.0]])
+    figure = plt.figure()
+    SaveFigure(figure, tmp_path, "figure")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+
+    def dies(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "fsync", dies)
+    with pytest.raises(KeyboardInterrupt):
+        WriteTable(tmp_path, "table", ["a", "b"], [[3.0, 4.0]])
+    with pytest.raises(KeyboardInterrupt):
+        SaveFigure(plt.figure(), tmp_path, "figure")
+    plt.close("all")
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
