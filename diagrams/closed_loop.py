@@ -6,6 +6,20 @@ Torques reach the plant through its applied-generalized-force input: the base's
 planar joint is multi-DoF and cannot carry a JointActuator, so one MatrixGain
 maps the reduced torques [tau0, tau1, tau2] (+ the disturbance d) onto the
 plant's generalized velocities (zero on the base translation).
+
+`AddClosedLoop` is six named steps over typed configurations:
+
+1. `AddPlant`: the plant and its reduced q, v, vdot outputs (+ nominal model);
+2. `AddSources`: the desired trajectory and the external disturbance;
+3. `AddController`: dispatched on the TYPE of `ControllerConfigFromScenario
+   (scenario)` (diagrams.controllers, one builder per controller kind);
+4. `AddActuation`: tau_c + d -> the plant's generalized forces;
+5. `AddMonitors`: the lumped disturbance (13) and the tracking integrals;
+6. `AddLoggers`: one logger per signal of `LoggedPorts`.
+
+Simulation and analysis are separate: `SimulateClosedLoop` integrates and
+returns the logs and integrator statistics; its metrics come from
+`diagrams.analysis.AnalyzeRun`, which takes logs only (no simulation).
 """
 
 import dataclasses
@@ -16,38 +30,42 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import (
-    LogVectorOutput,
-    MatrixGain,
-    VectorLogSink,
-)
+from pydrake.systems.primitives import LogVectorOutput, MatrixGain, VectorLogSink
 
-from diagrams.composition import (
-    AddReducedStateOutputs,
-    AddReducedTorqueInput,
-    ControllerTorqueOutput,
+from diagrams.analysis import (  # noqa: F401  (SETTLING_THRESHOLDS, re-exported)
+    SETTLING_THRESHOLDS,
+    AnalyzeRun,
+    ObserverConditionViolations,
+    ReadLogs,
+    ReadTrackingIntegrals,
+)
+from diagrams.composition import AddReducedStateOutputs, AddReducedTorqueInput
+from diagrams.controllers import (
+    AddController,
+    ControllerConfigFromScenario,
+    ControllerPorts,
+    LoopSignals,
+    RobustControl,
 )
 from diagrams.scenario import Scenario, ValidateScenario
-from diagrams.sources import AddDesiredTrajectory, AddExternalDisturbance
+from diagrams.sources import (
+    AddDesiredTrajectory,
+    AddExternalDisturbance,
+    DesiredTrajectoryPorts,
+    DisturbancePorts,
+)
 from models import ResolveModelPath
 from systems.arguments import RequireFinitePositive, RequireInstance
 from systems.free_flying_plant import AddFreeFlyingPlant
-from systems.hybrid_robust_controller import HybridRobustFixedTimeController
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
-from systems.plant_acceleration_model import PlantAccelerationModel
 from systems.reduced_dynamics import ReducedDynamics
-from systems.robust_controller import RobustFixedTimeController
-from systems.sampled_robust_controller import SampledRobustFixedTimeController
-from systems.tracking_controllers import FixedTimePDController, SlidingModeController
-from systems.tracking_metrics import CalcSettlingTime, TrackingMetrics
-
-#: Settling-time thresholds (rad) that SimulateClosedLoop reports, by name.
-SETTLING_THRESHOLDS = {"1e-3": 1e-3, "1e-4": 1e-4}
+from systems.tracking_metrics import TrackingMetrics
 
 
 @dataclasses.dataclass
 class ClosedLoop:
-    """Handles to the systems `AddClosedLoop` added (`diagram` once built)."""
+    """Handles to the systems `AddClosedLoop` added (`diagram` once built);
+    `control` is the typed controller configuration (diagrams.controllers)."""
 
     scenario: Scenario
     plant: MultibodyPlant
@@ -59,6 +77,7 @@ class ClosedLoop:
     ports: dict[str, OutputPort]
     loggers: dict[str, VectorLogSink]
     diagram: Diagram | None = None
+    control: object = None
 
     def SetInitialConditions(self, root_context: Context) -> None:
         """Sets the plant to the scenario's reduced (q0, v0) with zero linear
@@ -66,7 +85,7 @@ class ClosedLoop:
         scenario = self.scenario
         plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
         self.actual.SetReducedState(plant_context, scenario.q0, scenario.v0)
-        if scenario.controller == "robust":
+        if isinstance(self.control, RobustControl):
             v_d0 = self.ports["v_d"].Eval(
                 self.ports["v_d"].get_system().GetMyContextFromRoot(root_context)
             )
@@ -77,171 +96,174 @@ class ClosedLoop:
             )
 
 
-def _check_sizes(scenario: Scenario, n: int, meaning: str) -> None:
+@dataclasses.dataclass
+class PlantPorts:
+    """Step 1's result: the actual plant, its reduced model and reduced
+    q, v, vdot outputs, and the nominal model the controller uses."""
+
+    plant: MultibodyPlant
+    actual: ReducedDynamics
+    nominal: ReducedDynamics
+    q: OutputPort
+    v: OutputPort
+    vdot: OutputPort
+
+
+@dataclasses.dataclass
+class Monitors:
+    """Step 5's result: the lumped-disturbance monitor and the tracking metrics."""
+
+    lumped_disturbance: LumpedDisturbanceMonitor
+    tracking: TrackingMetrics
+
+
+def _CheckSizes(scenario: Scenario, actual: ReducedDynamics, nominal: ReducedDynamics):
+    n = nominal.num_reduced()
     for name in ("q0", "v0"):
         size = len(getattr(scenario, name))
         if size != n:
             raise ValueError(
                 f"Scenario.{name} has {size} entries; the controller model has n={n} "
-                f"reduced coordinates {meaning}"
+                "reduced coordinates [base attitude, joint angles]"
             )
-
-
-def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
-    """Adds the closed loop of `scenario` to `builder`; returns the handles. The
-    scenario is checked again (it may have been changed since it was built)."""
-    scenario = ValidateScenario(RequireInstance("scenario", scenario, Scenario))
-    actual_handles = AddFreeFlyingPlant(
-        builder, sdf_path=ResolveModelPath(scenario.plant_model), name="plant"
-    )
-    plant = actual_handles.plant
-    actual = ReducedDynamics(plant)
-    nominal = ReducedDynamics.FromSdf(ResolveModelPath(scenario.controller_model))
-    n = nominal.num_reduced()
-    _check_sizes(scenario, n, "[base attitude, joint angles]")
     if actual.num_reduced() != n:
         raise ValueError(
             f"plant model {scenario.plant_model!r} has {actual.num_reduced()} reduced "
             f"coordinates, controller model {scenario.controller_model!r} has {n}"
         )
 
-    # Plant state -> reduced q, v; plant acceleration -> reduced vdot.
+
+def AddPlant(builder: DiagramBuilder, scenario: Scenario) -> PlantPorts:
+    """Step 1: the ACTUAL plant with its reduced q, v (plant state selector) and
+    vdot (generalized-acceleration selector) outputs; the NOMINAL model."""
+    plant = AddFreeFlyingPlant(
+        builder, sdf_path=ResolveModelPath(scenario.plant_model), name="plant"
+    ).plant
+    actual = ReducedDynamics(plant)
+    nominal = ReducedDynamics.FromSdf(ResolveModelPath(scenario.controller_model))
+    _CheckSizes(scenario, actual, nominal)
     state = AddReducedStateOutputs(builder, plant=plant, reduced=actual)
-    q_port, v_port = state.q, state.v
-    acceleration_selector = np.zeros((n, plant.num_velocities()))
-    acceleration_selector[np.arange(n), actual.reduced_velocity_indices()] = 1.0
-    to_vdot = builder.AddNamedSystem("reduced_vdot", MatrixGain(acceleration_selector))
+    n = actual.num_reduced()
+    selector = np.zeros((n, plant.num_velocities()))
+    selector[np.arange(n), actual.reduced_velocity_indices()] = 1.0
+    to_vdot = builder.AddNamedSystem("reduced_vdot", MatrixGain(selector))
     builder.Connect(
         plant.get_generalized_acceleration_output_port(), to_vdot.get_input_port()
     )
+    return PlantPorts(
+        plant, actual, nominal, state.q, state.v, to_vdot.get_output_port()
+    )
 
+
+def AddSources(
+    builder: DiagramBuilder, scenario: Scenario, n: int
+) -> tuple[DesiredTrajectoryPorts, DisturbancePorts]:
+    """Step 2: the desired trajectory q_d(t) (and derivatives) and d(t)."""
     desired = AddDesiredTrajectory(
         builder,
         scenario.desired,
         size=n,
         start_time=scenario.simulator_config.start_time,
     )
-    disturbance = AddExternalDisturbance(builder, scenario.disturbance, size=n)
+    return desired, AddExternalDisturbance(builder, scenario.disturbance, size=n)
 
-    if scenario.controller == "robust" and scenario.robust_integration == "raw":
-        controller = builder.AddSystem(
-            RobustFixedTimeController(
-                nominal=nominal,
-                pd_parameters=scenario.fixed_time_pd,
-                observer_parameters=scenario.observer,
-            )
-        )
-    elif scenario.controller == "robust" and (
-        scenario.robust_integration == "sampled_data"
-    ):
-        controller = builder.AddSystem(
-            SampledRobustFixedTimeController(
-                nominal=nominal,
-                pd_parameters=scenario.fixed_time_pd,
-                observer_parameters=scenario.observer,
-                period=scenario.sampling_period,
-            )
-        )
-    elif scenario.controller == "robust":
-        controller = builder.AddSystem(
-            HybridRobustFixedTimeController(
-                nominal=nominal,
-                pd_parameters=scenario.fixed_time_pd,
-                observer_parameters=scenario.observer,
-                integration=scenario.event_driven,
-            )
-        )
-        plant_model = builder.AddSystem(
-            PlantAccelerationModel(
-                plant_dynamics=actual, time_step=scenario.event_driven.rate_time_step
-            )
-        )
-        for name, port in (
-            ("q", q_port),
-            ("v", v_port),
-            ("d", disturbance.d),
-            ("d_rate", disturbance.d_rate),
-            ("vdot", to_vdot.get_output_port()),
-        ):
-            builder.Connect(port, plant_model.GetInputPort(name))
-        builder.Connect(desired.j_d, controller.GetInputPort("j_d"))
-        for name in ("acceleration_model", "acceleration_model_rate"):
-            builder.Connect(
-                plant_model.GetOutputPort(name), controller.GetInputPort(name)
-            )
-    elif scenario.controller == "pd_like":
-        controller = builder.AddSystem(
-            FixedTimePDController(nominal=nominal, parameters=scenario.fixed_time_pd)
-        )
-    else:
-        controller = builder.AddSystem(
-            SlidingModeController(nominal=nominal, parameters=scenario.sliding_mode)
-        )
-    tau_port = ControllerTorqueOutput(controller)
-    for name, port in (
-        ("q", q_port),
-        ("v", v_port),
-        ("q_d", desired.q_d),
-        ("v_d", desired.v_d),
-        ("a_d", desired.a_d),
-    ):
-        builder.Connect(port, controller.GetInputPort(name))
 
-    # tau_c + d -> the plant's generalized forces.
+def AddActuation(
+    builder: DiagramBuilder, plant: PlantPorts, tau: OutputPort, d: OutputPort
+) -> None:
+    """Step 4: tau_c + d -> the plant's applied generalized forces."""
     torque = AddReducedTorqueInput(
-        builder, plant=plant, reduced=actual, external_torque=True
+        builder, plant=plant.plant, reduced=plant.actual, external_torque=True
     )
-    builder.Connect(tau_port, torque.tau)
-    builder.Connect(disturbance.d, torque.external_torque)
+    builder.Connect(tau, torque.tau)
+    builder.Connect(d, torque.external_torque)
 
-    monitor = builder.AddSystem(LumpedDisturbanceMonitor(nominal=nominal))
-    for name, port in (
-        ("q", q_port),
-        ("v", v_port),
-        ("vdot", to_vdot.get_output_port()),
-        ("tau", tau_port),
-    ):
+
+def AddMonitors(
+    builder: DiagramBuilder,
+    scenario: Scenario,
+    plant: PlantPorts,
+    desired: DesiredTrajectoryPorts,
+    tau: OutputPort,
+) -> Monitors:
+    """Step 5: the lumped disturbance (13) of the nominal model, and the
+    IAE/ITAE integrals of the tracking error."""
+    monitor = builder.AddSystem(LumpedDisturbanceMonitor(nominal=plant.nominal))
+    for name, port in (("q", plant.q), ("v", plant.v), ("vdot", plant.vdot),
+                       ("tau", tau)):  # fmt: skip
         builder.Connect(port, monitor.GetInputPort(name))
-
     metrics = builder.AddSystem(
-        TrackingMetrics(size=n, start_time=scenario.simulator_config.start_time)
+        TrackingMetrics(
+            size=plant.nominal.num_reduced(),
+            start_time=scenario.simulator_config.start_time,
+        )
     )
-    for name, port in (("q", q_port), ("v", v_port), ("q_d", desired.q_d),
+    for name, port in (("q", plant.q), ("v", plant.v), ("q_d", desired.q_d),
                        ("v_d", desired.v_d)):  # fmt: skip
         builder.Connect(port, metrics.GetInputPort(name))
+    return Monitors(monitor, metrics)
 
-    ports = {
-        "q": q_port,
-        "v": v_port,
+
+def LoggedPorts(
+    plant: PlantPorts,
+    desired: DesiredTrajectoryPorts,
+    disturbance: DisturbancePorts,
+    controller: ControllerPorts,
+    monitors: Monitors,
+) -> dict[str, OutputPort]:
+    """The closed loop's named signals: the reduced state, the desired
+    trajectory, the torque, d, the lumped disturbance, the controller's own."""
+    return {
+        "q": plant.q,
+        "v": plant.v,
         "q_d": desired.q_d,
         "v_d": desired.v_d,
         "a_d": desired.a_d,
-        "tau": tau_port,
+        "tau": controller.tau,
         "d": disturbance.d,
-        "delta": monitor.GetOutputPort("delta"),
+        "delta": monitors.lumped_disturbance.GetOutputPort("delta"),
+        **controller.outputs,
     }
-    if scenario.controller == "robust":
-        for name in ("deltahat", "vhat_e"):
-            ports[name] = controller.GetOutputPort(name)
-        if scenario.robust_integration == "event_driven":
-            for name in ("observer_sliding", "arrived", "observer_condition"):
-                ports[name] = controller.GetOutputPort(name)
+
+
+def AddLoggers(
+    builder: DiagramBuilder, ports: dict[str, OutputPort], period: float
+) -> dict[str, VectorLogSink]:
+    """Step 6: a VectorLogSink "<name>_logger" per signal but a_d."""
     loggers = {}
     for name, port in ports.items():
         if name == "a_d":
             continue
-        loggers[name] = LogVectorOutput(port, builder, scenario.logging_period)
+        loggers[name] = LogVectorOutput(port, builder, period)
         loggers[name].set_name(f"{name}_logger")
+    return loggers
+
+
+def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
+    """Adds the closed loop of `scenario` to `builder`; returns the handles. The
+    scenario is checked again (it may have been changed since it was built)."""
+    scenario = ValidateScenario(RequireInstance("scenario", scenario, Scenario))
+    control = ControllerConfigFromScenario(scenario)
+    plant = AddPlant(builder, scenario)
+    desired, disturbance = AddSources(builder, scenario, plant.nominal.num_reduced())
+    loop = LoopSignals(plant.actual, plant.nominal, plant.q, plant.v, plant.vdot,
+                       desired, disturbance)  # fmt: skip
+    controller = AddController(control, builder, loop)
+    AddActuation(builder, plant, controller.tau, disturbance.d)
+    monitors = AddMonitors(builder, scenario, plant, desired, controller.tau)
+    ports = LoggedPorts(plant, desired, disturbance, controller, monitors)
+    loggers = AddLoggers(builder, ports, scenario.logging_period)
     return ClosedLoop(
         scenario=scenario,
-        plant=plant,
-        actual=actual,
-        nominal=nominal,
-        controller=controller,
-        monitor=monitor,
-        metrics=metrics,
+        plant=plant.plant,
+        actual=plant.actual,
+        nominal=plant.nominal,
+        controller=controller.system,
+        monitor=monitors.lumped_disturbance,
+        metrics=monitors.tracking,
         ports=ports,
         loggers=loggers,
+        control=control,
     )
 
 
@@ -257,8 +279,9 @@ def MakeClosedLoop(scenario: Scenario) -> ClosedLoop:
 @dataclasses.dataclass
 class SimulationResult:
     """Logged signals (rows: samples, one per integrator step unless the scenario
-    sets a logging period), the metrics of `TrackingMetrics` at the end,
-    integrator statistics, and the wall time of the simulation."""
+    sets a logging period), the metrics (`AnalyzeRun` of the logs and of the
+    `TrackingMetrics` integrals at the end), integrator statistics, and the
+    wall time of the simulation."""
 
     t: np.ndarray
     signals: dict[str, np.ndarray]
@@ -268,44 +291,12 @@ class SimulationResult:
     #: False if the monitor stopped the simulation early (`stopped` says why).
     complete: bool = True
     stopped: str | None = None
+    #: The TrackingMetrics integrals at the end (ReadTrackingIntegrals), so that
+    #: AnalyzeRun(t, signals, integrals) gives `metrics` again.
+    integrals: dict | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
-
-
-def _Crossing(t: np.ndarray, excess: np.ndarray, k: int, k1: int) -> float:
-    """Where `excess` crosses zero between samples k and k1 (linearly)."""
-    if excess[k] == excess[k1]:
-        return float(t[k])
-    return float(t[k] + (t[k1] - t[k]) * excess[k] / (excess[k] - excess[k1]))
-
-
-def ObserverConditionViolations(t: np.ndarray, ratio: np.ndarray) -> dict:
-    """Where the logged `observer_condition` (|d delta_i / dt| / (mu2 / 2) on the
-    motion with coordinate i sliding) exceeds 1, per coordinate i (a key "i" only
-    for coordinates that violate it): "intervals" [[start, end], ...] (s, the
-    crossings of 1 interpolated linearly between the logged steps), their
-    "total_time" and the "peak_ratio" over the logged steps."""
-    violations = {}
-    for i in range(ratio.shape[1]):
-        excess = ratio[:, i] - 1.0
-        above = excess > 0.0
-        if not above.any():
-            continue
-        edges = np.flatnonzero(np.diff(above.astype(int)))
-        starts = ([0] if above[0] else []) + [k + 1 for k in edges if above[k + 1]]
-        ends = [k for k in edges if above[k]] + ([len(t) - 1] if above[-1] else [])
-        intervals = [
-            [_Crossing(t, excess, a - 1, a) if a > 0 else float(t[0]),
-             _Crossing(t, excess, b, b + 1) if b < len(t) - 1 else float(t[-1])]
-            for a, b in zip(starts, ends, strict=True)
-        ]  # fmt: skip
-        violations[str(i)] = {
-            "intervals": intervals,
-            "total_time": float(sum(end - start for start, end in intervals)),
-            "peak_ratio": float(ratio[above, i].max()),
-        }
-    return violations
 
 
 def SimulateClosedLoop(
@@ -324,7 +315,8 @@ def SimulateClosedLoop(
     `detail` = (seconds, max_step_size) caps the step size over the first
     seconds (the observer's transient) at max_step_size or the scenario's own
     max_step_size, whichever is smaller, so that the per-step log resolves it for
-    figures. For an event-driven robust controller, metrics has
+    figures. The metrics are `diagrams.analysis.AnalyzeRun(t, signals,
+    integrals)`. For an event-driven robust controller, metrics has
     "observer_condition_violations" (see `ObserverConditionViolations`), and a
     warning is issued when it is not empty."""
     scenario = closed_loop.scenario
@@ -375,36 +367,20 @@ def SimulateClosedLoop(
         "largest_step_size": integrator.get_largest_step_size_taken(),
         "smallest_adapted_step_size": integrator.get_smallest_adapted_step_size_taken(),
     }
-    signals = {}
-    t = None
-    for name, logger in closed_loop.loggers.items():
-        log = logger.FindLog(context)
-        t = log.sample_times().copy() if t is None else t
-        signals[name] = log.data().T.copy()
-    metrics_context = closed_loop.metrics.GetMyContextFromRoot(context)
-    metrics = {
-        key: value.tolist()
-        for key, value in closed_loop.metrics.GetIntegrals(metrics_context).items()
-    }
-    q_e, v_e = signals["q"] - signals["q_d"], signals["v"] - signals["v_d"]
-    for label, threshold in SETTLING_THRESHOLDS.items():
-        metrics[f"settling_time_{label}"] = CalcSettlingTime(t, q_e, v_e, threshold)
-    metrics["final_abs_q_error"] = np.abs(q_e[-1]).tolist()
-    metrics["max_abs_tau"] = np.abs(signals["tau"]).max(axis=0).tolist()
-    if "observer_condition" in signals:
-        violations = ObserverConditionViolations(t, signals["observer_condition"])
-        metrics["observer_condition_violations"] = violations
-        if violations:
-            warnings.warn(
-                "the disturbance violates the observer's condition |d delta_i/dt| "
-                "<= mu2/2 (no sliding there): "
-                + "; ".join(
-                    f"q{i} for {v['total_time']:.6g} s, peak "
-                    f"{v['peak_ratio']:.4g} x mu2/2"
-                    for i, v in violations.items()
-                ),  # fmt: skip
-                stacklevel=2,
-            )
+    t, signals = ReadLogs(closed_loop, context)
+    integrals = ReadTrackingIntegrals(closed_loop, context)
+    metrics = AnalyzeRun(t, signals, integrals)
+    violations = metrics.get("observer_condition_violations")
+    if violations:
+        warnings.warn(
+            "the disturbance violates the observer's condition |d delta_i/dt| "
+            "<= mu2/2 (no sliding there): "
+            + "; ".join(
+                f"q{i} for {v['total_time']:.6g} s, peak {v['peak_ratio']:.4g} x mu2/2"
+                for i, v in violations.items()
+            ),
+            stacklevel=2,
+        )
     return SimulationResult(
         t=t,
         signals=signals,
@@ -413,4 +389,5 @@ def SimulateClosedLoop(
         wall_seconds=wall,
         complete=stopped is None,
         stopped=stopped,
+        integrals=integrals,
     )

@@ -5,7 +5,18 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import SimulatorConfig
 
+from diagrams.analysis import AnalyzeRun
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
+from diagrams.controllers import (
+    AddController,
+    ControllerConfigFromScenario,
+    PdLikeControl,
+    RobustControl,
+    RobustEventDrivenControl,
+    RobustRawControl,
+    RobustSampledDataControl,
+    SlidingModeControl,
+)
 from diagrams.scenario import (
     CONTROLLERS,
     DesiredTrajectory,
@@ -231,3 +242,44 @@ def test_the_committed_paper_scenario_is_the_default():
 
     path = Path(studies.__file__).parent / "paper.yaml"
     assert DumpScenario(LoadScenario(filename=str(path))) == DumpScenario(Scenario())
+
+
+@pytest.mark.parametrize(
+    "controller, integration, config_type",
+    [
+        ("robust", "event_driven", RobustEventDrivenControl),
+        ("robust", "raw", RobustRawControl),
+        ("robust", "sampled_data", RobustSampledDataControl),
+        ("pd_like", "sampled_data", PdLikeControl),
+        ("sliding_mode", "raw", SlidingModeControl),
+    ],
+)
+def test_the_scenario_strings_resolve_to_one_typed_configuration(
+    controller, integration, config_type
+):
+    scenario = Scenario(controller=controller, robust_integration=integration)
+    config = ControllerConfigFromScenario(scenario)
+    assert type(config) is config_type
+    assert isinstance(config, RobustControl) == (controller == "robust")
+    assert type(MakeClosedLoop(scenario).control) is config_type
+
+
+def test_the_controller_builder_dispatches_on_the_configuration_type():
+    from pydrake.systems.framework import DiagramBuilder
+
+    with pytest.raises(TypeError, match="no controller for a str"):
+        AddController("robust", DiagramBuilder(), None)
+
+
+def test_the_metrics_are_an_analysis_of_the_logs_alone():
+    """AnalyzeRun of the returned logs and integrals gives the reported metrics
+    again, without simulating; without integrals it omits IAE/ITAE."""
+    result = SimulateClosedLoop(
+        MakeClosedLoop(Scenario(duration=0.5, simulator_config=_config()))
+    )
+    again = AnalyzeRun(result.t, result.signals, result.integrals)
+    assert again == result.metrics
+    assert "observer_condition_violations" in again
+    logs_only = AnalyzeRun(result.t, result.signals)
+    assert "iae_q" not in logs_only
+    assert logs_only["max_abs_tau"] == result.metrics["max_abs_tau"]

@@ -1,0 +1,103 @@
+"""The metrics of a closed-loop run, computed from its logs (no simulation).
+
+`AnalyzeRun(t, signals, integrals)` takes the logged signals (as
+`SimulationResult.t` and `.signals`, or a stored run's arrays) and the
+`TrackingMetrics` integrals at the end (`ReadTrackingIntegrals`); it returns
+the metrics dict `SimulateClosedLoop` reports: iae_q, iae_v, itae_q, itae_v,
+settling times, the final |q_e|, max |tau|, and, when `observer_condition` was
+logged, the observer-condition violations. `ReadLogs` and
+`ReadTrackingIntegrals` take them out of a simulated context.
+"""
+
+import numpy as np
+from pydrake.systems.framework import Context
+
+from systems.tracking_metrics import CalcSettlingTime
+
+#: Settling-time thresholds (rad) that AnalyzeRun reports, by name.
+SETTLING_THRESHOLDS = {"1e-3": 1e-3, "1e-4": 1e-4}
+
+
+def ReadLogs(closed_loop, context: Context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(t (N,), {name: (N, size)}) of `closed_loop`'s loggers in the root
+    `context` (copies)."""
+    signals = {}
+    t = None
+    for name, logger in closed_loop.loggers.items():
+        log = logger.FindLog(context)
+        t = log.sample_times().copy() if t is None else t
+        signals[name] = log.data().T.copy()
+    return t, signals
+
+
+def ReadTrackingIntegrals(closed_loop, context: Context) -> dict[str, list[float]]:
+    """The IAE/ITAE integrals of `closed_loop`'s TrackingMetrics in the root
+    `context`: {"iae_q", "iae_v", "itae_q", "itae_v"}, each a list of n."""
+    metrics_context = closed_loop.metrics.GetMyContextFromRoot(context)
+    return {
+        key: np.asarray(value).tolist()
+        for key, value in closed_loop.metrics.GetIntegrals(metrics_context).items()
+    }
+
+
+def _Crossing(t: np.ndarray, excess: np.ndarray, k: int, k1: int) -> float:
+    """Where `excess` crosses zero between samples k and k1 (linearly)."""
+    if excess[k] == excess[k1]:
+        return float(t[k])
+    return float(t[k] + (t[k1] - t[k]) * excess[k] / (excess[k] - excess[k1]))
+
+
+def ObserverConditionViolations(t: np.ndarray, ratio: np.ndarray) -> dict:
+    """Where the logged `observer_condition` (|d delta_i / dt| / (mu2 / 2) on the
+    motion with coordinate i sliding) exceeds 1, per coordinate i (a key "i" only
+    for coordinates that violate it): "intervals" [[start, end], ...] (s, the
+    crossings of 1 interpolated linearly between the logged steps), their
+    "total_time" and the "peak_ratio" over the logged steps."""
+    violations = {}
+    for i in range(ratio.shape[1]):
+        excess = ratio[:, i] - 1.0
+        above = excess > 0.0
+        if not above.any():
+            continue
+        edges = np.flatnonzero(np.diff(above.astype(int)))
+        starts = ([0] if above[0] else []) + [k + 1 for k in edges if above[k + 1]]
+        ends = [k for k in edges if above[k]] + ([len(t) - 1] if above[-1] else [])
+        intervals = [
+            [_Crossing(t, excess, a - 1, a) if a > 0 else float(t[0]),
+             _Crossing(t, excess, b, b + 1) if b < len(t) - 1 else float(t[-1])]
+            for a, b in zip(starts, ends, strict=True)
+        ]  # fmt: skip
+        violations[str(i)] = {
+            "intervals": intervals,
+            "total_time": float(sum(end - start for start, end in intervals)),
+            "peak_ratio": float(ratio[above, i].max()),
+        }
+    return violations
+
+
+def AnalyzeRun(
+    t: np.ndarray,
+    signals: dict[str, np.ndarray],
+    integrals: dict | None = None,
+) -> dict:
+    """The metrics of one run from its logs: `t` (N,), `signals` with at least
+    q, q_d, v, v_d, tau ((N, n) each; observer_condition if logged) and the
+    TrackingMetrics `integrals` (IAE/ITAE, copied first; omitted if None)."""
+    metrics = {key: list(value) for key, value in (integrals or {}).items()}
+    q_e, v_e = signals["q"] - signals["q_d"], signals["v"] - signals["v_d"]
+    for label, threshold in SETTLING_THRESHOLDS.items():
+        metrics[f"settling_time_{label}"] = CalcSettlingTime(t, q_e, v_e, threshold)
+    metrics["final_abs_q_error"] = np.abs(q_e[-1]).tolist()
+    metrics["max_abs_tau"] = np.abs(signals["tau"]).max(axis=0).tolist()
+    if "observer_condition" in signals:
+        metrics["observer_condition_violations"] = ObserverConditionViolations(
+            t, signals["observer_condition"]
+        )
+    return metrics
+
+
+def AnalyzeContext(closed_loop, context: Context) -> dict:
+    """`AnalyzeRun` of `closed_loop`'s logs and integrals in a simulated root
+    `context`."""
+    t, signals = ReadLogs(closed_loop, context)
+    return AnalyzeRun(t, signals, ReadTrackingIntegrals(closed_loop, context))
