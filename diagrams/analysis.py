@@ -6,7 +6,10 @@
 the metrics dict `SimulateClosedLoop` reports: iae_q, iae_v, itae_q, itae_v,
 settling times, the final |q_e|, max |tau|, and, when `observer_condition` was
 logged, the observer-condition violations. `ReadLogs` and
-`ReadTrackingIntegrals` take them out of a simulated context.
+`ReadTrackingIntegrals` take them out of a simulated context. A stored run
+(studies' runs/*.npz: t, q, v, q_d, v_d, tau) is analysed the same way without
+re-simulating: `AnalyzeRun(run["t"], run)` (no IAE/ITAE, which need the
+integrals).
 """
 
 import numpy as np
