@@ -31,8 +31,10 @@ from diagrams.scenario import Scenario, ValidateScenario
 from diagrams.sources import AddDesiredTrajectory, AddExternalDisturbance
 from models import ResolveModelPath
 from systems.arguments import RequireFinitePositive, RequireInstance
+from systems.event_driven.robust_loop import (
+    EventDrivenRobustLoop as HybridRobustFixedTimeController,
+)
 from systems.free_flying_plant import AddFreeFlyingPlant
-from systems.hybrid_robust_controller import HybridRobustFixedTimeController
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
 from systems.plant_acceleration_model import PlantAccelerationModel
 from systems.reduced_dynamics import ReducedDynamics

@@ -17,18 +17,21 @@ from systems.arguments import (
     RequireFinitePositive,
     RequireInstance,
 )
+from systems.event_driven.integration import (
+    LOOSEST_SUPPORTED_ACCURACY,
+    EventDrivenIntegration,
+)
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
     SlidingModeParameters,
 )
-from systems.sliding_modes import LOOSEST_SUPPORTED_ACCURACY, EventDrivenIntegration
 
 CONTROLLERS = ("robust", "pd_like", "sliding_mode")
 ROBUST_INTEGRATIONS = ("event_driven", "raw", "sampled_data")
 
-# LOOSEST_SUPPORTED_ACCURACY (systems.sliding_modes) is the loosest integrator
-# accuracy the convergence study (python -m studies.convergence: 1e-3 to 1e-8
+# LOOSEST_SUPPORTED_ACCURACY (systems.event_driven.integration) is the loosest
+# integrator accuracy the convergence study (python -m studies.convergence: 1e-3 to 1e-8
 # against a 1e-9 reference) checks; a Scenario refuses a looser one for every
 # controller. Looser ones silently give wrong physics: with the event-driven
 # robust loop, accuracy 0.1 ends case 1 with |q_e| = 1.6 rad after torques of
@@ -144,7 +147,7 @@ class Scenario:
     # the conventional comparison. Default "robust", the paper's proposal.
     controller: str = "robust"
     # How the "robust" controller is integrated (ignored by the others), one of
-    # ROBUST_INTEGRATIONS: "event_driven" (HybridRobustFixedTimeController,
+    # ROBUST_INTEGRATIONS: "event_driven" (EventDrivenRobustLoop,
     # exact and fast, tolerances in `event_driven`); "raw"
     # (RobustFixedTimeController, the plain right-hand side left to the
     # integrator); "sampled_data" (SampledRobustFixedTimeController, torque

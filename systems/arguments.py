@@ -64,3 +64,17 @@ def Validated(parameters):
     """A re-validated copy of a parameters dataclass (running __post_init__ again,
     e.g. after a YAML load filled the fields of a default instance)."""
     return dataclasses.replace(parameters)
+
+
+def ObserverEstimateVector(n: int, *, vhat_e, deltahat) -> np.ndarray:
+    """[vhat_e; deltahat] as one vector, each checked to have shape (n,) and
+    finite entries (a NaN would propagate through every later step)."""
+    vhat_e, deltahat = np.asarray(vhat_e, float), np.asarray(deltahat, float)
+    for name, value in (("vhat_e", vhat_e), ("deltahat", deltahat)):
+        if value.shape != (n,):
+            raise ValueError(f"{name} has shape {value.shape}, expected ({n},)")
+        if not np.isfinite(value).all():
+            raise ValueError(
+                f"{name}={value.tolist()} must be finite (an initial estimate)"
+            )
+    return np.concatenate([vhat_e, deltahat])

@@ -15,27 +15,28 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from systems.arguments import RequireInstance, ValidatedArgument
+from systems.arguments import ObserverEstimateVector, RequireInstance, ValidatedArgument
+from systems.event_driven.integration import (
+    ContextAccuracy,
+    EventDrivenIntegration,
+)
+from systems.event_driven.observer_modes import (
+    ApproachWitness,
+    CalcFreeObserverRates,
+    CanSlide,
+    CrossingWitness,
+    EntryTolerance,
+    ExitWitness,
+    FreeTransition,
+    InitialObserverModes,
+    ObserverModes,
+)
 from systems.fixed_time_laws import (
     CalcObserverRates,
     FixedTimeObserverParameters,
 )
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.reduced_dynamics import ReducedDynamics
-from systems.sliding_modes import (
-    ApproachWitness,
-    CalcFreeObserverRates,
-    CanSlide,
-    ContextAccuracy,
-    CrossingWitness,
-    EntryTolerance,
-    EventDrivenIntegration,
-    ExitWitness,
-    FreeTransition,
-    InitialObserverModes,
-    ObserverEstimateVector,
-    ObserverModes,
-)
 
 
 class FixedTimeDisturbanceObserver(LeafSystem):
@@ -56,12 +57,12 @@ class FixedTimeDisturbanceObserver(LeafSystem):
     starts from vhat_e(0) = v_e(0), deltahat(0) = 0: see `SetInitialEstimate`.
 
     With ``exact_sliding=True`` the observer integrates its sliding phases
-    exactly instead of letting the integrator chatter (see systems.sliding_modes):
+    exactly instead of letting the integrator chatter (see systems.event_driven):
     it then takes the true lumped disturbance and its rate as inputs ``delta``,
     ``delta_rate`` (known in an open-loop test or estimation problem) and, while a
     coordinate slides, outputs the Filippov values vhat_e,i = v_e,i, deltahat_i =
     delta_i. Its outputs then also depend on v, v_d and delta, so it is meant for
-    open-loop use; the robust closed loop uses `HybridRobustFixedTimeController`.
+    open-loop use; the robust closed loop uses `EventDrivenRobustLoop`.
     Its ``sliding`` output flags the sliding coordinates (1.0) for logging. Like
     every witness function, the exit test is sampled at the integrator's step
     ends: a `max_step_size` shorter than the excursions of |delta_rate| above

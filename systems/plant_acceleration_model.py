@@ -10,9 +10,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
 from systems.arguments import RequireFinitePositive, RequireInstance
+from systems.event_driven.integration import EventDrivenIntegration
 from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_dynamics import ReducedDynamics
-from systems.sliding_modes import EventDrivenIntegration
 
 
 @dataclasses.dataclass

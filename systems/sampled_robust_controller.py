@@ -32,7 +32,12 @@ from pydrake.systems.framework import (
     OutputPort,
 )
 
-from systems.arguments import RequireFinitePositive, RequireInstance, ValidatedArgument
+from systems.arguments import (
+    ObserverEstimateVector,
+    RequireFinitePositive,
+    RequireInstance,
+    ValidatedArgument,
+)
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
@@ -43,7 +48,6 @@ from systems.fixed_time_laws import (
 )
 from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_dynamics import ReducedDynamics
-from systems.sliding_modes import ObserverEstimateVector
 
 
 def _SolveMagnitude(p: FixedTimeObserverParameters, period: float, r: float) -> float:

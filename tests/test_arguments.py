@@ -12,12 +12,15 @@ from systems.arguments import (
     IsNumber,
     RequireFinitePositive,
 )
+from systems.event_driven.integration import (
+    EventDrivenIntegration,
+    RequireSupportedAccuracy,
+)
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
     SlidingModeParameters,
 )
-from systems.sliding_modes import EventDrivenIntegration, RequireSupportedAccuracy
 
 REFUSED = [True, False, np.bool_(True), math.nan, math.inf, -math.inf, 0.0, -1.0, "1"]
 ACCEPTED = [1, 0.5, np.float64(2.0), np.float32(0.25), np.int64(3)]

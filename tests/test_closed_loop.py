@@ -14,7 +14,7 @@ from diagrams.scenario import (
     LoadScenario,
     Scenario,
 )
-from systems.hybrid_robust_controller import HybridRobustFixedTimeController
+from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.robust_controller import RobustFixedTimeController
 from systems.tracking_controllers import FixedTimePDController, SlidingModeController
 
@@ -28,7 +28,7 @@ def _config(accuracy=1e-6):
 @pytest.mark.parametrize(
     "controller, integration, kind",
     [
-        ("robust", "event_driven", HybridRobustFixedTimeController),
+        ("robust", "event_driven", EventDrivenRobustLoop),
         ("robust", "raw", RobustFixedTimeController),
         ("pd_like", "event_driven", FixedTimePDController),
         ("sliding_mode", "event_driven", SlidingModeController),

@@ -10,9 +10,9 @@ from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.composition import AddFreeFlyerController, FreeFlyerControllerPorts
 from diagrams.scenario import PAPER_CASES, ExternalDisturbance, Scenario
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
+from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 from systems.free_flying_plant import AddFreeFlyingPlant
-from systems.hybrid_robust_controller import HybridRobustFixedTimeController
 from systems.reduced_dynamics import ReducedDynamics
 from systems.sampled_robust_controller import SampledRobustFixedTimeController
 from systems.tracking_controllers import FixedTimePDController, SlidingModeController
@@ -132,7 +132,7 @@ def test_refuses_a_system_without_the_ports():
 
 
 def test_refuses_the_event_driven_controller(nominal):
-    controller = HybridRobustFixedTimeController(
+    controller = EventDrivenRobustLoop(
         nominal=nominal,
         pd_parameters=FixedTimePDParameters(),
         observer_parameters=FixedTimeObserverParameters(),

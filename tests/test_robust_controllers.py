@@ -13,11 +13,16 @@ from reference_equations import sig
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
+from systems.event_driven.integration import (
+    LOOSEST_SUPPORTED_ACCURACY,
+    MAX_ARRIVAL_POSITION_BAND,
+    EventDrivenIntegration,
+)
+from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
 )
-from systems.hybrid_robust_controller import HybridRobustFixedTimeController
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
 from systems.plant_acceleration_model import (
     AffineAcceleration,
@@ -26,11 +31,6 @@ from systems.plant_acceleration_model import (
 )
 from systems.reduced_dynamics import ReducedDynamics
 from systems.robust_controller import RobustFixedTimeController
-from systems.sliding_modes import (
-    LOOSEST_SUPPORTED_ACCURACY,
-    MAX_ARRIVAL_POSITION_BAND,
-    EventDrivenIntegration,
-)
 
 NOMINAL = ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)
 ACTUAL = ReducedDynamics.FromSdf(PLANAR_ACTUAL_SDF)
@@ -127,7 +127,7 @@ def _hybrid_context(rng, dut):
 def test_hybrid_controller_in_free_mode_is_equations_30_and_27():
     """With every coordinate free and its sign held at sgn(vtilde), the hybrid
     controller's torque and observer derivatives are (30) and (27)."""
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     names = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
@@ -172,7 +172,7 @@ def test_hybrid_controller_in_free_mode_is_equations_30_and_27():
 def test_hybrid_controller_sliding_outputs_hold_the_sliding_set():
     """Sliding coordinates output deltahat_i = delta_i for the torque they
     produce, with delta the plant's (reference model) lumped disturbance (13)."""
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     rng = np.random.default_rng(2)
@@ -205,19 +205,17 @@ def test_hybrid_controller_sliding_outputs_hold_the_sliding_set():
 
 def test_hybrid_controller_rejects_bad_arguments():
     with pytest.raises(TypeError, match="observer_parameters must be of type"):
-        HybridRobustFixedTimeController(
-            nominal=NOMINAL, pd_parameters=PD, observer_parameters=PD
-        )
+        EventDrivenRobustLoop(nominal=NOMINAL, pd_parameters=PD, observer_parameters=PD)
     with pytest.raises(ValueError, match=r"entry_tolerance=0.0 must be a finite"):
         EventDrivenIntegration(entry_tolerance=0.0)
     with pytest.raises(TypeError, match="integration must be of type EventDriven"):
-        HybridRobustFixedTimeController(
+        EventDrivenRobustLoop(
             nominal=NOMINAL,
             pd_parameters=PD,
             observer_parameters=OBSERVER,
             integration=OBSERVER,
         )
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     with pytest.raises(ValueError, match=r"vhat_e has shape \(4,\)"):
@@ -303,7 +301,7 @@ def test_hybrid_mode_logic_around_an_arrived_coordinate():
     witnesses stay off (its errors are round-off of zero, their signs are noise)
     until the errors leave the arrival bands, and then start from the signs the
     errors have there."""
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     context, x, _ = _hybrid_context(np.random.default_rng(5), dut)
@@ -336,7 +334,7 @@ def test_robust_controllers_refuse_non_finite_initial_estimates():
         RobustFixedTimeController(
             nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
         ),
-        HybridRobustFixedTimeController(
+        EventDrivenRobustLoop(
             nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
         ),
     ):
@@ -348,14 +346,14 @@ def test_robust_controllers_refuse_non_finite_initial_estimates():
 
 
 def test_non_finite_measurements_are_value_errors_not_drake_assertions():
-    hybrid = HybridRobustFixedTimeController(
+    hybrid = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     context, _, _ = _hybrid_context(np.random.default_rng(6), hybrid)
     hybrid.GetInputPort("v").FixValue(context, [0.0, 0.0, np.nan])
     with pytest.raises(
         ValueError,
-        match=r"hybrid_robust_fixed_time_controller: input v = \[0.0, 0.0, nan\] "
+        match=r"event_driven_robust_loop: input v = \[0.0, 0.0, nan\] "
         "is not finite",
     ):
         hybrid.get_tau_c_output_port().Eval(context)
@@ -378,7 +376,7 @@ def test_non_finite_measurements_are_value_errors_not_drake_assertions():
 
 def _simulate_hybrid_alone(accuracy):
     """The hybrid controller alone on fixed inputs, the context at `accuracy`."""
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     context, _, _ = _hybrid_context(np.random.default_rng(7), dut)
@@ -404,7 +402,7 @@ def test_arrival_bands_stay_small_whatever_the_gains():
     and unchanged for the paper's gains (the stall band 2.5e-4 rad at 1e-3)."""
 
     def bands(pd_parameters):
-        dut = HybridRobustFixedTimeController(
+        dut = EventDrivenRobustLoop(
             nominal=NOMINAL, pd_parameters=pd_parameters, observer_parameters=OBSERVER
         )
         context = dut.CreateDefaultContext()

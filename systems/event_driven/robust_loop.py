@@ -5,7 +5,7 @@ Same law as `RobustFixedTimeController` (the PD-like law (17) compensated by the
 observer (27)), with two additions that change how the trajectory is integrated,
 not what it is:
 
-1. The observer's modes of systems.sliding_modes. While a coordinate slides the
+1. The observer's modes of systems.event_driven. While a coordinate slides the
    exact solution has deltahat_i = delta_i, where delta depends on the torque
    that deltahat itself produces: with tau_c = tau - M* deltahat and the plant's
    vdot = a0 + K tau_c (`PlantAccelerationModel`),
@@ -47,7 +47,24 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from systems.arguments import RequireInstance, ValidatedArgument
+from systems.arguments import ObserverEstimateVector, RequireInstance, ValidatedArgument
+from systems.event_driven.integration import (
+    MAX_ARRIVAL_POSITION_BAND,
+    ContextAccuracy,
+    EventDrivenIntegration,
+)
+from systems.event_driven.observer_modes import (
+    ApproachWitness,
+    CalcFreeObserverRates,
+    CanSlide,
+    CrossingWitness,
+    EntryTolerance,
+    ExitWitness,
+    FreeTransition,
+    InitialObserverModes,
+    ObserverModes,
+    OnSlidingSet,
+)
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
@@ -58,22 +75,6 @@ from systems.fixed_time_laws import (
 from systems.nominal_terms import EvalFiniteInput
 from systems.plant_acceleration_model import AffineAcceleration, AffineAccelerationRate
 from systems.reduced_dynamics import ReducedDynamics
-from systems.sliding_modes import (
-    MAX_ARRIVAL_POSITION_BAND,
-    ApproachWitness,
-    CalcFreeObserverRates,
-    CanSlide,
-    ContextAccuracy,
-    CrossingWitness,
-    EntryTolerance,
-    EventDrivenIntegration,
-    ExitWitness,
-    FreeTransition,
-    InitialObserverModes,
-    ObserverEstimateVector,
-    ObserverModes,
-    OnSlidingSet,
-)
 
 
 @dataclasses.dataclass
@@ -105,7 +106,7 @@ class _Solution:
     vdot: np.ndarray  # the plant's reduced acceleration at this torque
 
 
-class HybridRobustFixedTimeController(LeafSystem):
+class EventDrivenRobustLoop(LeafSystem):
     """tau_c = tau(17) - M*(q) deltahat with the observer (27) inside, integrated
     event-driven (see the module docstring). The continuous state is the
     observer's [vhat_e; deltahat]; the abstract state holds the modes.
@@ -123,7 +124,7 @@ class HybridRobustFixedTimeController(LeafSystem):
 
     .. pydrake_system::
 
-        name: HybridRobustFixedTimeController
+        name: EventDrivenRobustLoop
         input_ports:
         - q
         - v
@@ -151,7 +152,7 @@ class HybridRobustFixedTimeController(LeafSystem):
         integration: EventDrivenIntegration | None = None,
     ):
         super().__init__()
-        self.set_name("hybrid_robust_fixed_time_controller")
+        self.set_name("event_driven_robust_loop")
         self._nominal = RequireInstance("nominal", nominal, ReducedDynamics)
         self._pd = ValidatedArgument(
             "pd_parameters", pd_parameters, FixedTimePDParameters

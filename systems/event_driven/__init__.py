@@ -1,0 +1,8 @@
+"""Event-driven integration of the robust closed loop: devices for integrating
+it exactly (the plant's acceleration map is an input), not controllers to deploy.
+
+- integration.py: `EventDrivenIntegration` (tolerances), supported accuracies.
+- observer_modes.py: the observer's modes (27), events and transitions.
+- arrival_modes.py: the fixed-time law's arrival and departure modes.
+- robust_loop.py: `EventDrivenRobustLoop`, the law (30) with both mode logics.
+"""
