@@ -11,8 +11,6 @@ from pydrake.systems.framework import (
     LeafSystem,
     OutputPort,
     State,
-    UnrestrictedUpdateEvent,
-    WitnessFunctionDirection,
 )
 
 from systems.arguments import ObserverEstimateVector, RequireInstance, ValidatedArgument
@@ -21,15 +19,17 @@ from systems.event_driven.integration import (
     EventDrivenIntegration,
 )
 from systems.event_driven.observer_modes import (
-    ApproachWitness,
+    ActiveObserverEvents,
+    ApproachTransition,
     CalcFreeObserverRates,
     CanSlide,
-    CrossingWitness,
-    EntryTolerance,
-    ExitWitness,
-    FreeTransition,
+    CrossingTransition,
+    ExitTransition,
     InitialObserverModes,
+    ObserverEvent,
+    ObserverModeLogic,
     ObserverModes,
+    ObserverTransition,
 )
 from systems.fixed_time_laws import (
     CalcObserverRates,
@@ -56,17 +56,17 @@ class FixedTimeDisturbanceObserver(LeafSystem):
     controller -> plant -> observer -> controller has no algebraic loop. The paper
     starts from vhat_e(0) = v_e(0), deltahat(0) = 0: see `SetInitialEstimate`.
 
-    With ``exact_sliding=True`` the observer integrates its sliding phases
-    exactly instead of letting the integrator chatter (see systems.event_driven):
-    it then takes the true lumped disturbance and its rate as inputs ``delta``,
-    ``delta_rate`` (known in an open-loop test or estimation problem) and, while a
-    coordinate slides, outputs the Filippov values vhat_e,i = v_e,i, deltahat_i =
-    delta_i. Its outputs then also depend on v, v_d and delta, so it is meant for
-    open-loop use; the robust closed loop uses `EventDrivenRobustLoop`.
-    Its ``sliding`` output flags the sliding coordinates (1.0) for logging. Like
-    every witness function, the exit test is sampled at the integrator's step
-    ends: a `max_step_size` shorter than the excursions of |delta_rate| above
-    mu2 / 2 makes sure none is stepped over.
+    With ``exact_sliding=True`` the observer integrates its sliding phases exactly
+    instead of letting the integrator chatter (see
+    systems.event_driven.observer_modes): it then takes the true lumped disturbance
+    and its rate as inputs ``delta``, ``delta_rate`` (known in an open-loop test or
+    estimation problem) and, while a coordinate slides, outputs the Filippov values
+    vhat_e,i = v_e,i, deltahat_i = delta_i. Its outputs then also depend on v, v_d
+    and delta, so it is meant for open-loop use; the robust closed loop uses
+    `EventDrivenRobustLoop`. Its ``sliding`` output flags the sliding coordinates
+    (1.0) for logging. Like every witness function, the exit test is sampled at the
+    integrator's step ends: a `max_step_size` shorter than the excursions of
+    |delta_rate| above mu2 / 2 makes sure none is stepped over.
 
     .. pydrake_system::
 
@@ -232,20 +232,21 @@ class FixedTimeDisturbanceObserver(LeafSystem):
     # Event-driven integration of the sliding phases (exact_sliding only).
 
     def _DeclareModeLogic(self) -> None:
-        self._witnesses = {}
-        for kind in ("crossing", "approach", "exit"):
-            for i in range(self._n):
-                # Every witness is positive while its mode lasts.
-                self._witnesses[kind, i] = self.MakeWitnessFunction(
-                    f"observer {kind} {i}",
-                    WitnessFunctionDirection.kPositiveThenNonPositive,
-                    lambda context, kind=kind, i=i: self._Witness(context, kind, i),
-                    UnrestrictedUpdateEvent(
-                        lambda context, event, state, kind=kind, i=i: self._OnWitness(
-                            context, state, kind, i
-                        )
-                    ),
-                )
+        self._mode_logic = ObserverModeLogic(
+            self,
+            n=self._n,
+            parameters=self._parameters,
+            settings=self._settings,
+            modes=self.GetModes,
+            errors=lambda context: self._errors(context)[:2],
+            delta_rate=self._delta_rate.Eval,
+            handlers={
+                ObserverEvent.CROSSING: self._OnCrossing,
+                ObserverEvent.APPROACH: self._OnApproach,
+                ObserverEvent.EXIT: self._OnExit,
+            },
+            name="observer ",
+        )
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
 
     def _errors(self, context: Context):
@@ -256,51 +257,57 @@ class FixedTimeDisturbanceObserver(LeafSystem):
         deltatilde = deltahat - self._delta.Eval(context)
         return vtilde, deltatilde, self._delta_rate.Eval(context)
 
-    def DoGetWitnessFunctions(self, context: Context):
+    def ActiveEvents(self, context: Context) -> list[tuple[ObserverEvent, int]]:
+        """The (event, coordinate) pairs whose witnesses are active at `context`
+        (exact_sliding only; none otherwise)."""
         if not self._exact:
             return []
         modes = self.GetModes(context)
-        witnesses = []
-        for i in range(self._n):
-            kinds = ("exit",) if modes.sliding[i] else ("crossing", "approach")
-            witnesses += [self._witnesses[kind, i] for kind in kinds]
-        return witnesses
+        return [
+            (event, i)
+            for i in range(self._n)
+            for event in ActiveObserverEvents(modes, i)
+        ]
 
-    def _Witness(self, context: Context, kind: str, i: int) -> float:
-        vtilde, deltatilde, delta_rate = self._errors(context)
-        if kind == "crossing":
-            return CrossingWitness(self.GetModes(context), vtilde, deltatilde, i)
-        if kind == "approach":
-            return ApproachWitness(
-                self.GetModes(context),
-                deltatilde,
-                i,
-                entry_tolerance=EntryTolerance(
-                    self._parameters, self._settings, ContextAccuracy(context)
-                ),
-            )
-        return ExitWitness(self._parameters, delta_rate, i)
+    def DoGetWitnessFunctions(self, context: Context):
+        return [
+            self._mode_logic.Witness(event, i)
+            for event, i in self.ActiveEvents(context)
+        ]
 
-    def _OnWitness(self, context: Context, state: State, kind: str, i: int):
+    def _OnCrossing(self, context: Context, state: State, i: int):
+        return self._OnEndOfFree(CrossingTransition, context, state, i)
+
+    def _OnApproach(self, context: Context, state: State, i: int):
+        return self._OnEndOfFree(ApproachTransition, context, state, i)
+
+    def _OnEndOfFree(self, transition, context: Context, state: State, i: int):
         vtilde, deltatilde, delta_rate = self._errors(context)
-        modes = state.get_mutable_abstract_state(int(self._modes)).get_mutable_value()
-        if kind == "exit":
-            modes.sliding[i] = False
-            modes.sign[i] = -np.sign(delta_rate[i])
+        can_slide = CanSlide(
+            self._parameters, self._settings, vtilde, deltatilde, delta_rate, i,
+            accuracy=ContextAccuracy(context),
+        )  # fmt: skip
+        modes = state.get_abstract_state(int(self._modes)).get_value()
+        return self._Apply(
+            context,
+            state,
+            i,
+            transition(
+                modes, i, vtilde=vtilde, deltatilde=deltatilde, can_slide=can_slide
+            ),
+        )
+
+    def _OnExit(self, context: Context, state: State, i: int):
+        modes = state.get_abstract_state(int(self._modes)).get_value()
+        delta_rate = self._delta_rate.Eval(context)
+        return self._Apply(
+            context, state, i, ExitTransition(modes, i, delta_rate=delta_rate)
+        )
+
+    def _Apply(self, context, state, i, transition: ObserverTransition):
+        state.get_mutable_abstract_state(int(self._modes)).set_value(transition.modes)
+        if transition.reset_to_sliding_set:
             self._ResetToSlidingSet(context, state, i)
-        else:
-            can_slide = CanSlide(
-                self._parameters, self._settings, vtilde, deltatilde, delta_rate, i,
-                accuracy=ContextAccuracy(context),
-            )  # fmt: skip
-            transition = FreeTransition(
-                kind, modes, vtilde, deltatilde, i, can_slide=can_slide
-            )
-            if transition == "slide":
-                modes.sliding[i] = True
-                self._ResetToSlidingSet(context, state, i)
-            elif transition == "flip":
-                modes.sign[i] = -modes.sign[i]
         return EventStatus.Succeeded()
 
     def _ResetToSlidingSet(self, context: Context, state: State, i: int) -> None:

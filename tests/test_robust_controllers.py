@@ -13,12 +13,18 @@ from reference_equations import sig
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
+from systems.event_driven.arrival_modes import (
+    ArrivalEvent,
+    DepartureTransition,
+    ObserverExitArrivalTransition,
+)
 from systems.event_driven.integration import (
     LOOSEST_SUPPORTED_ACCURACY,
     MAX_ARRIVAL_POSITION_BAND,
     EventDrivenIntegration,
 )
-from systems.event_driven.robust_loop import EventDrivenRobustLoop
+from systems.event_driven.observer_modes import ExitTransition, ObserverEvent
+from systems.event_driven.robust_loop import EventDrivenLoopModes, EventDrivenRobustLoop
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
@@ -281,22 +287,12 @@ def test_lumped_disturbance_monitor_is_equation_13():
         )
 
 
-def _modes_after(dut, context, kind, i):
-    """Runs the handler of witness `kind` of coordinate i on a copy of the state;
-    returns the resulting modes."""
-    scratch = context.Clone()
-    dut._OnWitness(context, scratch.get_mutable_state(), kind, i)
-    return dut.GetModes(scratch)
+def _active_events(dut, context, i):
+    """The events whose witnesses are active for coordinate i."""
+    return [event for event, j in dut.ActiveEvents(context) if j == i]
 
 
-def _witness_kinds(dut, context, i):
-    """The kinds of the witness functions active for coordinate i."""
-    names = {id(w): key for key, w in dut._witnesses.items()}
-    keys = [names[id(w)] for w in dut.DoGetWitnessFunctions(context)]
-    return sorted(kind for kind, j in keys if j == i)
-
-
-def test_hybrid_mode_logic_around_an_arrived_coordinate():
+def test_loop_mode_logic_around_an_arrived_coordinate():
     """An arrived coordinate whose observer stops sliding departs: the crossing
     witnesses stay off (its errors are round-off of zero, their signs are noise)
     until the errors leave the arrival bands, and then start from the signs the
@@ -308,25 +304,38 @@ def test_hybrid_mode_logic_around_an_arrived_coordinate():
     context.SetAccuracy(1e-5)
     modes = copy.deepcopy(dut.GetModes(context))
     modes.observer.sliding[:] = True
-    modes.arrived[0] = True
+    modes.arrival.arrived[0] = True
     context.SetAbstractState(0, modes)
-    assert _witness_kinds(dut, context, 0) == ["exit"]
-    assert _witness_kinds(dut, context, 1) == [
-        "error_crossing", "exit", "velocity_error_crossing"
-    ]  # fmt: skip
-    after_exit = _modes_after(dut, context, "exit", 0)
-    assert not after_exit.observer.sliding[0]
-    assert after_exit.departing[0] and not after_exit.arrived[0]
-    context.SetAbstractState(0, after_exit)
-    assert _witness_kinds(dut, context, 0) == ["approach", "crossing", "departure"]
+    assert _active_events(dut, context, 0) == [ObserverEvent.EXIT]
+    assert _active_events(dut, context, 1) == [
+        ObserverEvent.EXIT,
+        ArrivalEvent.ERROR_CROSSING,
+        ArrivalEvent.VELOCITY_ERROR_CROSSING,
+    ]
+    assert len(dut.DoGetWitnessFunctions(context)) == 7
+    after_exit = ExitTransition(modes.observer, 0, delta_rate=np.array([0.5, 0, 0]))
+    assert after_exit.reset_to_sliding_set
+    assert not after_exit.modes.sliding[0] and after_exit.modes.sign[0] == -1.0
+    departing = ObserverExitArrivalTransition(modes.arrival, 0)
+    assert departing.departing[0] and not departing.arrived[0]
+    context.SetAbstractState(0, EventDrivenLoopModes(after_exit.modes, departing))
+    assert _active_events(dut, context, 0) == [
+        ObserverEvent.CROSSING,
+        ObserverEvent.APPROACH,
+        ArrivalEvent.DEPARTURE,
+    ]
     # Leaving the bands (q_e,0 = x["q"][0] - x["q_d"][0] here, far outside them).
     q_e, v_e = x["q"] - x["q_d"], x["v"] - x["v_d"]
-    departed = _modes_after(dut, context, "departure", 0)
+    position, velocity = dut.ArrivalBands(context)
+    assert abs(q_e[0]) > position
+    departed = DepartureTransition(
+        departing, 0, q_e_i=q_e[0], v_e_i=v_e[0], v_e_rate_i=0.0
+    )
     assert not departed.departing[0]
     assert departed.error_sign[0] == np.sign(q_e[0])
     assert departed.velocity_error_sign[0] == np.sign(v_e[0])
-    context.SetAbstractState(0, departed)
-    assert "error_crossing" in _witness_kinds(dut, context, 0)
+    context.SetAbstractState(0, EventDrivenLoopModes(after_exit.modes, departed))
+    assert ArrivalEvent.ERROR_CROSSING in _active_events(dut, context, 0)
 
 
 def test_robust_controllers_refuse_non_finite_initial_estimates():
@@ -407,7 +416,7 @@ def test_arrival_bands_stay_small_whatever_the_gains():
         )
         context = dut.CreateDefaultContext()
         context.SetAccuracy(1e-3)
-        return dut._ArrivalBands(context)
+        return dut.ArrivalBands(context)
 
     position, velocity = bands(PD)
     assert position == pytest.approx((1e-3 * 2.0**2) ** 1.5, rel=1e-12)

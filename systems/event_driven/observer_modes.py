@@ -31,10 +31,16 @@ never at a mere crossing.
 
 import copy
 import dataclasses
+import enum
 
 import numpy as np
+from pydrake.systems.framework import (
+    UnrestrictedUpdateEvent,
+    WitnessFunctionDirection,
+)
 
 from systems.event_driven.integration import (
+    ContextAccuracy,
     EventDrivenIntegration,
     RequireSupportedAccuracy,
 )
@@ -100,29 +106,6 @@ def CrossingWitness(
     its sign alone is noise; the second term keeps that noise from triggering."""
     s = modes.sign[i]
     return float(s * vtilde[i] + max(0.0, s * deltatilde[i]))
-
-
-def FreeTransition(
-    kind: str,
-    modes: ObserverModes,
-    vtilde: np.ndarray,
-    deltatilde: np.ndarray,
-    i: int,
-    *,
-    can_slide: bool,
-) -> str | None:
-    """What a free coordinate's "crossing" or "approach" event does: "slide",
-    "flip" (the held sign) or nothing.
-
-    At vtilde_i = 0, vtilde_i' = deltatilde_i: a crossing is real (the sign flips)
-    only if deltatilde_i points away from the held side. An approach that cannot
-    slide because vtilde_i is off the sliding set flips the sign if vtilde_i is
-    already on the other side (integration noise of the size of the accuracy can
-    put it there), so that the held sign never points away from vtilde_i."""
-    if can_slide:
-        return "slide"
-    away = modes.sign[i] * (deltatilde[i] if kind == "crossing" else vtilde[i])
-    return "flip" if away < 0.0 else None
 
 
 def EntryTolerance(
@@ -191,3 +174,174 @@ def CanSlide(
     i sliding (where delta depends on deltahat, the rate with it free differs)."""
     on_set = OnSlidingSet(p, settings, vtilde, deltatilde, i, accuracy=accuracy)
     return bool(on_set and abs(delta_rate[i]) < 0.5 * p.mu2)
+
+
+# The events: each has one guard (a witness function, positive while the mode
+# lasts) and one transition (a pure function of the modes and the numbers it needs).
+
+
+class ObserverEvent(enum.Enum):
+    """The events of observer coordinate i. A FREE coordinate ends at CROSSING
+    (guard `CrossingWitness`, transition `CrossingTransition`) or APPROACH
+    (`ApproachWitness`, `ApproachTransition`); a SLIDING one at EXIT
+    (`ExitWitness`, `ExitTransition`)."""
+
+    CROSSING = "crossing"
+    APPROACH = "approach"
+    EXIT = "exit"
+
+
+@dataclasses.dataclass
+class ObserverTransition:
+    """The result of a transition of coordinate i: the new modes, and whether the
+    state of coordinate i is to be put on the sliding set (its Filippov values)."""
+
+    modes: ObserverModes
+    reset_to_sliding_set: bool
+
+
+def ActiveObserverEvents(modes: ObserverModes, i: int) -> tuple[ObserverEvent, ...]:
+    """The events that can end coordinate i's mode."""
+    if modes.sliding[i]:
+        return (ObserverEvent.EXIT,)
+    return (ObserverEvent.CROSSING, ObserverEvent.APPROACH)
+
+
+def _EndOfFree(
+    modes: ObserverModes, i: int, away: float, can_slide: bool, leave_sign
+) -> ObserverTransition:
+    new = modes.Copy()
+    if leave_sign is not None:
+        new.sign[i] = leave_sign
+        return ObserverTransition(new, True)
+    if can_slide:
+        new.sliding[i] = True
+        return ObserverTransition(new, True)
+    if modes.sign[i] * away < 0.0:
+        new.sign[i] = -new.sign[i]
+    return ObserverTransition(new, False)
+
+
+def CrossingTransition(
+    modes: ObserverModes,
+    i: int,
+    *,
+    vtilde: np.ndarray,
+    deltatilde: np.ndarray,
+    can_slide: bool,
+    leave_sign: float | None = None,
+) -> ObserverTransition:
+    """Free coordinate i's vtilde_i crossed zero. It slides if it can (`CanSlide`,
+    resetting its state to the sliding set). Otherwise, at vtilde_i = 0 with
+    vtilde_i' = deltatilde_i, the crossing is real (the held sign flips) only if
+    deltatilde_i points away from the held side.
+
+    `leave_sign` (None unless given): coordinate i is on the sliding set where
+    the equivalent sgn is not admissible, so the exact solution touches the set
+    and leaves it at once to that side; the sign is set to it and the state reset
+    to the set (leaving from the set itself, not from the integrator's noise in
+    vtilde_i, keeps the crossing that follows exact)."""
+    return _EndOfFree(modes, i, deltatilde[i], can_slide, leave_sign)
+
+
+def ApproachTransition(
+    modes: ObserverModes,
+    i: int,
+    *,
+    vtilde: np.ndarray,
+    deltatilde: np.ndarray,
+    can_slide: bool,
+    leave_sign: float | None = None,
+) -> ObserverTransition:
+    """Free coordinate i's sigma_i deltatilde_i fell to the entry tolerance. It
+    slides if it can (`CanSlide`). An approach that cannot slide because vtilde_i
+    is off the sliding set flips the sign if vtilde_i is already on the other
+    side (integration noise of the size of the accuracy can put it there), so
+    that the held sign never points away from vtilde_i. `leave_sign` as for
+    `CrossingTransition`."""
+    return _EndOfFree(modes, i, vtilde[i], can_slide, leave_sign)
+
+
+def ExitTransition(
+    modes: ObserverModes, i: int, *, delta_rate: np.ndarray
+) -> ObserverTransition:
+    """Sliding coordinate i's equivalent sgn left [-1, 1]: it is free again, with
+    the sign -sgn(d delta_i / dt) (the side vtilde_i moves to), its state reset
+    to the sliding set it leaves."""
+    new = modes.Copy()
+    new.sliding[i] = False
+    new.sign[i] = -np.sign(delta_rate[i])
+    return ObserverTransition(new, True)
+
+
+class ObserverModeLogic:
+    """The observer's mode logic declared on a LeafSystem `system` (the standalone
+    observer or the event-driven loop): for every coordinate i and every
+    `ObserverEvent` one witness function, its guard and its handler.
+
+    The host supplies callables of its context: `modes` (the ObserverModes in
+    force), `errors` ((vtilde, deltatilde) of the observer state) and
+    `delta_rate` (d delta / dt, for the exit guard); and `handlers`, one per
+    event, called as handler(context, state, i) when coordinate i's witness
+    triggers (they apply the event's transition to the host's state)."""
+
+    def __init__(
+        self,
+        system,
+        *,
+        n: int,
+        parameters: FixedTimeObserverParameters,
+        settings: EventDrivenIntegration,
+        modes,
+        errors,
+        delta_rate,
+        handlers: dict,
+        name: str,
+    ):
+        self._parameters = parameters
+        self._settings = settings
+        self._modes = modes
+        self._errors = errors
+        self._delta_rate = delta_rate
+        guards = {
+            ObserverEvent.CROSSING: self.CrossingGuard,
+            ObserverEvent.APPROACH: self.ApproachGuard,
+            ObserverEvent.EXIT: self.ExitGuard,
+        }
+        # Every witness is positive while its mode lasts.
+        falls = WitnessFunctionDirection.kPositiveThenNonPositive
+        self._witnesses = {}
+        for event in ObserverEvent:
+            for i in range(n):
+                self._witnesses[event, i] = system.MakeWitnessFunction(
+                    f"{name}{event.value} {i}",
+                    falls,
+                    lambda context, guard=guards[event], i=i: guard(context, i),
+                    UnrestrictedUpdateEvent(
+                        lambda context, _, state, handler=handlers[event], i=i: handler(
+                            context, state, i
+                        )
+                    ),
+                )
+
+    def CrossingGuard(self, context, i: int) -> float:
+        vtilde, deltatilde = self._errors(context)
+        return CrossingWitness(self._modes(context), vtilde, deltatilde, i)
+
+    def ApproachGuard(self, context, i: int) -> float:
+        deltatilde = self._errors(context)[1]
+        return ApproachWitness(
+            self._modes(context),
+            deltatilde,
+            i,
+            entry_tolerance=EntryTolerance(
+                self._parameters, self._settings, ContextAccuracy(context)
+            ),
+        )
+
+    def ExitGuard(self, context, i: int) -> float:
+        return ExitWitness(self._parameters, self._delta_rate(context), i)
+
+    def Witness(self, event: ObserverEvent, i: int):
+        """The witness function of `event` for coordinate i."""
+        return self._witnesses[event, i]

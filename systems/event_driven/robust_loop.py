@@ -1,11 +1,13 @@
-"""The robust fixed-time integrated controller (30) as one hybrid LeafSystem whose
-modes make the integration of its closed loop exact and cheap.
+"""`EventDrivenRobustLoop`: the robust fixed-time integrated controller (30) as
+one hybrid LeafSystem whose modes make the integration of its closed loop exact
+and cheap. It takes the simulated plant's acceleration map as an input: it is a
+device for integrating the closed loop exactly, not a controller to deploy.
 
 Same law as `RobustFixedTimeController` (the PD-like law (17) compensated by the
 observer (27)), with two additions that change how the trajectory is integrated,
 not what it is:
 
-1. The observer's modes of systems.event_driven. While a coordinate slides the
+1. The observer's modes (observer_modes.py). While a coordinate slides the
    exact solution has deltahat_i = delta_i, where delta depends on the torque
    that deltahat itself produces: with tau_c = tau - M* deltahat and the plant's
    vdot = a0 + K tau_c (`PlantAccelerationModel`),
@@ -15,14 +17,14 @@ not what it is:
    so the sliding components S solve G_SS deltahat_S = c_S - G_SF deltahat_F.
    Their rate d delta / dt (for the exit test) is a central difference along the
    flow.
-2. The fixed-time law's arrival at zero: with the observer sliding, (31) is (18)
-   and each coordinate of the error reaches q_e,i = v_e,i = 0 in finite time,
-   along a curve where the law is infinitely stiff (d/dv sig^1/2(v) -> inf). When
-   both errors are within the arrival band the coordinate has arrived: the exact
-   solution is zero from there on, so any law that vanishes at zero gives it; a
-   linear law -(w^2 q_e + 2 w v_e) takes over, which only damps round-off and
-   keeps the integration non-stiff. If the observer coordinate leaves sliding the
-   law (17) resumes.
+2. The fixed-time law's arrival at zero (arrival_modes.py): with the observer
+   sliding, (31) is (18) and each coordinate of the error reaches q_e,i = v_e,i
+   = 0 in finite time, along a curve where the law is infinitely stiff (d/dv
+   sig^1/2(v) -> inf). When both errors are within the arrival band the
+   coordinate has arrived: the exact solution is zero from there on, so any law
+   that vanishes at zero gives it; a linear law -(w^2 q_e + 2 w v_e) takes over,
+   which only damps round-off and keeps the integration non-stiff. If the
+   observer coordinate leaves sliding the law (17) resumes.
 
 Without the plant model (a user's own diagram), use `RobustFixedTimeController`
 with any Drake integrator: same solution, at a much higher cost.
@@ -42,26 +44,40 @@ from pydrake.systems.framework import (
     LeafSystem,
     OutputPort,
     State,
-    UnrestrictedUpdateEvent,
     ValueProducer,
-    WitnessFunctionDirection,
 )
 
 from systems.arguments import ObserverEstimateVector, RequireInstance, ValidatedArgument
+from systems.event_driven.arrival_modes import (
+    ActiveArrivalEvents,
+    ArrivalBands,
+    ArrivalCandidates,
+    ArrivalEvent,
+    ArrivalModeLogic,
+    ArrivalModes,
+    DepartureTransition,
+    ErrorCrossingTransition,
+    ObserverEntryArrivalTransition,
+    ObserverExitArrivalTransition,
+    PerStepArrivalTransition,
+    SyncErrorSigns,
+    VelocityErrorCrossingTransition,
+    WithinArrivalBands,
+)
 from systems.event_driven.integration import (
-    MAX_ARRIVAL_POSITION_BAND,
     ContextAccuracy,
     EventDrivenIntegration,
 )
 from systems.event_driven.observer_modes import (
-    ApproachWitness,
+    ActiveObserverEvents,
+    ApproachTransition,
     CalcFreeObserverRates,
     CanSlide,
-    CrossingWitness,
-    EntryTolerance,
-    ExitWitness,
-    FreeTransition,
+    CrossingTransition,
+    ExitTransition,
     InitialObserverModes,
+    ObserverEvent,
+    ObserverModeLogic,
     ObserverModes,
     OnSlidingSet,
 )
@@ -78,18 +94,16 @@ from systems.reduced_dynamics import ReducedDynamics
 
 
 @dataclasses.dataclass
-class HybridModes:
-    """The observer's modes; whether each coordinate of the law has arrived, or is
-    departing (left "arrived" because its observer coordinate stopped sliding,
-    errors still within the arrival bands); and the held signs of q_e,i and v_e,i
-    (their zero crossings are the points where the law is not smooth, and where
-    d delta / dt has its spikes)."""
+class EventDrivenLoopModes:
+    """The observer's modes (observer_modes.py) and the law's arrival modes
+    (arrival_modes.py)."""
 
     observer: ObserverModes
-    arrived: np.ndarray
-    departing: np.ndarray
-    error_sign: np.ndarray
-    velocity_error_sign: np.ndarray
+    arrival: ArrivalModes
+
+    @staticmethod
+    def Initial(n: int) -> "EventDrivenLoopModes":
+        return EventDrivenLoopModes(ObserverModes.AllFree(n), ArrivalModes.AllMoving(n))
 
 
 @dataclasses.dataclass
@@ -183,15 +197,7 @@ class EventDrivenRobustLoop(LeafSystem):
         )
         self.DeclareContinuousState(2 * n)
         self._modes = self.DeclareAbstractState(
-            AbstractValue.Make(
-                HybridModes(
-                    ObserverModes.AllFree(n),
-                    np.zeros(n, bool),
-                    np.zeros(n, bool),
-                    np.ones(n),
-                    np.ones(n),
-                )
-            )
+            AbstractValue.Make(EventDrivenLoopModes.Initial(n))
         )
         modes_ticket = self.abstract_state_ticket(self._modes)
         solution_inputs = {
@@ -244,7 +250,7 @@ class EventDrivenRobustLoop(LeafSystem):
             "arrived",
             n,
             lambda context, out: out.SetFromVector(
-                self.GetModes(context).arrived.astype(float)
+                self.GetModes(context).arrival.arrived.astype(float)
             ),
             prerequisites_of_calc={modes_ticket},
         )
@@ -285,7 +291,7 @@ class EventDrivenRobustLoop(LeafSystem):
     def get_vhat_e_output_port(self) -> OutputPort:
         return self._vhat_e
 
-    def GetModes(self, context: Context) -> HybridModes:
+    def GetModes(self, context: Context) -> EventDrivenLoopModes:
         return context.get_abstract_state(self._modes).get_value()
 
     def SetInitialEstimate(self, context: Context, *, vhat_e, deltahat) -> None:
@@ -314,7 +320,7 @@ class EventDrivenRobustLoop(LeafSystem):
     def _Solve(self, q, v, q_d, v_d, a_d, deltahat_state, model, modes) -> _Solution:
         M, bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)
         q_e, v_e = q - q_d, v - v_d
-        u = self._CalcLaw(q_e, v_e, modes.arrived)
+        u = self._CalcLaw(q_e, v_e, modes.arrival.arrived)
         tau = CalcComputedTorque(M, bias, u, a_d)
         K = model.gain
         G = K @ M
@@ -371,7 +377,7 @@ class EventDrivenRobustLoop(LeafSystem):
     def _DeltaRate(
         self,
         context: Context,
-        modes: HybridModes,
+        modes: EventDrivenLoopModes,
         solution: _Solution | None = None,
         x=None,
     ) -> np.ndarray:
@@ -404,13 +410,15 @@ class EventDrivenRobustLoop(LeafSystem):
             deltas.append(shifted.delta)
         return (deltas[1] - deltas[0]) / (2.0 * h)
 
-    def _SolveIn(self, context: Context, modes: HybridModes, x=None) -> _Solution:
+    def _SolveIn(
+        self, context: Context, modes: EventDrivenLoopModes, x=None
+    ) -> _Solution:
         """The solution at the context's inputs and state (or `x`) in `modes`."""
         return self._Solve(*self._Inputs(context), self._state(context, x)[1],
                            self._model.Eval(context), modes)  # fmt: skip
 
     def _SlidingRate(
-        self, context: Context, modes: HybridModes, i: int
+        self, context: Context, modes: EventDrivenLoopModes, i: int
     ) -> tuple[float, _Solution]:
         """d delta_i / dt with coordinate i sliding (the other coordinates as in
         `modes`), the rate the equivalent sgn must balance (it is -2 / mu2 times
@@ -459,52 +467,59 @@ class EventDrivenRobustLoop(LeafSystem):
             )
         )
 
-    # Modes.
+    # Modes: the observer's (observer_modes.py) and the arrival's
+    # (arrival_modes.py), each event a guard and a handler applying its
+    # transition.
 
     def _DeclareModeLogic(self) -> None:
-        # Every witness is positive while its mode lasts, but "departure" (leaving
-        # the arrival bands), which rises through zero.
-        falls = WitnessFunctionDirection.kPositiveThenNonPositive
-        kinds = {kind: falls for kind in ("crossing", "approach", "exit",
-                                          "error_crossing",
-                                          "velocity_error_crossing")}  # fmt: skip
-        kinds["departure"] = WitnessFunctionDirection.kNegativeThenNonNegative
-        self._witnesses = {}
-        for kind, direction in kinds.items():
-            for i in range(self._n):
-                self._witnesses[kind, i] = self.MakeWitnessFunction(
-                    f"{kind} {i}",
-                    direction,
-                    lambda context, kind=kind, i=i: self._Witness(context, kind, i),
-                    UnrestrictedUpdateEvent(
-                        lambda context, event, state, kind=kind, i=i: self._OnWitness(
-                            context, state, kind, i
-                        )
-                    ),
-                )
+        self._observer_logic = ObserverModeLogic(
+            self,
+            n=self._n,
+            parameters=self._observer,
+            settings=self._settings,
+            modes=lambda context: self.GetModes(context).observer,
+            errors=self._ObserverErrors,
+            delta_rate=self._rate.Eval,
+            handlers={
+                ObserverEvent.CROSSING: self._OnCrossing,
+                ObserverEvent.APPROACH: self._OnApproach,
+                ObserverEvent.EXIT: self._OnExit,
+            },
+            name="",
+        )
+        self._arrival_logic = ArrivalModeLogic(
+            self,
+            n=self._n,
+            modes=lambda context: self.GetModes(context).arrival,
+            errors=self._LawErrors,
+            bands=self.ArrivalBands,
+            handlers={
+                ArrivalEvent.ERROR_CROSSING: self._OnErrorCrossing,
+                ArrivalEvent.VELOCITY_ERROR_CROSSING: self._OnVelocityErrorCrossing,
+                ArrivalEvent.DEPARTURE: self._OnDeparture,
+            },
+            check_arrivals=self._CheckArrivals,
+        )
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
-        # Arrivals are checked at every step start, not located by a witness:
-        # q_e = q - q_d carries the round-off of q and q_d, so a witness on the
-        # band crossing at the slow end of an arrival (|v_e| ~ 1e-7 rad/s) cannot
-        # be isolated to the Simulator's time tolerance at tight accuracies (it
-        # thrashed in steps of 1e-10 s at accuracy 1e-8 on a moving reference).
-        # Nothing is lost: until the switch the law in force is (17) itself, and
-        # the steps near an arrival are far shorter than the band is wide.
-        self.DeclarePerStepUnrestrictedUpdateEvent(self._CheckArrivals)
+
+    def ActiveEvents(
+        self, context: Context
+    ) -> list[tuple[ObserverEvent | ArrivalEvent, int]]:
+        """The (event, coordinate) pairs whose witnesses are active at `context`."""
+        modes = self.GetModes(context)
+        return [
+            (event, i)
+            for i in range(self._n)
+            for event in ActiveObserverEvents(modes.observer, i)
+            + ActiveArrivalEvents(modes.arrival, i)
+        ]
 
     def DoGetWitnessFunctions(self, context: Context):
-        modes = self.GetModes(context)
-        witnesses = []
-        for i in range(self._n):
-            kinds = ["exit"] if modes.observer.sliding[i] else ["crossing", "approach"]
-            if modes.departing[i]:
-                # Its errors sit at round-off of zero: their signs mean nothing
-                # until they leave the arrival bands.
-                kinds.append("departure")
-            elif not modes.arrived[i]:
-                kinds += ["error_crossing", "velocity_error_crossing"]
-            witnesses += [self._witnesses[kind, i] for kind in kinds]
-        return witnesses
+        logic = {ObserverEvent: self._observer_logic, ArrivalEvent: self._arrival_logic}
+        return [
+            logic[type(event)].Witness(event, i)
+            for event, i in self.ActiveEvents(context)
+        ]
 
     def _ObserverErrors(self, context: Context):
         """(vtilde, deltatilde) of the observer state (not of the outputs)."""
@@ -512,134 +527,106 @@ class EventDrivenRobustLoop(LeafSystem):
         solution = self._solution.Eval(context)
         return vhat_e - solution.v_e, deltahat - solution.delta
 
-    def _Witness(self, context: Context, kind: str, i: int) -> float:
-        modes = self.GetModes(context)
-        if kind in ("crossing", "approach"):
-            vtilde, deltatilde = self._ObserverErrors(context)
-            if kind == "crossing":
-                return CrossingWitness(modes.observer, vtilde, deltatilde, i)
-            return ApproachWitness(
-                modes.observer,
-                deltatilde,
-                i,
-                entry_tolerance=EntryTolerance(
-                    self._observer, self._settings, ContextAccuracy(context)
-                ),
-            )
-        if kind == "exit":
-            return ExitWitness(self._observer, self._rate.Eval(context), i)
+    def _LawErrors(self, context: Context):
+        """(q_e, v_e)."""
         solution = self._solution.Eval(context)
-        if kind == "departure":
-            position, velocity = self._ArrivalBands(context)
-            return float(max(abs(solution.q_e[i]) / position,
-                             abs(solution.v_e[i]) / velocity) - 1.0)  # fmt: skip
-        if kind == "velocity_error_crossing":
-            return float(modes.velocity_error_sign[i] * solution.v_e[i])
-        # kind == "error_crossing"
-        return float(modes.error_sign[i] * solution.q_e[i])
+        return solution.q_e, solution.v_e
 
-    def _ArrivalBands(self, context: Context) -> tuple[float, float]:
-        """(position, velocity) bands of an arrival at the context's accuracy.
-
-        Near zero the law's velocity error is slaved to the curve
-        |v_e| = (k1 / k2)^(1/a2) |q_e|^(a1/a2) along which the arrival runs, with a
-        stiffness ~ |v_e|^(-1/2). Once |v_e| on that curve falls to the
-        integrator's resolution (~ accuracy), the computed v_e is noise and the
-        arrival stalls; the position band is therefore at least the |q_e| where
-        the curve's |v_e| equals the accuracy (8e-9 rad at 1e-6), and the velocity
-        band at least ten times the accuracy.
-
-        Bound on their effect: the accuracy is at most
-        LOOSEST_SUPPORTED_ACCURACY (ContextAccuracy refuses a looser one) and the
-        accuracy-derived position band at most MAX_ARRIVAL_POSITION_BAND, so the
-        bands derived from the accuracy never exceed 1e-3 rad and 1e-2 rad/s
-        (2.5e-4 rad and 1e-2 rad/s at 1e-3 with the paper's gains; the settings'
-        own bands apply as given). From errors (P, V) within the bands the exact
-        solution is zero, and the holding law with rate w (v_e' = u there, the
-        observer sliding) keeps |q_e| <= P + V / (e w) and |v_e| <= V + w P / e:
-        with the paper's gains at 1e-3, 4.4e-4 rad and 0.012 rad/s."""
-        accuracy = ContextAccuracy(context)
-        settings = self._settings
-        alpha1, alpha2, _, _ = self._exponents
-        stall = (accuracy * (self._pd.k2 / self._pd.k1) ** (1.0 / alpha2)) ** (
-            alpha2 / alpha1
-        )
-        return (
-            max(settings.arrival_position_band, min(stall, MAX_ARRIVAL_POSITION_BAND)),
-            max(settings.arrival_velocity_band, 10.0 * accuracy),
-        )
+    def ArrivalBands(self, context: Context) -> tuple[float, float]:
+        """(position, velocity) bands of an arrival at the context's accuracy
+        (`arrival_modes.ArrivalBands`)."""
+        return ArrivalBands(self._pd, self._settings, ContextAccuracy(context))
 
     def _HasArrived(self, context: Context, i: int) -> bool:
-        """q_e,i is within the band (or crossing zero) with v_e,i within its band:
-        the end of the finite-time arrival, not a transversal crossing (|v_e,i|
-        is then far larger)."""
+        """q_e,i and v_e,i are within the arrival bands (`WithinArrivalBands`)."""
         solution = self._solution.Eval(context)
-        position, velocity = self._ArrivalBands(context)
-        return bool(
-            abs(solution.q_e[i]) <= position and abs(solution.v_e[i]) <= velocity
+        return WithinArrivalBands(
+            solution.q_e[i], solution.v_e[i], self.ArrivalBands(context)
         )
 
-    def _OnWitness(self, context: Context, state: State, kind: str, i: int):
-        abstract = state.get_mutable_abstract_state(int(self._modes))
-        modes = copy.deepcopy(abstract.get_value())
-        if kind == "exit":
-            delta_rate = self._rate.Eval(context)
-            modes.observer.sliding[i] = False
-            modes.observer.sign[i] = -np.sign(delta_rate[i])
-            if modes.arrived[i]:
-                modes.arrived[i] = False
-                modes.departing[i] = True
-            self._ResetToSlidingSet(context, state, i)
-            self._LeaveInadmissible(context, state, modes)
-        elif kind == "departure":
-            modes.departing[i] = False
-            self._SyncErrorSigns(context, modes, i)
-        elif kind == "velocity_error_crossing":
-            modes.velocity_error_sign[i] = -modes.velocity_error_sign[i]
-        elif kind == "error_crossing":
-            if modes.observer.sliding[i] and self._HasArrived(context, i):
-                modes.arrived[i] = True  # a step that jumped over the band
-            else:
-                modes.error_sign[i] = -modes.error_sign[i]
-        else:
-            vtilde, deltatilde = self._ObserverErrors(context)
-            accuracy = ContextAccuracy(context)
-            can_slide = OnSlidingSet(self._observer, self._settings, vtilde,
-                                     deltatilde, i, accuracy=accuracy)  # fmt: skip
-            on_set = can_slide
-            if on_set:
-                # Admissible with the rate of delta_i on the sliding motion, not
-                # the free one: deltahat_i' changes from -sigma_i mu2 / 2 to the
-                # equivalent value, and delta depends on deltahat through tau_c.
-                rate = np.zeros(self._n)
-                rate[i], on_set_solution = self._SlidingRate(context, modes, i)
-                can_slide = CanSlide(self._observer, self._settings, vtilde,
-                                     deltatilde, rate, i,
-                                     accuracy=accuracy)  # fmt: skip
-            transition = FreeTransition(
-                kind, modes.observer, vtilde, deltatilde, i, can_slide=can_slide
-            )
-            if on_set and not can_slide:
+    def _StateModes(self, state: State) -> EventDrivenLoopModes:
+        """A copy of the modes in `state` (an event's, with the changes of the
+        events handled before it)."""
+        return copy.deepcopy(state.get_abstract_state(int(self._modes)).get_value())
+
+    def _SetModes(self, state: State, modes: EventDrivenLoopModes):
+        state.get_mutable_abstract_state(int(self._modes)).set_value(modes)
+        return EventStatus.Succeeded()
+
+    def _OnExit(self, context: Context, state: State, i: int):
+        modes = self._StateModes(state)
+        delta_rate = self._rate.Eval(context)
+        modes.observer = ExitTransition(modes.observer, i, delta_rate=delta_rate).modes
+        modes.arrival = ObserverExitArrivalTransition(modes.arrival, i)
+        self._ResetToSlidingSet(context, state, i)
+        self._LeaveInadmissible(context, state, modes)
+        return self._SetModes(state, modes)
+
+    def _OnCrossing(self, context: Context, state: State, i: int):
+        return self._OnEndOfFree(CrossingTransition, context, state, i)
+
+    def _OnApproach(self, context: Context, state: State, i: int):
+        return self._OnEndOfFree(ApproachTransition, context, state, i)
+
+    def _OnEndOfFree(self, transition, context: Context, state: State, i: int):
+        """A crossing or an approach of free observer coordinate i."""
+        modes = self._StateModes(state)
+        vtilde, deltatilde = self._ObserverErrors(context)
+        accuracy = ContextAccuracy(context)
+        on_set = OnSlidingSet(self._observer, self._settings, vtilde, deltatilde, i,
+                              accuracy=accuracy)  # fmt: skip
+        can_slide, leave_sign = on_set, None
+        if on_set:
+            # Admissible with the rate of delta_i on the sliding motion, not
+            # the free one: deltahat_i' changes from -sigma_i mu2 / 2 to the
+            # equivalent value, and delta depends on deltahat through tau_c.
+            rate = np.zeros(self._n)
+            rate[i], on_set_solution = self._SlidingRate(context, modes, i)
+            can_slide = CanSlide(self._observer, self._settings, vtilde,
+                                 deltatilde, rate, i,
+                                 accuracy=accuracy)  # fmt: skip
+            if not can_slide:
                 # On the sliding set where the equivalent sgn is not admissible
                 # (the observer's condition fails): the exact solution touches
-                # the set and leaves it at once, to the side -sgn(d delta_i / dt),
-                # where deltatilde_i then moves whatever the held sign (as at an
-                # exit). Leaving from the set itself, not from the integrator's
-                # noise in vtilde_i, keeps the crossing that follows exact.
-                modes.observer.sign[i] = -np.sign(rate[i])
-                self._ResetToSlidingSet(context, state, i, on_set_solution)
-            elif transition == "slide":
-                modes.observer.sliding[i] = True
-                self._ResetToSlidingSet(context, state, i)
-                # Already within the arrival band: arrived now.
-                if self._HasArrived(context, i):
-                    modes.arrived[i], modes.departing[i] = True, False
-                # The entry changes the other sliding coordinates' rates.
-                self._LeaveInadmissible(context, state, modes)
-            elif transition == "flip":
-                modes.observer.sign[i] = -modes.observer.sign[i]
-        abstract.set_value(modes)
-        return EventStatus.Succeeded()
+                # the set and leaves it at once, to the side -sgn(d delta_i / dt).
+                leave_sign = -np.sign(rate[i])
+        result = transition(
+            modes.observer,
+            i,
+            vtilde=vtilde,
+            deltatilde=deltatilde,
+            can_slide=can_slide,
+            leave_sign=leave_sign,
+        )
+        modes.observer = result.modes
+        if leave_sign is not None:
+            self._ResetToSlidingSet(context, state, i, on_set_solution)
+        elif result.reset_to_sliding_set:  # coordinate i slides
+            self._ResetToSlidingSet(context, state, i)
+            modes.arrival = ObserverEntryArrivalTransition(
+                modes.arrival, i, within_bands=self._HasArrived(context, i)
+            )
+            # The entry changes the other sliding coordinates' rates.
+            self._LeaveInadmissible(context, state, modes)
+        return self._SetModes(state, modes)
+
+    def _OnErrorCrossing(self, context: Context, state: State, i: int):
+        modes = self._StateModes(state)
+        arrives = modes.observer.sliding[i] and self._HasArrived(context, i)
+        modes.arrival = ErrorCrossingTransition(modes.arrival, i, arrives=arrives)
+        return self._SetModes(state, modes)
+
+    def _OnVelocityErrorCrossing(self, context: Context, state: State, i: int):
+        modes = self._StateModes(state)
+        modes.arrival = VelocityErrorCrossingTransition(modes.arrival, i)
+        return self._SetModes(state, modes)
+
+    def _OnDeparture(self, context: Context, state: State, i: int):
+        modes = self._StateModes(state)
+        modes.arrival = DepartureTransition(
+            modes.arrival, i, **self._ErrorSignInputs(context, i)
+        )
+        return self._SetModes(state, modes)
 
     def _CheckArrivals(self, context: Context, state: State):
         """Per-step update: the coordinates of the law whose observer coordinate
@@ -647,32 +634,24 @@ class EventDrivenRobustLoop(LeafSystem):
         modes = self.GetModes(context)
         arriving = [
             i
-            for i in range(self._n)
-            if modes.observer.sliding[i]
-            and not (modes.arrived[i] or modes.departing[i])
-            and self._HasArrived(context, i)
+            for i in ArrivalCandidates(modes.arrival, modes.observer.sliding)
+            if self._HasArrived(context, i)
         ]
-        if not arriving:
+        arrival = PerStepArrivalTransition(modes.arrival, arriving)
+        if arrival is None:
             return EventStatus.DidNothing()
         modes = copy.deepcopy(modes)
-        modes.arrived[arriving] = True
-        state.get_mutable_abstract_state(int(self._modes)).set_value(modes)
-        return EventStatus.Succeeded()
+        modes.arrival = arrival
+        return self._SetModes(state, modes)
 
-    def _SyncErrorSigns(self, context: Context, modes: HybridModes, i: int) -> None:
-        """Holds the signs of q_e,i and v_e,i that their witnesses start from: the
-        side each is on, or, at exactly zero, the side it moves to."""
+    def _ErrorSignInputs(self, context: Context, i: int) -> dict:
+        """q_e,i, v_e,i and v_e,i' (for `SyncErrorSigns`)."""
         solution = self._solution.Eval(context)
         v_e_rate = solution.vdot[i] - self._a_d.Eval(context)[i]
-        for signs, value, rate in ((modes.error_sign, solution.q_e[i], solution.v_e[i]),
-                                   (modes.velocity_error_sign, solution.v_e[i],
-                                    v_e_rate)):  # fmt: skip
-            direction = value if value != 0.0 else rate
-            if direction != 0.0:
-                signs[i] = np.sign(direction)
+        return dict(q_e_i=solution.q_e[i], v_e_i=solution.v_e[i], v_e_rate_i=v_e_rate)
 
     def _LeaveInadmissible(
-        self, context: Context, state: State, modes: HybridModes
+        self, context: Context, state: State, modes: EventDrivenLoopModes
     ) -> None:
         """Ends the sliding of every coordinate whose equivalent sgn is outside
         [-1, 1] in `modes` (|d delta_i / dt| >= mu2 / 2 on the sliding motion),
@@ -689,10 +668,8 @@ class EventDrivenRobustLoop(LeafSystem):
             j = int(np.argmax(excess))
             if excess[j] < 0.0:
                 return
-            modes.observer.sliding[j] = False
-            modes.observer.sign[j] = -np.sign(rate[j])
-            if modes.arrived[j]:
-                modes.arrived[j], modes.departing[j] = False, True
+            modes.observer = ExitTransition(modes.observer, j, delta_rate=rate).modes
+            modes.arrival = ObserverExitArrivalTransition(modes.arrival, j)
             self._ResetToSlidingSet(context, state, j, solution)
             x = state.get_continuous_state().get_vector().value()
 
@@ -710,9 +687,7 @@ class EventDrivenRobustLoop(LeafSystem):
     def _Initialize(self, context: Context, state: State):
         vtilde, deltatilde = self._ObserverErrors(context)
         n = self._n
-        free = np.zeros(n, dtype=bool)
-        modes = HybridModes(ObserverModes.AllFree(n), free, free.copy(), np.ones(n),
-                            np.ones(n))  # fmt: skip
+        modes = EventDrivenLoopModes.Initial(n)
         # The rate on the sliding motion of the coordinates on the sliding set.
         modes.observer = InitialObserverModes(
             self._observer, vtilde, deltatilde, np.zeros(n)
@@ -720,13 +695,16 @@ class EventDrivenRobustLoop(LeafSystem):
         rate = self._DeltaRate(context, modes)
         modes.observer = InitialObserverModes(self._observer, vtilde, deltatilde, rate)
         for i in range(n):
-            self._SyncErrorSigns(context, modes, i)
+            modes.arrival = SyncErrorSigns(
+                modes.arrival, i, **self._ErrorSignInputs(context, i)
+            )
             if modes.observer.sliding[i]:
                 self._ResetToSlidingSet(context, state, i)
-                modes.arrived[i] = self._HasArrived(context, i)
+                modes.arrival = ObserverEntryArrivalTransition(
+                    modes.arrival, i, within_bands=self._HasArrived(context, i)
+                )
         self._LeaveInadmissible(context, state, modes)
-        state.get_mutable_abstract_state(int(self._modes)).set_value(modes)
-        return EventStatus.Succeeded()
+        return self._SetModes(state, modes)
 
 
 def _ValueProducer(calc) -> ValueProducer:
