@@ -17,13 +17,12 @@ from systems.arguments import ObserverEstimateVector, RequireInstance, Validated
 from systems.event_driven.integration import (
     ContextAccuracy,
     EventDrivenIntegration,
+    ValidatedIntegration,
 )
 from systems.event_driven.observer_modes import (
     ActiveObserverEvents,
-    ApproachTransition,
     CalcFreeObserverRates,
     CanSlide,
-    CrossingTransition,
     ExitTransition,
     InitialObserverModes,
     ObserverEvent,
@@ -100,11 +99,7 @@ class FixedTimeDisturbanceObserver(LeafSystem):
             "parameters", parameters, FixedTimeObserverParameters
         )
         self._exact = exact_sliding
-        self._settings = ValidatedArgument(
-            "integration",
-            integration or EventDrivenIntegration(),
-            EventDrivenIntegration,
-        )
+        self._settings = ValidatedIntegration(integration)
         n = self._n = nominal.num_reduced()
         self._q = self.DeclareVectorInputPort("q", n)
         self._v = self.DeclareVectorInputPort("v", n)
@@ -240,11 +235,8 @@ class FixedTimeDisturbanceObserver(LeafSystem):
             modes=self.GetModes,
             errors=lambda context: self._errors(context)[:2],
             delta_rate=self._delta_rate.Eval,
-            handlers={
-                ObserverEvent.CROSSING: self._OnCrossing,
-                ObserverEvent.APPROACH: self._OnApproach,
-                ObserverEvent.EXIT: self._OnExit,
-            },
+            end_of_free=self._OnEndOfFree,
+            on_exit=self._OnExit,
             name="observer ",
         )
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
@@ -275,13 +267,8 @@ class FixedTimeDisturbanceObserver(LeafSystem):
             for event, i in self.ActiveEvents(context)
         ]
 
-    def _OnCrossing(self, context: Context, state: State, i: int):
-        return self._OnEndOfFree(CrossingTransition, context, state, i)
-
-    def _OnApproach(self, context: Context, state: State, i: int):
-        return self._OnEndOfFree(ApproachTransition, context, state, i)
-
     def _OnEndOfFree(self, transition, context: Context, state: State, i: int):
+        """A crossing or an approach of free coordinate i: slides if it can."""
         vtilde, deltatilde, delta_rate = self._errors(context)
         can_slide = CanSlide(
             self._parameters, self._settings, vtilde, deltatilde, delta_rate, i,

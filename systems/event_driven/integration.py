@@ -4,7 +4,11 @@ from the context."""
 
 import dataclasses
 
-from systems.arguments import IsFinitePositive, RequirePositiveFields
+from systems.arguments import (
+    IsFinitePositive,
+    RequirePositiveFields,
+    ValidatedArgument,
+)
 
 
 @dataclasses.dataclass
@@ -96,3 +100,13 @@ def ContextAccuracy(context) -> float:
             "needs it to isolate witness functions; SimulateClosedLoop does it)"
         )
     return RequireSupportedAccuracy(accuracy)
+
+
+def ValidatedIntegration(
+    integration: EventDrivenIntegration | None,
+) -> EventDrivenIntegration:
+    """The `integration` argument of an event-driven system, validated (the
+    defaults if None)."""
+    return ValidatedArgument(
+        "integration", integration or EventDrivenIntegration(), EventDrivenIntegration
+    )

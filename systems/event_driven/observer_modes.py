@@ -281,9 +281,11 @@ class ObserverModeLogic:
 
     The host supplies callables of its context: `modes` (the ObserverModes in
     force), `errors` ((vtilde, deltatilde) of the observer state) and
-    `delta_rate` (d delta / dt, for the exit guard); and `handlers`, one per
-    event, called as handler(context, state, i) when coordinate i's witness
-    triggers (they apply the event's transition to the host's state)."""
+    `delta_rate` (d delta / dt, for the exit guard); and the two ways it applies
+    a transition to its state when coordinate i's witness triggers:
+    end_of_free(transition, context, state, i) with `transition` the
+    event's (CROSSING: `CrossingTransition`, APPROACH: `ApproachTransition`),
+    and on_exit(context, state, i) (EXIT: `ExitTransition`)."""
 
     def __init__(
         self,
@@ -295,7 +297,8 @@ class ObserverModeLogic:
         modes,
         errors,
         delta_rate,
-        handlers: dict,
+        end_of_free,
+        on_exit,
         name: str,
     ):
         self._parameters = parameters
@@ -307,6 +310,15 @@ class ObserverModeLogic:
             ObserverEvent.CROSSING: self.CrossingGuard,
             ObserverEvent.APPROACH: self.ApproachGuard,
             ObserverEvent.EXIT: self.ExitGuard,
+        }
+        handlers = {
+            ObserverEvent.CROSSING: lambda context, state, i: end_of_free(
+                CrossingTransition, context, state, i
+            ),
+            ObserverEvent.APPROACH: lambda context, state, i: end_of_free(
+                ApproachTransition, context, state, i
+            ),
+            ObserverEvent.EXIT: on_exit,
         }
         # Every witness is positive while its mode lasts.
         falls = WitnessFunctionDirection.kPositiveThenNonPositive

@@ -48,39 +48,14 @@ from pydrake.systems.framework import (
 )
 
 from systems.arguments import ObserverEstimateVector, RequireInstance, ValidatedArgument
-from systems.event_driven.arrival_modes import (
-    ActiveArrivalEvents,
-    ArrivalBands,
-    ArrivalCandidates,
-    ArrivalEvent,
-    ArrivalModeLogic,
-    ArrivalModes,
-    DepartureTransition,
-    ErrorCrossingTransition,
-    ObserverEntryArrivalTransition,
-    ObserverExitArrivalTransition,
-    PerStepArrivalTransition,
-    SyncErrorSigns,
-    VelocityErrorCrossingTransition,
-    WithinArrivalBands,
-)
+from systems.event_driven import arrival_modes, observer_modes
+from systems.event_driven.arrival_modes import ArrivalEvent
 from systems.event_driven.integration import (
     ContextAccuracy,
     EventDrivenIntegration,
+    ValidatedIntegration,
 )
-from systems.event_driven.observer_modes import (
-    ActiveObserverEvents,
-    ApproachTransition,
-    CalcFreeObserverRates,
-    CanSlide,
-    CrossingTransition,
-    ExitTransition,
-    InitialObserverModes,
-    ObserverEvent,
-    ObserverModeLogic,
-    ObserverModes,
-    OnSlidingSet,
-)
+from systems.event_driven.observer_modes import ObserverEvent
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
@@ -98,12 +73,15 @@ class EventDrivenLoopModes:
     """The observer's modes (observer_modes.py) and the law's arrival modes
     (arrival_modes.py)."""
 
-    observer: ObserverModes
-    arrival: ArrivalModes
+    observer: observer_modes.ObserverModes
+    arrival: arrival_modes.ArrivalModes
 
     @staticmethod
     def Initial(n: int) -> "EventDrivenLoopModes":
-        return EventDrivenLoopModes(ObserverModes.AllFree(n), ArrivalModes.AllMoving(n))
+        return EventDrivenLoopModes(
+            observer_modes.ObserverModes.AllFree(n),
+            arrival_modes.ArrivalModes.AllMoving(n),
+        )
 
 
 @dataclasses.dataclass
@@ -175,11 +153,7 @@ class EventDrivenRobustLoop(LeafSystem):
         self._observer = ValidatedArgument(
             "observer_parameters", observer_parameters, FixedTimeObserverParameters
         )
-        self._settings = ValidatedArgument(
-            "integration",
-            integration or EventDrivenIntegration(),
-            EventDrivenIntegration,
-        )
+        self._settings = ValidatedIntegration(integration)
         n = self._n = nominal.num_reduced()
         self._q = self.DeclareVectorInputPort("q", n)
         self._v = self.DeclareVectorInputPort("v", n)
@@ -367,7 +341,9 @@ class EventDrivenRobustLoop(LeafSystem):
         # (27)'s M*^-1 (tau_c - C* v) + deltahat - a_d, using tau_c = M* (u + a_d -
         # deltahat_out) + C* v: it is u on every free coordinate.
         drift = solution.u - solution.deltahat + deltahat
-        return CalcFreeObserverRates(self._observer, vhat_e - solution.v_e, sign, drift)
+        return observer_modes.CalcFreeObserverRates(
+            self._observer, vhat_e - solution.v_e, sign, drift
+        )
 
     def _CalcDeltaRate(self, context: Context, value: AbstractValue) -> None:
         """d delta / dt along the flow (central difference, modes held)."""
@@ -472,7 +448,7 @@ class EventDrivenRobustLoop(LeafSystem):
     # transition.
 
     def _DeclareModeLogic(self) -> None:
-        self._observer_logic = ObserverModeLogic(
+        self._observer_logic = observer_modes.ObserverModeLogic(
             self,
             n=self._n,
             parameters=self._observer,
@@ -480,14 +456,11 @@ class EventDrivenRobustLoop(LeafSystem):
             modes=lambda context: self.GetModes(context).observer,
             errors=self._ObserverErrors,
             delta_rate=self._rate.Eval,
-            handlers={
-                ObserverEvent.CROSSING: self._OnCrossing,
-                ObserverEvent.APPROACH: self._OnApproach,
-                ObserverEvent.EXIT: self._OnExit,
-            },
+            end_of_free=self._OnEndOfFree,
+            on_exit=self._OnExit,
             name="",
         )
-        self._arrival_logic = ArrivalModeLogic(
+        self._arrival_logic = arrival_modes.ArrivalModeLogic(
             self,
             n=self._n,
             modes=lambda context: self.GetModes(context).arrival,
@@ -510,12 +483,15 @@ class EventDrivenRobustLoop(LeafSystem):
         return [
             (event, i)
             for i in range(self._n)
-            for event in ActiveObserverEvents(modes.observer, i)
-            + ActiveArrivalEvents(modes.arrival, i)
+            for event in observer_modes.ActiveObserverEvents(modes.observer, i)
+            + arrival_modes.ActiveArrivalEvents(modes.arrival, i)
         ]
 
     def DoGetWitnessFunctions(self, context: Context):
-        logic = {ObserverEvent: self._observer_logic, ArrivalEvent: self._arrival_logic}
+        logic = {
+            ObserverEvent: self._observer_logic,
+            ArrivalEvent: self._arrival_logic,
+        }
         return [
             logic[type(event)].Witness(event, i)
             for event, i in self.ActiveEvents(context)
@@ -535,12 +511,15 @@ class EventDrivenRobustLoop(LeafSystem):
     def ArrivalBands(self, context: Context) -> tuple[float, float]:
         """(position, velocity) bands of an arrival at the context's accuracy
         (`arrival_modes.ArrivalBands`)."""
-        return ArrivalBands(self._pd, self._settings, ContextAccuracy(context))
+        return arrival_modes.ArrivalBands(
+            self._pd, self._settings, ContextAccuracy(context)
+        )
 
     def _HasArrived(self, context: Context, i: int) -> bool:
-        """q_e,i and v_e,i are within the arrival bands (`WithinArrivalBands`)."""
+        """q_e,i and v_e,i are within the arrival bands
+        (`arrival_modes.WithinArrivalBands`)."""
         solution = self._solution.Eval(context)
-        return WithinArrivalBands(
+        return arrival_modes.WithinArrivalBands(
             solution.q_e[i], solution.v_e[i], self.ArrivalBands(context)
         )
 
@@ -556,25 +535,22 @@ class EventDrivenRobustLoop(LeafSystem):
     def _OnExit(self, context: Context, state: State, i: int):
         modes = self._StateModes(state)
         delta_rate = self._rate.Eval(context)
-        modes.observer = ExitTransition(modes.observer, i, delta_rate=delta_rate).modes
-        modes.arrival = ObserverExitArrivalTransition(modes.arrival, i)
+        modes.observer = observer_modes.ExitTransition(
+            modes.observer, i, delta_rate=delta_rate
+        ).modes
+        modes.arrival = arrival_modes.ObserverExitArrivalTransition(modes.arrival, i)
         self._ResetToSlidingSet(context, state, i)
         self._LeaveInadmissible(context, state, modes)
         return self._SetModes(state, modes)
-
-    def _OnCrossing(self, context: Context, state: State, i: int):
-        return self._OnEndOfFree(CrossingTransition, context, state, i)
-
-    def _OnApproach(self, context: Context, state: State, i: int):
-        return self._OnEndOfFree(ApproachTransition, context, state, i)
 
     def _OnEndOfFree(self, transition, context: Context, state: State, i: int):
         """A crossing or an approach of free observer coordinate i."""
         modes = self._StateModes(state)
         vtilde, deltatilde = self._ObserverErrors(context)
         accuracy = ContextAccuracy(context)
-        on_set = OnSlidingSet(self._observer, self._settings, vtilde, deltatilde, i,
-                              accuracy=accuracy)  # fmt: skip
+        on_set = observer_modes.OnSlidingSet(
+            self._observer, self._settings, vtilde, deltatilde, i, accuracy=accuracy
+        )
         can_slide, leave_sign = on_set, None
         if on_set:
             # Admissible with the rate of delta_i on the sliding motion, not
@@ -582,9 +558,10 @@ class EventDrivenRobustLoop(LeafSystem):
             # equivalent value, and delta depends on deltahat through tau_c.
             rate = np.zeros(self._n)
             rate[i], on_set_solution = self._SlidingRate(context, modes, i)
-            can_slide = CanSlide(self._observer, self._settings, vtilde,
-                                 deltatilde, rate, i,
-                                 accuracy=accuracy)  # fmt: skip
+            can_slide = observer_modes.CanSlide(
+                self._observer, self._settings, vtilde, deltatilde, rate, i,
+                accuracy=accuracy,
+            )  # fmt: skip
             if not can_slide:
                 # On the sliding set where the equivalent sgn is not admissible
                 # (the observer's condition fails): the exact solution touches
@@ -603,7 +580,7 @@ class EventDrivenRobustLoop(LeafSystem):
             self._ResetToSlidingSet(context, state, i, on_set_solution)
         elif result.reset_to_sliding_set:  # coordinate i slides
             self._ResetToSlidingSet(context, state, i)
-            modes.arrival = ObserverEntryArrivalTransition(
+            modes.arrival = arrival_modes.ObserverEntryArrivalTransition(
                 modes.arrival, i, within_bands=self._HasArrived(context, i)
             )
             # The entry changes the other sliding coordinates' rates.
@@ -613,17 +590,19 @@ class EventDrivenRobustLoop(LeafSystem):
     def _OnErrorCrossing(self, context: Context, state: State, i: int):
         modes = self._StateModes(state)
         arrives = modes.observer.sliding[i] and self._HasArrived(context, i)
-        modes.arrival = ErrorCrossingTransition(modes.arrival, i, arrives=arrives)
+        modes.arrival = arrival_modes.ErrorCrossingTransition(
+            modes.arrival, i, arrives=arrives
+        )
         return self._SetModes(state, modes)
 
     def _OnVelocityErrorCrossing(self, context: Context, state: State, i: int):
         modes = self._StateModes(state)
-        modes.arrival = VelocityErrorCrossingTransition(modes.arrival, i)
+        modes.arrival = arrival_modes.VelocityErrorCrossingTransition(modes.arrival, i)
         return self._SetModes(state, modes)
 
     def _OnDeparture(self, context: Context, state: State, i: int):
         modes = self._StateModes(state)
-        modes.arrival = DepartureTransition(
+        modes.arrival = arrival_modes.DepartureTransition(
             modes.arrival, i, **self._ErrorSignInputs(context, i)
         )
         return self._SetModes(state, modes)
@@ -634,10 +613,12 @@ class EventDrivenRobustLoop(LeafSystem):
         modes = self.GetModes(context)
         arriving = [
             i
-            for i in ArrivalCandidates(modes.arrival, modes.observer.sliding)
+            for i in arrival_modes.ArrivalCandidates(
+                modes.arrival, modes.observer.sliding
+            )
             if self._HasArrived(context, i)
         ]
-        arrival = PerStepArrivalTransition(modes.arrival, arriving)
+        arrival = arrival_modes.PerStepArrivalTransition(modes.arrival, arriving)
         if arrival is None:
             return EventStatus.DidNothing()
         modes = copy.deepcopy(modes)
@@ -645,7 +626,7 @@ class EventDrivenRobustLoop(LeafSystem):
         return self._SetModes(state, modes)
 
     def _ErrorSignInputs(self, context: Context, i: int) -> dict:
-        """q_e,i, v_e,i and v_e,i' (for `SyncErrorSigns`)."""
+        """q_e,i, v_e,i and v_e,i' (for `arrival_modes.SyncErrorSigns`)."""
         solution = self._solution.Eval(context)
         v_e_rate = solution.vdot[i] - self._a_d.Eval(context)[i]
         return dict(q_e_i=solution.q_e[i], v_e_i=solution.v_e[i], v_e_rate_i=v_e_rate)
@@ -668,8 +649,12 @@ class EventDrivenRobustLoop(LeafSystem):
             j = int(np.argmax(excess))
             if excess[j] < 0.0:
                 return
-            modes.observer = ExitTransition(modes.observer, j, delta_rate=rate).modes
-            modes.arrival = ObserverExitArrivalTransition(modes.arrival, j)
+            modes.observer = observer_modes.ExitTransition(
+                modes.observer, j, delta_rate=rate
+            ).modes
+            modes.arrival = arrival_modes.ObserverExitArrivalTransition(
+                modes.arrival, j
+            )
             self._ResetToSlidingSet(context, state, j, solution)
             x = state.get_continuous_state().get_vector().value()
 
@@ -689,18 +674,20 @@ class EventDrivenRobustLoop(LeafSystem):
         n = self._n
         modes = EventDrivenLoopModes.Initial(n)
         # The rate on the sliding motion of the coordinates on the sliding set.
-        modes.observer = InitialObserverModes(
+        modes.observer = observer_modes.InitialObserverModes(
             self._observer, vtilde, deltatilde, np.zeros(n)
         )
         rate = self._DeltaRate(context, modes)
-        modes.observer = InitialObserverModes(self._observer, vtilde, deltatilde, rate)
+        modes.observer = observer_modes.InitialObserverModes(
+            self._observer, vtilde, deltatilde, rate
+        )
         for i in range(n):
-            modes.arrival = SyncErrorSigns(
+            modes.arrival = arrival_modes.SyncErrorSigns(
                 modes.arrival, i, **self._ErrorSignInputs(context, i)
             )
             if modes.observer.sliding[i]:
                 self._ResetToSlidingSet(context, state, i)
-                modes.arrival = ObserverEntryArrivalTransition(
+                modes.arrival = arrival_modes.ObserverEntryArrivalTransition(
                     modes.arrival, i, within_bands=self._HasArrived(context, i)
                 )
         self._LeaveInadmissible(context, state, modes)
