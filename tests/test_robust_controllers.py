@@ -13,11 +13,22 @@ from reference_equations import sig
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
+from systems.event_driven.arrival_modes import (
+    ArrivalEvent,
+    DepartureTransition,
+    ObserverExitArrivalTransition,
+)
+from systems.event_driven.integration import (
+    LOOSEST_SUPPORTED_ACCURACY,
+    MAX_ARRIVAL_POSITION_BAND,
+    EventDrivenIntegration,
+)
+from systems.event_driven.observer_modes import ExitTransition, ObserverEvent
+from systems.event_driven.robust_loop import EventDrivenLoopModes, EventDrivenRobustLoop
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
 )
-from systems.hybrid_robust_controller import HybridRobustFixedTimeController
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
 from systems.plant_acceleration_model import (
     AffineAcceleration,
@@ -26,11 +37,6 @@ from systems.plant_acceleration_model import (
 )
 from systems.reduced_dynamics import ReducedDynamics
 from systems.robust_controller import RobustFixedTimeController
-from systems.sliding_modes import (
-    LOOSEST_SUPPORTED_ACCURACY,
-    MAX_ARRIVAL_POSITION_BAND,
-    EventDrivenIntegration,
-)
 
 NOMINAL = ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)
 ACTUAL = ReducedDynamics.FromSdf(PLANAR_ACTUAL_SDF)
@@ -127,7 +133,7 @@ def _hybrid_context(rng, dut):
 def test_hybrid_controller_in_free_mode_is_equations_30_and_27():
     """With every coordinate free and its sign held at sgn(vtilde), the hybrid
     controller's torque and observer derivatives are (30) and (27)."""
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     names = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
@@ -172,7 +178,7 @@ def test_hybrid_controller_in_free_mode_is_equations_30_and_27():
 def test_hybrid_controller_sliding_outputs_hold_the_sliding_set():
     """Sliding coordinates output deltahat_i = delta_i for the torque they
     produce, with delta the plant's (reference model) lumped disturbance (13)."""
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     rng = np.random.default_rng(2)
@@ -205,19 +211,17 @@ def test_hybrid_controller_sliding_outputs_hold_the_sliding_set():
 
 def test_hybrid_controller_rejects_bad_arguments():
     with pytest.raises(TypeError, match="observer_parameters must be of type"):
-        HybridRobustFixedTimeController(
-            nominal=NOMINAL, pd_parameters=PD, observer_parameters=PD
-        )
+        EventDrivenRobustLoop(nominal=NOMINAL, pd_parameters=PD, observer_parameters=PD)
     with pytest.raises(ValueError, match=r"entry_tolerance=0.0 must be a finite"):
         EventDrivenIntegration(entry_tolerance=0.0)
     with pytest.raises(TypeError, match="integration must be of type EventDriven"):
-        HybridRobustFixedTimeController(
+        EventDrivenRobustLoop(
             nominal=NOMINAL,
             pd_parameters=PD,
             observer_parameters=OBSERVER,
             integration=OBSERVER,
         )
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     with pytest.raises(ValueError, match=r"vhat_e has shape \(4,\)"):
@@ -283,52 +287,55 @@ def test_lumped_disturbance_monitor_is_equation_13():
         )
 
 
-def _modes_after(dut, context, kind, i):
-    """Runs the handler of witness `kind` of coordinate i on a copy of the state;
-    returns the resulting modes."""
-    scratch = context.Clone()
-    dut._OnWitness(context, scratch.get_mutable_state(), kind, i)
-    return dut.GetModes(scratch)
+def _active_events(dut, context, i):
+    """The events whose witnesses are active for coordinate i."""
+    return [event for event, j in dut.ActiveEvents(context) if j == i]
 
 
-def _witness_kinds(dut, context, i):
-    """The kinds of the witness functions active for coordinate i."""
-    names = {id(w): key for key, w in dut._witnesses.items()}
-    keys = [names[id(w)] for w in dut.DoGetWitnessFunctions(context)]
-    return sorted(kind for kind, j in keys if j == i)
-
-
-def test_hybrid_mode_logic_around_an_arrived_coordinate():
+def test_loop_mode_logic_around_an_arrived_coordinate():
     """An arrived coordinate whose observer stops sliding departs: the crossing
     witnesses stay off (its errors are round-off of zero, their signs are noise)
     until the errors leave the arrival bands, and then start from the signs the
     errors have there."""
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     context, x, _ = _hybrid_context(np.random.default_rng(5), dut)
     context.SetAccuracy(1e-5)
     modes = copy.deepcopy(dut.GetModes(context))
     modes.observer.sliding[:] = True
-    modes.arrived[0] = True
+    modes.arrival.arrived[0] = True
     context.SetAbstractState(0, modes)
-    assert _witness_kinds(dut, context, 0) == ["exit"]
-    assert _witness_kinds(dut, context, 1) == [
-        "error_crossing", "exit", "velocity_error_crossing"
-    ]  # fmt: skip
-    after_exit = _modes_after(dut, context, "exit", 0)
-    assert not after_exit.observer.sliding[0]
-    assert after_exit.departing[0] and not after_exit.arrived[0]
-    context.SetAbstractState(0, after_exit)
-    assert _witness_kinds(dut, context, 0) == ["approach", "crossing", "departure"]
+    assert _active_events(dut, context, 0) == [ObserverEvent.EXIT]
+    assert _active_events(dut, context, 1) == [
+        ObserverEvent.EXIT,
+        ArrivalEvent.ERROR_CROSSING,
+        ArrivalEvent.VELOCITY_ERROR_CROSSING,
+    ]
+    assert len(dut.DoGetWitnessFunctions(context)) == 7
+    after_exit = ExitTransition(modes.observer, 0, delta_rate=np.array([0.5, 0, 0]))
+    assert after_exit.reset_to_sliding_set
+    assert not after_exit.modes.sliding[0] and after_exit.modes.sign[0] == -1.0
+    departing = ObserverExitArrivalTransition(modes.arrival, 0)
+    assert departing.departing[0] and not departing.arrived[0]
+    context.SetAbstractState(0, EventDrivenLoopModes(after_exit.modes, departing))
+    assert _active_events(dut, context, 0) == [
+        ObserverEvent.CROSSING,
+        ObserverEvent.APPROACH,
+        ArrivalEvent.DEPARTURE,
+    ]
     # Leaving the bands (q_e,0 = x["q"][0] - x["q_d"][0] here, far outside them).
     q_e, v_e = x["q"] - x["q_d"], x["v"] - x["v_d"]
-    departed = _modes_after(dut, context, "departure", 0)
+    position, velocity = dut.ArrivalBands(context)
+    assert abs(q_e[0]) > position
+    departed = DepartureTransition(
+        departing, 0, q_e_i=q_e[0], v_e_i=v_e[0], v_e_rate_i=0.0
+    )
     assert not departed.departing[0]
     assert departed.error_sign[0] == np.sign(q_e[0])
     assert departed.velocity_error_sign[0] == np.sign(v_e[0])
-    context.SetAbstractState(0, departed)
-    assert "error_crossing" in _witness_kinds(dut, context, 0)
+    context.SetAbstractState(0, EventDrivenLoopModes(after_exit.modes, departed))
+    assert ArrivalEvent.ERROR_CROSSING in _active_events(dut, context, 0)
 
 
 def test_robust_controllers_refuse_non_finite_initial_estimates():
@@ -336,7 +343,7 @@ def test_robust_controllers_refuse_non_finite_initial_estimates():
         RobustFixedTimeController(
             nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
         ),
-        HybridRobustFixedTimeController(
+        EventDrivenRobustLoop(
             nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
         ),
     ):
@@ -348,14 +355,14 @@ def test_robust_controllers_refuse_non_finite_initial_estimates():
 
 
 def test_non_finite_measurements_are_value_errors_not_drake_assertions():
-    hybrid = HybridRobustFixedTimeController(
+    hybrid = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     context, _, _ = _hybrid_context(np.random.default_rng(6), hybrid)
     hybrid.GetInputPort("v").FixValue(context, [0.0, 0.0, np.nan])
     with pytest.raises(
         ValueError,
-        match=r"hybrid_robust_fixed_time_controller: input v = \[0.0, 0.0, nan\] "
+        match=r"event_driven_robust_loop: input v = \[0.0, 0.0, nan\] "
         "is not finite",
     ):
         hybrid.get_tau_c_output_port().Eval(context)
@@ -378,7 +385,7 @@ def test_non_finite_measurements_are_value_errors_not_drake_assertions():
 
 def _simulate_hybrid_alone(accuracy):
     """The hybrid controller alone on fixed inputs, the context at `accuracy`."""
-    dut = HybridRobustFixedTimeController(
+    dut = EventDrivenRobustLoop(
         nominal=NOMINAL, pd_parameters=PD, observer_parameters=OBSERVER
     )
     context, _, _ = _hybrid_context(np.random.default_rng(7), dut)
@@ -404,12 +411,12 @@ def test_arrival_bands_stay_small_whatever_the_gains():
     and unchanged for the paper's gains (the stall band 2.5e-4 rad at 1e-3)."""
 
     def bands(pd_parameters):
-        dut = HybridRobustFixedTimeController(
+        dut = EventDrivenRobustLoop(
             nominal=NOMINAL, pd_parameters=pd_parameters, observer_parameters=OBSERVER
         )
         context = dut.CreateDefaultContext()
         context.SetAccuracy(1e-3)
-        return dut._ArrivalBands(context)
+        return dut.ArrivalBands(context)
 
     position, velocity = bands(PD)
     assert position == pytest.approx((1e-3 * 2.0**2) ** 1.5, rel=1e-12)
