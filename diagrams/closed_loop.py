@@ -56,9 +56,6 @@ from diagrams.sources import (
 )
 from models import ResolveModelPath
 from systems.arguments import RequireFinitePositive, RequireInstance
-from systems.event_driven.robust_loop import (
-    EventDrivenRobustLoop as HybridRobustFixedTimeController,
-)
 from systems.free_flying_plant import AddFreeFlyingPlant
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
 from systems.reduced_dynamics import ReducedDynamics

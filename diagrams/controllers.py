@@ -9,7 +9,7 @@ configuration                     system added by `AddController`
 `PdLikeControl`                   FixedTimePDController, law (17)
 `SlidingModeControl`              SlidingModeController, (38)-(40)
 `RobustRawControl`                RobustFixedTimeController, (30) + (27)
-`RobustEventDrivenControl`        HybridRobustFixedTimeController (+ the
+`RobustEventDrivenControl`        EventDrivenRobustLoop (+ the
                                   PlantAccelerationModel it integrates with)
 `RobustSampledDataControl`        SampledRobustFixedTimeController
 ================================  ========================================
@@ -27,17 +27,17 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort, System
 from diagrams.composition import ControllerTorqueOutput
 from diagrams.scenario import Scenario
 from diagrams.sources import DesiredTrajectoryPorts, DisturbancePorts
+from systems.event_driven.integration import EventDrivenIntegration
+from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
     SlidingModeParameters,
 )
-from systems.hybrid_robust_controller import HybridRobustFixedTimeController
 from systems.plant_acceleration_model import PlantAccelerationModel
 from systems.reduced_dynamics import ReducedDynamics
 from systems.robust_controller import RobustFixedTimeController
 from systems.sampled_robust_controller import SampledRobustFixedTimeController
-from systems.sliding_modes import EventDrivenIntegration
 from systems.tracking_controllers import FixedTimePDController, SlidingModeController
 
 
@@ -209,7 +209,7 @@ def _(config: RobustSampledDataControl, builder, loop):
 @AddController.register
 def _(config: RobustEventDrivenControl, builder, loop):
     controller = builder.AddSystem(
-        HybridRobustFixedTimeController(
+        EventDrivenRobustLoop(
             nominal=loop.nominal,
             pd_parameters=config.pd_parameters,
             observer_parameters=config.observer_parameters,
