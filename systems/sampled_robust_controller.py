@@ -47,6 +47,7 @@ from systems.fixed_time_laws import (
     FixedTimePDParameters,
 )
 from systems.nominal_terms import EvalFiniteInput
+from systems.ports import DeclareTrackingInputs
 from systems.reduced_dynamics import ReducedDynamics
 
 
@@ -144,11 +145,9 @@ class SampledRobustFixedTimeController(LeafSystem):
         )
         self._period = float(period)
         n = self._n = nominal.num_reduced()
-        self._q = self.DeclareVectorInputPort("q", n)
-        self._v = self.DeclareVectorInputPort("v", n)
-        self._q_d = self.DeclareVectorInputPort("q_d", n)
-        self._v_d = self.DeclareVectorInputPort("v_d", n)
-        self._a_d = self.DeclareVectorInputPort("a_d", n)
+        self._q, self._v, self._q_d, self._v_d, self._a_d = DeclareTrackingInputs(
+            self, n
+        )
         self._state = self.DeclareDiscreteState(4 * n)
         self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(

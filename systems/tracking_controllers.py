@@ -19,6 +19,7 @@ from systems.fixed_time_laws import (
     SlidingModeParameters,
 )
 from systems.nominal_terms import DeclareNominalTermsCache
+from systems.ports import DeclareTrackingInputs
 from systems.reduced_dynamics import ReducedDynamics
 
 
@@ -34,11 +35,9 @@ class _ComputedTorqueController(LeafSystem):
             example="ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)",
         )
         n = self._n = nominal.num_reduced()
-        self._q = self.DeclareVectorInputPort("q", n)
-        self._v = self.DeclareVectorInputPort("v", n)
-        self._q_d = self.DeclareVectorInputPort("q_d", n)
-        self._v_d = self.DeclareVectorInputPort("v_d", n)
-        self._a_d = self.DeclareVectorInputPort("a_d", n)
+        self._q, self._v, self._q_d, self._v_d, self._a_d = DeclareTrackingInputs(
+            self, n
+        )
         self._deltahat = (
             self.DeclareVectorInputPort("deltahat", n)
             if compensate_disturbance

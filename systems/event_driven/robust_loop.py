@@ -65,6 +65,7 @@ from systems.fixed_time_laws import (
 )
 from systems.nominal_terms import EvalFiniteInput
 from systems.plant_acceleration_model import AffineAcceleration, AffineAccelerationRate
+from systems.ports import DeclareTrackingInputs
 from systems.reduced_dynamics import ReducedDynamics
 
 
@@ -155,11 +156,9 @@ class EventDrivenRobustLoop(LeafSystem):
         )
         self._settings = ValidatedIntegration(integration)
         n = self._n = nominal.num_reduced()
-        self._q = self.DeclareVectorInputPort("q", n)
-        self._v = self.DeclareVectorInputPort("v", n)
-        self._q_d = self.DeclareVectorInputPort("q_d", n)
-        self._v_d = self.DeclareVectorInputPort("v_d", n)
-        self._a_d = self.DeclareVectorInputPort("a_d", n)
+        self._q, self._v, self._q_d, self._v_d, self._a_d = DeclareTrackingInputs(
+            self, n
+        )
         self._j_d = self.DeclareVectorInputPort("j_d", n)
         zero = AffineAcceleration(np.zeros(n), np.eye(n))
         self._model = self.DeclareAbstractInputPort(
