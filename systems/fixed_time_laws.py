@@ -196,3 +196,11 @@ def CalcRobustTorque(
     compensation tau_r = -M*(q) deltahat, tau from `CalcComputedTorque` (17):
     tau_c = M* (u + a_d - deltahat) + C* v."""
     return tau - M @ deltahat
+
+
+def CalcLumpedDisturbance(vdot: np.ndarray, nominal_vdot: np.ndarray) -> np.ndarray:
+    """The lumped disturbance (13) as the plant realises it: the part of the
+    plant's reduced acceleration `vdot` that the nominal model does not predict
+    for the applied torque, nominal_vdot = M*^-1 (tau - C* v) (so that
+    v' = M*^-1 (tau - C* v) + delta, the paper's (12))."""
+    return vdot - nominal_vdot

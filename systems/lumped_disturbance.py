@@ -3,6 +3,7 @@
 from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSystem
 
 from systems.arguments import RequireInstance
+from systems.fixed_time_laws import CalcLumpedDisturbance
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.reduced_dynamics import ReducedDynamics
 
@@ -55,4 +56,4 @@ class LumpedDisturbanceMonitor(LeafSystem):
     def _CalcDelta(self, context: Context, output: BasicVector) -> None:
         terms = self._nominal_terms.Eval(context)
         predicted = terms.Solve(self._tau.Eval(context) - terms.bias)
-        output.SetFromVector(self._vdot.Eval(context) - predicted)
+        output.SetFromVector(CalcLumpedDisturbance(self._vdot.Eval(context), predicted))

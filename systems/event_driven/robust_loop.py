@@ -59,6 +59,7 @@ from systems.event_driven.observer_modes import ObserverEvent
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
+    CalcLumpedDisturbance,
     CalcRobustTorque,
     FixedTimeObserverParameters,
     FixedTimePDParameters,
@@ -297,7 +298,9 @@ class EventDrivenRobustLoop(LeafSystem):
         tau = CalcComputedTorque(M, bias, u, a_d)
         K = model.gain
         G = K @ M
-        c = model.offset + K @ tau - (u + a_d)
+        # (13) at the uncompensated torque tau, whose nominal prediction is u + a_d;
+        # the compensation -M* deltahat then changes it by (I - G) deltahat.
+        c = CalcLumpedDisturbance(model.offset + K @ tau, u + a_d)
         S = modes.observer.sliding
         if S.all():  # the usual case once the observer has converged
             deltahat = np.linalg.solve(G, c)
