@@ -1,4 +1,4 @@
-"""SDF models of the benchmark and the paths to them."""
+"""SDF and URDF models of the benchmarks and the paths to them."""
 
 import os
 from pathlib import Path
@@ -9,6 +9,13 @@ MODELS_DIR = Path(__file__).resolve().parent
 PLANAR_NOMINAL_SDF = str(MODELS_DIR / "planar_free_flyer_nominal.sdf")
 #: The simulated (actual) plant of the paper's planar two-link free flyer.
 PLANAR_ACTUAL_SDF = str(MODELS_DIR / "planar_free_flyer_actual.sdf")
+#: The controller's (nominal) model of the spatial free flyer (satellite base,
+#: 7-joint arm, captured target), as SDF and as URDF.
+SPATIAL_NOMINAL_SDF = str(MODELS_DIR / "spatial_free_flyer_nominal.sdf")
+SPATIAL_NOMINAL_URDF = str(MODELS_DIR / "spatial_free_flyer_nominal.urdf")
+#: The simulated (actual) plant of the spatial free flyer, as SDF and as URDF.
+SPATIAL_ACTUAL_SDF = str(MODELS_DIR / "spatial_free_flyer_actual.sdf")
+SPATIAL_ACTUAL_URDF = str(MODELS_DIR / "spatial_free_flyer_actual.urdf")
 
 
 def ResolveModelPath(name: str) -> str:
