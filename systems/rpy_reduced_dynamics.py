@@ -1,0 +1,200 @@
+"""The reduced model (11) of a free-flying manipulator with a roll-pitch-yaw
+base, in coordinates where qdot = v holds exactly.
+
+`ReducedDynamics` of a plant whose base has an `RpyFloatingJoint` gives the
+zero-linear-momentum dynamics M*(q) w' + C*(q, w) w = tau_body in the reduced
+velocity w = [omega; qdot_arm], where omega is the base angular velocity in the
+world frame (Drake's velocity of that joint), not the derivative of the angles.
+This module changes the velocity coordinates to the derivative of
+
+    q = [roll, pitch, yaw of the base; arm joint angles],   v = qdot.
+
+With Drake's (extrinsic X-Y-Z, i.e. R = Rz(yaw) Ry(pitch) Rx(roll)) convention,
+omega = E(rpy) rpy' with
+
+    E = [[cp cy, -sy, 0],
+         [cp sy,  cy, 0],
+         [  -sp,   0, 1]],     det E = cos(pitch),
+
+so w = T(q) qdot with T = blockdiag(E, I). Substituting w' = T qdot'' + Tdot qdot
+and multiplying by T^T (the principle of virtual power):
+
+    M(q)          = T^T M* T,
+    C(q, qdot) qdot = T^T (M* Tdot qdot + C*(q, T qdot) T qdot),
+    tau           = T^T tau_body   (tau_body = T^-T tau acts on the plant),
+
+which is (11) with q' = v. Since the map is a change of coordinates of a
+mechanical system, M is symmetric positive definite and Mdot - 2C is
+skew-symmetric for the Christoffel C. The coordinates are singular at
+pitch = +-pi/2 (E is not invertible there); states with |cos(pitch)| below
+`PITCH_COS_TOLERANCE` are refused with a ValueError.
+"""
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+
+from systems.free_flying_plant import MakeFreeFlyingPlant
+from systems.reduced_dynamics import ReducedDynamics, _as_vector
+
+#: States with |cos(pitch)| below this are refused (the roll-pitch-yaw
+#: coordinates are singular at pitch = +-pi/2).
+PITCH_COS_TOLERANCE = 1e-3
+
+
+def CalcRpyRateToAngularVelocityMatrix(rpy) -> np.ndarray:
+    """E(rpy), (3, 3): omega_world = E(rpy) rpy' for Drake's RollPitchYaw."""
+    _, pitch, yaw = rpy
+    cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    return np.array([[cp * cy, -sy, 0.0], [cp * sy, cy, 0.0], [-sp, 0.0, 1.0]])
+
+
+def CalcRpyRateToAngularVelocityMatrixDot(rpy, rpy_dot) -> np.ndarray:
+    """dE/dt along rpy' (E depends on pitch and yaw only)."""
+    _, pitch, yaw = rpy
+    _, pd, yd = rpy_dot
+    cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    return np.array(
+        [
+            [-sp * cy * pd - cp * sy * yd, -cy * yd, 0.0],
+            [-sp * sy * pd + cp * cy * yd, -sy * yd, 0.0],
+            [-cp * pd, 0.0, 0.0],
+        ]
+    )
+
+
+class RpyReducedDynamics:
+    """Reduced (zero linear momentum) dynamics M(q) qdot'' + C(q, qdot) qdot = tau
+    of a free flyer with a roll-pitch-yaw base, q = [roll, pitch, yaw, joints].
+
+    Wraps `ReducedDynamics(plant)`; `plant` must have been loaded with
+    base_joint_type="rpy" (an `RpyFloatingJoint` base). Velocities and torques
+    here are in the q coordinates (v = qdot); `CalcGeneralizedForces` maps a
+    torque to the plant's generalized forces.
+    """
+
+    def __init__(self, plant: MultibodyPlant):
+        self._reduced = ReducedDynamics(plant)
+        base = self._reduced.base_joint()
+        if base.type_name() != "rpy_floating":
+            raise ValueError(
+                f"base joint {base.name()!r} is a {base.type_name()} joint; "
+                "RpyReducedDynamics needs an rpy_floating base (load the model "
+                "with base_joint_type='rpy')"
+            )
+        self._n = self._reduced.num_reduced()
+        self._meaning = (
+            f"[roll, pitch, yaw of the base, {self._n - 3} arm joint angles]"
+        )
+
+    @staticmethod
+    def FromSdf(sdf_path: str) -> "RpyReducedDynamics":
+        """Loads `sdf_path` with an RpyFloatingJoint base and reduces it."""
+        return RpyReducedDynamics(
+            MakeFreeFlyingPlant(sdf_path, base_joint_type="rpy").plant
+        )
+
+    def plant(self) -> MultibodyPlant:
+        return self._reduced.plant()
+
+    def reduced_dynamics(self) -> ReducedDynamics:
+        """The wrapped model in the angular-velocity coordinates."""
+        return self._reduced
+
+    def num_reduced(self) -> int:
+        """n = 3 + the number of arm joints."""
+        return self._n
+
+    def _check_q(self, q) -> np.ndarray:
+        q = _as_vector("q", q, self._n, self._meaning)
+        cos_pitch = np.cos(q[1])
+        if abs(cos_pitch) < PITCH_COS_TOLERANCE:
+            raise ValueError(
+                f"pitch = {q[1]!r} rad has |cos(pitch)| = {abs(cos_pitch):.3g} < "
+                f"{PITCH_COS_TOLERANCE}: roll-pitch-yaw coordinates are singular "
+                "at pitch = +-pi/2 (the rpy rates are undefined there)"
+            )
+        return q
+
+    def _check_v(self, v) -> np.ndarray:
+        return _as_vector("v", v, self._n, f"the derivative of {self._meaning}")
+
+    def CalcVelocityMap(self, q) -> np.ndarray:
+        """T(q), (n, n): the wrapped model's velocity [omega_world; joint rates]
+        is T(q) qdot."""
+        q = self._check_q(q)
+        T = np.eye(self._n)
+        T[:3, :3] = CalcRpyRateToAngularVelocityMatrix(q[:3])
+        return T
+
+    def CalcMassMatrixAndBiasTerm(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """(M(q), C(q, v) v) = (T^T M* T, T^T (M* Tdot v + C* T v))."""
+        q, v = self._check_q(q), self._check_v(v)
+        E = CalcRpyRateToAngularVelocityMatrix(q[:3])
+        w = v.copy()
+        w[:3] = E @ v[:3]
+        M_star, bias_star = self._reduced.CalcMassMatrixAndBiasTerm(q, w)
+        # T^T X T and T^T y with T = blockdiag(E, I), without forming T.
+        MT = M_star.copy()
+        MT[:, :3] = M_star[:, :3] @ E
+        M = MT.copy()
+        M[:3, :] = E.T @ MT[:3, :]
+        tdot_v = np.zeros(self._n)
+        tdot_v[:3] = CalcRpyRateToAngularVelocityMatrixDot(q[:3], v[:3]) @ v[:3]
+        y = M_star @ tdot_v + bias_star
+        y[:3] = E.T @ y[:3]
+        return 0.5 * (M + M.T), y
+
+    def CalcMassMatrix(self, q) -> np.ndarray:
+        """M(q), (n, n), symmetric positive definite."""
+        return self.CalcMassMatrixAndBiasTerm(q, np.zeros(self._n))[0]
+
+    def CalcBiasTerm(self, q, v) -> np.ndarray:
+        """C(q, v) v, (n,)."""
+        return self.CalcMassMatrixAndBiasTerm(q, v)[1]
+
+    def CalcForwardDynamics(self, q, v, tau) -> np.ndarray:
+        """qdot'' = M^-1 (tau - C v)."""
+        tau = _as_vector("tau", tau, self._n, f"torques on {self._meaning}")
+        M, bias = self.CalcMassMatrixAndBiasTerm(q, v)
+        return np.linalg.solve(M, tau - bias)
+
+    def CalcBodyTorque(self, q, tau) -> np.ndarray:
+        """tau_body = T^-T tau: the wrapped model's torque [base torque in the
+        world frame; joint torques] that does the same virtual work."""
+        q = self._check_q(q)
+        tau = _as_vector("tau", tau, self._n, f"torques on {self._meaning}")
+        E = CalcRpyRateToAngularVelocityMatrix(q[:3])
+        tau_body = tau.copy()
+        tau_body[:3] = np.linalg.solve(E.T, tau[:3])
+        return tau_body
+
+    def CalcGeneralizedForces(self, q, tau) -> np.ndarray:
+        """The plant's generalized forces (nv,) for torque `tau` in the q
+        coordinates (zero force on the base translation)."""
+        return self._reduced.MakeGeneralizedForceMap() @ self.CalcBodyTorque(q, tau)
+
+    def PlantStateFromState(self, q, v, *, com_position=None) -> np.ndarray:
+        """The plant state [q_full; v_full] at (q, v = qdot) with zero linear
+        momentum and the centre of mass at `com_position` (default origin)."""
+        w = self.CalcVelocityMap(q) @ self._check_v(v)
+        return self._reduced.PlantStateFromReducedState(q, w, com_position=com_position)
+
+    def StateFromPlantState(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v = qdot) from a plant state [q_full; v_full]."""
+        q, w = self._reduced.ReducedStateFromPlantState(x)
+        q = self._check_q(q)
+        v = w.copy()
+        v[:3] = np.linalg.solve(CalcRpyRateToAngularVelocityMatrix(q[:3]), w[:3])
+        return q, v
+
+    def SetState(self, plant_context, q, v, *, com_position=None) -> None:
+        """Sets `plant_context` (a context of this plant) to (q, v = qdot) with
+        zero linear momentum."""
+        x = self.PlantStateFromState(q, v, com_position=com_position)
+        self.plant().SetPositionsAndVelocities(plant_context, x)
+
+    def GetState(self, plant_context) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v = qdot) from `plant_context` (a context of this plant)."""
+        return self.StateFromPlantState(
+            self.plant().GetPositionsAndVelocities(plant_context)
+        )

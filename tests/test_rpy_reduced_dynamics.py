@@ -1,0 +1,285 @@
+"""RpyReducedDynamics (roll-pitch-yaw base, qdot = v) against independent
+references: the planar model, a Christoffel construction from finite
+differences of M, and the full MultibodyPlant simulation."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from scipy.integrate import solve_ivp
+
+from models import PLANAR_NOMINAL_SDF, SPATIAL_ACTUAL_SDF, SPATIAL_NOMINAL_SDF
+from systems.free_flying_plant import AddFreeFlyingPlant
+from systems.reduced_dynamics import ReducedDynamics
+from systems.rpy_reduced_dynamics import (
+    PITCH_COS_TOLERANCE,
+    RpyReducedDynamics,
+)
+
+
+@pytest.fixture(scope="module")
+def spatial():
+    return RpyReducedDynamics.FromSdf(SPATIAL_NOMINAL_SDF)
+
+
+def _random_states(seed, count, n):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        q = rng.uniform(-np.pi, np.pi, n)
+        q[1] = rng.uniform(-1.3, 1.3)  # pitch away from +-pi/2
+        yield q, rng.uniform(-1.0, 1.0, n)
+
+
+def test_velocity_map_matches_drake(spatial):
+    """T qdot equals the plant's v for the plant's qdot (Drake's own map)."""
+    plant = spatial.plant()
+    context = plant.CreateDefaultContext()
+    reduced = spatial.reduced_dynamics()
+    q_idx = reduced.reduced_position_indices()
+    v_idx = reduced.reduced_velocity_indices()
+    for q, v in _random_states(0, 20, spatial.num_reduced()):
+        q_full = np.zeros(plant.num_positions())
+        q_full[q_idx] = q
+        plant.SetPositions(context, q_full)
+        qdot_full = np.zeros(plant.num_positions())
+        qdot_full[q_idx] = v
+        v_full = plant.MapQDotToVelocity(context, qdot_full)
+        np.testing.assert_allclose(
+            spatial.CalcVelocityMap(q) @ v, v_full[v_idx], rtol=0, atol=1e-14
+        )
+
+
+def test_mass_matrix_is_symmetric_positive_definite(spatial):
+    for q, _ in _random_states(1, 50, spatial.num_reduced()):
+        M = spatial.CalcMassMatrix(q)
+        np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-13 * np.abs(M).max())
+        assert np.linalg.eigvalsh(M).min() > 0.0
+
+
+def test_planar_restriction_equals_planar_model():
+    """The planar benchmark with an rpy base, roll = pitch = 0: the [yaw, q1, q2]
+    block of M is the planar model's M*."""
+    rpy = RpyReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)
+    planar = ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF, base_joint_type="planar")
+    assert rpy.num_reduced() == 5 and planar.num_reduced() == 3
+    block = [2, 3, 4]
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q_planar = rng.uniform(-np.pi, np.pi, 3)
+        v_planar = rng.uniform(-2.0, 2.0, 3)
+        q = np.concatenate([[0.0, 0.0], q_planar])
+        v = np.concatenate([[0.0, 0.0], v_planar])
+        M, bias = rpy.CalcMassMatrixAndBiasTerm(q, v)
+        M_planar, bias_planar = planar.CalcMassMatrixAndBiasTerm(q_planar, v_planar)
+        scale = np.abs(M_planar).max()
+        np.testing.assert_allclose(
+            M[np.ix_(block, block)], M_planar, rtol=0, atol=1e-12 * scale
+        )
+        np.testing.assert_allclose(
+            bias[block],
+            bias_planar,
+            rtol=0,
+            atol=1e-12 * max(1.0, np.abs(bias_planar).max()),
+        )
+
+
+def _christoffel_C(dut, q, v, h=1e-5):
+    """C_ij = 1/2 sum_k (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) v_k, with dM/dq_k
+    by central differences; also returns Mdot = sum_k dM/dq_k v_k."""
+    n = len(q)
+    dM = np.empty((n, n, n))  # dM[k] = dM/dq_k
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        dM[k] = (dut.CalcMassMatrix(q + e) - dut.CalcMassMatrix(q - e)) / (2 * h)
+    Mdot = np.einsum("kij,k->ij", dM, v)
+    # term2_ij = sum_k dM_ik/dq_j v_k = dM[j][i, k] v_k;
+    # term3_ij = sum_k dM_jk/dq_i v_k = dM[i][j, k] v_k.
+    term2 = np.einsum("jik,k->ij", dM, v)
+    term3 = np.einsum("ijk,k->ij", dM, v)
+    return 0.5 * (Mdot + term2 - term3), Mdot
+
+
+def test_bias_is_christoffel_and_mdot_minus_2c_skew(spatial):
+    """C from the Christoffel symbols of M (finite differences of M only)
+    reproduces the bias term C v, and Mdot - 2C is skew-symmetric; also
+    x' (Mdot - 2C) x = 0 for random x."""
+    rng = np.random.default_rng(4)
+    for q, v in _random_states(5, 5, spatial.num_reduced()):
+        C, Mdot = _christoffel_C(spatial, q, v)
+        bias = spatial.CalcBiasTerm(q, v)
+        scale = np.abs(Mdot).max()
+        np.testing.assert_allclose(C @ v, bias, rtol=0, atol=1e-7 * scale)
+        S = Mdot - 2 * C
+        np.testing.assert_allclose(S, -S.T, rtol=0, atol=1e-7 * scale)
+        for _ in range(5):
+            x = rng.standard_normal(len(q))
+            assert abs(x @ S @ x) <= 1e-7 * scale * (x @ x)
+        # The identity with the bias itself: v' Mdot v = 2 v' (C v).
+        assert abs(v @ Mdot @ v - 2 * v @ bias) <= 1e-7 * scale * (v @ v)
+
+
+def _torque(t, n):
+    """A smooth known torque in the q coordinates (N m)."""
+    k = np.arange(1, n + 1)
+    return 2.0 * np.sin(0.7 * k * t + 0.3 * k) * np.exp(-0.1 * k)
+
+
+class _TorqueSource(LeafSystem):
+    """Plant generalized forces for tau(t) in the rpy coordinates."""
+
+    def __init__(self, dut):
+        super().__init__()
+        self._dut = dut
+        plant = dut.plant()
+        nx = plant.num_positions() + plant.num_velocities()
+        self._nq = plant.num_positions()
+        self._q_idx = dut.reduced_dynamics().reduced_position_indices()
+        self.DeclareVectorInputPort("state", nx)
+        self.DeclareVectorOutputPort(
+            "generalized_force", BasicVector(plant.num_velocities()), self._calc
+        )
+
+    def _calc(self, context, output):
+        x = self.get_input_port(0).Eval(context)
+        q = x[self._q_idx]
+        tau = _torque(context.get_time(), self._dut.num_reduced())
+        output.SetFromVector(self._dut.CalcGeneralizedForces(q, tau))
+
+
+def test_reduced_model_matches_full_plant_simulation():
+    duration = 3.0
+    builder = DiagramBuilder()
+    handles = AddFreeFlyingPlant(
+        builder, sdf_path=SPATIAL_ACTUAL_SDF, base_joint_type="rpy"
+    )
+    plant = handles.plant
+    dut = RpyReducedDynamics(plant)
+    source = builder.AddSystem(_TorqueSource(dut))
+    builder.Connect(plant.get_state_output_port(), source.get_input_port(0))
+    builder.Connect(
+        source.get_output_port(0), plant.get_applied_generalized_force_input_port()
+    )
+    diagram = builder.Build()
+    n = dut.num_reduced()
+    q0 = np.array([0.2, -0.3, 0.4, 0.3, -0.5, 0.4, 0.8, -0.2, 0.6, 0.1])
+    v0 = np.array([0.05, -0.04, 0.03, 0.1, -0.1, 0.2, -0.1, 0.15, 0.05, -0.2])
+    assert len(q0) == n
+
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    dut.SetState(plant_context, q0, v0)
+    # Drake's RK3 (error-controlled) at accuracy 1e-10.
+    ResetIntegratorFromFlags(simulator, "runge_kutta3", 1e-2)
+    integrator = simulator.get_mutable_integrator()
+    integrator.set_target_accuracy(1e-10)
+    simulator.Initialize()
+
+    total_mass = plant.CalcTotalMass(plant_context)
+    times = np.linspace(0.0, duration, 7)
+    full_q, full_v, momentum = [], [], []
+    speed_scale = 0.0
+    for t in times:
+        simulator.AdvanceTo(t)
+        q, v = dut.GetState(plant_context)
+        full_q.append(q)
+        full_v.append(v)
+        p = plant.CalcSpatialMomentumInWorldAboutPoint(
+            plant_context, np.zeros(3)
+        ).translational()
+        momentum.append(np.linalg.norm(p))
+        v_full = plant.GetVelocities(plant_context)
+        speed_scale = max(speed_scale, np.abs(v_full).max())
+
+    def rhs(t, y):
+        q, v = y[:n], y[n:]
+        return np.concatenate([v, dut.CalcForwardDynamics(q, v, _torque(t, n))])
+
+    solution = solve_ivp(
+        rhs,
+        (0.0, duration),
+        np.concatenate([q0, v0]),
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-12,
+        t_eval=times,
+    )
+    assert solution.success
+    q_error = np.abs(solution.y[:n].T - np.array(full_q)).max()
+    v_error = np.abs(solution.y[n:].T - np.array(full_v)).max()
+    print(f"max |q_reduced - q_plant| = {q_error:.3g}, |v| error = {v_error:.3g}")
+    # The motion is not trivial: the angles move by order one.
+    assert np.abs(np.array(full_q)[-1] - q0).max() > 0.2
+    assert q_error < 1e-7
+    assert v_error < 1e-7
+    relative_momentum = max(momentum) / (total_mass * speed_scale)
+    print(f"max |linear momentum| / (m max|v|) = {relative_momentum:.3g}")
+    assert relative_momentum < 1e-10
+
+
+def test_energy_balance_of_forward_dynamics(spatial):
+    """d/dt (1/2 v' M v) = v' tau along the reduced forward dynamics."""
+    n = spatial.num_reduced()
+    q0 = np.array([0.1, 0.5, -0.4, 0.2, 0.3, -0.6, 0.5, 0.1, -0.3, 0.4])
+    v0 = 0.2 * np.ones(n)
+
+    def rhs(t, y):
+        q, v = y[:n], y[n : 2 * n]
+        tau = _torque(t, n)
+        vdot = spatial.CalcForwardDynamics(q, v, tau)
+        return np.concatenate([v, vdot, [v @ tau]])
+
+    y0 = np.concatenate([q0, v0, [0.0]])
+    solution = solve_ivp(rhs, (0.0, 2.0), y0, method="DOP853", rtol=1e-11, atol=1e-12)
+    assert solution.success
+    q, v, work = solution.y[:n, -1], solution.y[n : 2 * n, -1], solution.y[-1, -1]
+    energy = 0.5 * v @ spatial.CalcMassMatrix(q) @ v
+    energy0 = 0.5 * v0 @ spatial.CalcMassMatrix(q0) @ v0
+    error = abs(energy - energy0 - work)
+    print(f"energy balance error = {error:.3g} (work {work:.3g} J)")
+    assert abs(work) > 1e-2
+    assert error <= 1e-8 * max(abs(energy), abs(work))
+
+
+def test_torque_map_preserves_power(spatial):
+    """v' tau = w' tau_body: the torque map is the dual of the velocity map."""
+    for q, v in _random_states(6, 10, spatial.num_reduced()):
+        tau = np.random.default_rng(7).standard_normal(len(q))
+        w = spatial.CalcVelocityMap(q) @ v
+        np.testing.assert_allclose(
+            w @ spatial.CalcBodyTorque(q, tau), v @ tau, rtol=1e-12, atol=1e-12
+        )
+
+
+def test_state_maps_round_trip_with_zero_momentum(spatial):
+    plant = spatial.plant()
+    context = plant.CreateDefaultContext()
+    for q, v in _random_states(8, 5, spatial.num_reduced()):
+        x = spatial.PlantStateFromState(q, v)
+        q_back, v_back = spatial.StateFromPlantState(x)
+        np.testing.assert_allclose(q_back, q, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(v_back, v, rtol=0, atol=1e-13)
+        plant.SetPositionsAndVelocities(context, x)
+        p = plant.CalcSpatialMomentumInWorldAboutPoint(context, np.zeros(3))
+        assert np.abs(p.translational()).max() < 1e-12 * plant.CalcTotalMass(context)
+
+
+@pytest.mark.parametrize("pitch", [np.pi / 2, -np.pi / 2, np.pi / 2 + 5e-4])
+def test_attitude_singularity_is_refused(spatial, pitch):
+    q = np.zeros(spatial.num_reduced())
+    q[1] = pitch
+    assert abs(np.cos(pitch)) < PITCH_COS_TOLERANCE
+    with pytest.raises(ValueError, match=r"singular at pitch = \+-pi/2"):
+        spatial.CalcMassMatrix(q)
+    with pytest.raises(ValueError, match="pitch"):
+        spatial.PlantStateFromState(q, np.zeros(spatial.num_reduced()))
+
+
+def test_refuses_non_rpy_base():
+    with pytest.raises(ValueError, match="base_joint_type='rpy'"):
+        RpyReducedDynamics(
+            AddFreeFlyingPlant(
+                DiagramBuilder(), sdf_path=PLANAR_NOMINAL_SDF, base_joint_type="planar"
+            ).plant
+        )
