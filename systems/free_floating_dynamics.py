@@ -53,7 +53,7 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
 from systems.free_flying_plant import MakeFreeFlyingPlant
-from systems.reduced_dynamics import _as_vector, _find_base_joint
+from systems.reduced_dynamics import ArmJoints, RequireFreeFlyerPlant, _as_vector
 from systems.rpy_reduced_dynamics import (
     PITCH_COS_TOLERANCE,
     CalcRpyRateToAngularVelocityMatrix,
@@ -71,20 +71,7 @@ class FreeFloatingReducedDynamics:
     """
 
     def __init__(self, plant: MultibodyPlant):
-        if not isinstance(plant, MultibodyPlant):
-            raise TypeError(
-                f"plant must be a MultibodyPlant, got {type(plant).__name__} (for "
-                "an SDF file use FreeFloatingReducedDynamics.FromSdf(path))"
-            )
-        if not plant.is_finalized():
-            raise ValueError("the plant must be finalized before reducing it")
-        gravity = plant.gravity_field().gravity_vector()
-        if np.any(gravity != 0.0):
-            raise ValueError(
-                f"the plant has gravity {gravity.tolist()}; the free-floating "
-                "model requires zero gravity"
-            )
-        base = _find_base_joint(plant)
+        base = RequireFreeFlyerPlant(plant, "FreeFloatingReducedDynamics")
         if base.type_name() != "rpy_floating":
             raise ValueError(
                 f"base joint {base.name()!r} is a {base.type_name()} joint; "
@@ -95,25 +82,7 @@ class FreeFloatingReducedDynamics:
         self._base_joint = base
         self._bq = np.arange(base.position_start(), base.position_start() + 6)
         self._bv = np.arange(base.velocity_start(), base.velocity_start() + 6)
-        joint_q, joint_v, self._joint_names = [], [], []
-        for index in plant.GetJointIndices():
-            joint = plant.get_joint(index)
-            if joint.index() == base.index() or joint.num_velocities() == 0:
-                continue
-            if joint.num_positions() != joint.num_velocities():
-                raise ValueError(
-                    f"joint {joint.name()!r} ({joint.type_name()}) has "
-                    f"{joint.num_positions()} positions but "
-                    f"{joint.num_velocities()} velocities; the reduced model needs "
-                    "q_m' = v_m for the joints"
-                )
-            joint_q += range(
-                joint.position_start(), joint.position_start() + joint.num_positions()
-            )
-            joint_v += range(
-                joint.velocity_start(), joint.velocity_start() + joint.num_velocities()
-            )
-            self._joint_names.append(joint.name())
+        joint_q, joint_v, self._joint_names = ArmJoints(plant, base)
         self._mq = np.array(joint_q, dtype=int)
         self._mv = np.array(joint_v, dtype=int)
         self._n = len(self._mv)

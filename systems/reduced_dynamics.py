@@ -86,6 +86,51 @@ def _find_base_joint(plant: MultibodyPlant) -> Joint:
     return joint
 
 
+def RequireFreeFlyerPlant(plant, owner: str) -> Joint:
+    """Checks that `plant` is a finalized, gravity-free MultibodyPlant with one
+    floating base (errors name `owner`, the reduced model being built); returns
+    the base joint."""
+    if not isinstance(plant, MultibodyPlant):
+        raise TypeError(
+            f"plant must be a MultibodyPlant, got {type(plant).__name__} (for an "
+            f"SDF file use {owner}.FromSdf(path))"
+        )
+    if not plant.is_finalized():
+        raise ValueError("the plant must be finalized before reducing it")
+    gravity = plant.gravity_field().gravity_vector()
+    if np.any(gravity != 0.0):
+        raise ValueError(
+            f"the plant has gravity {gravity.tolist()}; {owner}, a reduced model of "
+            "a free flyer, requires zero gravity"
+        )
+    return _find_base_joint(plant)
+
+
+def ArmJoints(plant: MultibodyPlant, base: Joint) -> tuple[list, list, list]:
+    """(position indices, velocity indices, names) of every joint of `plant` with
+    velocities but `base`, refusing one whose positions are not its velocities
+    (the reduced models need qdot = v for the arm)."""
+    joint_q, joint_v, names = [], [], []
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.index() == base.index() or joint.num_velocities() == 0:
+            continue
+        if joint.num_positions() != joint.num_velocities():
+            raise ValueError(
+                f"joint {joint.name()!r} ({joint.type_name()}) has "
+                f"{joint.num_positions()} positions but {joint.num_velocities()} "
+                "velocities; the reduced model needs qdot = v for the arm"
+            )
+        joint_q += range(
+            joint.position_start(), joint.position_start() + joint.num_positions()
+        )
+        joint_v += range(
+            joint.velocity_start(), joint.velocity_start() + joint.num_velocities()
+        )
+        names.append(joint.name())
+    return joint_q, joint_v, names
+
+
 class ReducedDynamics:
     """Reduced (zero linear momentum) dynamics M*(q), C*(q, v) v of a free flyer.
 
@@ -94,21 +139,9 @@ class ReducedDynamics:
     """
 
     def __init__(self, plant: MultibodyPlant):
-        if not isinstance(plant, MultibodyPlant):
-            raise TypeError(
-                f"plant must be a MultibodyPlant, got {type(plant).__name__} (for an "
-                "SDF file use ReducedDynamics.FromSdf(path))"
-            )
-        if not plant.is_finalized():
-            raise ValueError("the plant must be finalized before reducing it")
-        gravity = plant.gravity_field().gravity_vector()
-        if np.any(gravity != 0.0):
-            raise ValueError(
-                f"the plant has gravity {gravity.tolist()}; the reduced model of "
-                "a free flyer requires zero gravity"
-            )
+        base = RequireFreeFlyerPlant(plant, "ReducedDynamics")
         self._plant = plant
-        self._base_joint = base = _find_base_joint(plant)
+        self._base_joint = base
         q_start, v_start = base.position_start(), base.velocity_start()
         q_suffix = [base.position_suffix(i) for i in range(base.num_positions())]
         v_suffix = [base.velocity_suffix(i) for i in range(base.num_velocities())]
@@ -122,25 +155,7 @@ class ReducedDynamics:
         t = [v_start + i for i, s in enumerate(v_suffix) if s.startswith("v")]
         attitude_q = [q_start + i for i, s in enumerate(q_suffix) if s not in _AXES]
         attitude_v = [v_start + i for i, s in enumerate(v_suffix) if s.startswith("w")]
-        joint_q, joint_v = [], []
-        self._joint_names = []
-        for index in plant.GetJointIndices():
-            joint = plant.get_joint(index)
-            if joint.index() == base.index() or joint.num_velocities() == 0:
-                continue
-            if joint.num_positions() != joint.num_velocities():
-                raise ValueError(
-                    f"joint {joint.name()!r} ({joint.type_name()}) has "
-                    f"{joint.num_positions()} positions but {joint.num_velocities()} "
-                    "velocities; the reduced model needs qdot = v for the arm"
-                )
-            joint_q += range(
-                joint.position_start(), joint.position_start() + joint.num_positions()
-            )
-            joint_v += range(
-                joint.velocity_start(), joint.velocity_start() + joint.num_velocities()
-            )
-            self._joint_names.append(joint.name())
+        joint_q, joint_v, self._joint_names = ArmJoints(plant, base)
         self._t = np.array(t, dtype=int)
         self._q_indices = np.array(attitude_q + joint_q, dtype=int)
         self._r = np.array(attitude_v + joint_v, dtype=int)
