@@ -38,3 +38,14 @@ def ResolveModelPath(name: str) -> str:
             "existing SDF path or the name of a file in models/"
         )
     return str(path)
+
+
+def WriteGeneratedModels(description: str, targets: dict) -> None:
+    """The command line of a model generator: writes each of `targets` (path ->
+    text) and says so."""
+    import argparse
+
+    argparse.ArgumentParser(description=description).parse_args()
+    for path, text in targets.items():
+        Path(path).write_text(text)
+        print(f"wrote {path}")

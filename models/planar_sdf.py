@@ -6,10 +6,10 @@ The two committed files ``planar_free_flyer_nominal.sdf`` and
 checks that the files and this generator agree).
 """
 
-import argparse
 import math
 from pathlib import Path
 
+from models import WriteGeneratedModels
 from models.parameters import (
     ACTUAL_PARAMETERS,
     NOMINAL_PARAMETERS,
@@ -144,11 +144,7 @@ def _targets() -> dict[Path, str]:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.parse_args()
-    for path, text in _targets().items():
-        path.write_text(text)
-        print(f"wrote {path}")
+    WriteGeneratedModels(__doc__, _targets())
 
 
 if __name__ == "__main__":

@@ -12,9 +12,9 @@ base has no joint to the world (the loader adds the floating joint), joints
 element. Visual geometry (boxes and cylinders) carries no mass.
 """
 
-import argparse
 from pathlib import Path
 
+from models import WriteGeneratedModels
 from models.spatial_parameters import (
     ACTUAL_PARAMETERS,
     LINK_RADIUS,
@@ -225,11 +225,7 @@ def _targets() -> dict[Path, str]:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.parse_args()
-    for path, text in _targets().items():
-        path.write_text(text)
-        print(f"wrote {path}")
+    WriteGeneratedModels(__doc__, _targets())
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import pytest
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from reduced_model_checks import EnergyBalance, SmoothTorque
 from scipy.integrate import solve_ivp
 
 from models import PLANAR_NOMINAL_SDF, SPATIAL_ACTUAL_SDF, SPATIAL_NOMINAL_SDF
@@ -90,12 +91,6 @@ def test_state_maps_round_trip_with_zero_momentum(spatial):
         assert np.abs(L.get_coeffs()).max() < 1e-12 * scale
 
 
-def _torque(t, n):
-    """A smooth known joint torque (N m)."""
-    k = np.arange(1, n + 1)
-    return 2.0 * np.sin(0.7 * k * t + 0.3 * k) * np.exp(-0.1 * k)
-
-
 class _TorqueSource(LeafSystem):
     """Plant generalized forces for the joint torques tau_m(t) (none on the base)."""
 
@@ -109,7 +104,7 @@ class _TorqueSource(LeafSystem):
         )
 
     def _calc(self, context, output):
-        tau = _torque(context.get_time(), self._dut.num_reduced())
+        tau = SmoothTorque(context.get_time(), self._dut.num_reduced())
         output.SetFromVector(self._dut.CalcGeneralizedForces(tau))
 
 
@@ -179,7 +174,7 @@ def test_reduced_model_matches_full_plant_simulation():
         pose, q, v = y[:6], y[6 : 6 + n], y[6 + n :]
         v_b = dut.CalcZeroMomentumBaseVelocity(q, v, pose)
         rpy_dot = np.linalg.solve(CalcRpyRateToAngularVelocityMatrix(pose[:3]), v_b[:3])
-        vdot = dut.CalcForwardDynamics(q, v, _torque(t, n), base_pose=pose)
+        vdot = dut.CalcForwardDynamics(q, v, SmoothTorque(t, n), base_pose=pose)
         return np.concatenate([rpy_dot, v_b[3:], v, vdot])
 
     solution = solve_ivp(
@@ -267,18 +262,7 @@ def test_energy_balance_of_forward_dynamics(spatial):
     q0 = np.array([0.2, 0.3, -0.6, 0.5, 0.1, -0.3, 0.4])
     v0 = 0.2 * np.ones(n)
 
-    def rhs(t, y):
-        q, v = y[:n], y[n : 2 * n]
-        tau = _torque(t, n)
-        return np.concatenate([v, spatial.CalcForwardDynamics(q, v, tau), [v @ tau]])
-
-    y0 = np.concatenate([q0, v0, [0.0]])
-    solution = solve_ivp(rhs, (0.0, 2.0), y0, method="DOP853", rtol=1e-11, atol=1e-12)
-    assert solution.success
-    q, v, work = solution.y[:n, -1], solution.y[n : 2 * n, -1], solution.y[-1, -1]
-    energy = 0.5 * v @ spatial.CalcMassMatrix(q) @ v
-    energy0 = 0.5 * v0 @ spatial.CalcMassMatrix(q0) @ v0
-    error = abs(energy - energy0 - work)
+    error, energy, work = EnergyBalance(spatial, q0, v0)
     print(f"energy balance error = {error:.3g} (work {work:.3g} J)")
     assert abs(work) > 1e-2
     assert error <= 1e-8 * max(abs(energy), abs(work))

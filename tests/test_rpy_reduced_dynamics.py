@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from reduced_model_checks import EnergyBalance, SmoothTorque
 from scipy.integrate import solve_ivp
 
 from models import PLANAR_NOMINAL_SDF, SPATIAL_ACTUAL_SDF, SPATIAL_NOMINAL_SDF
@@ -119,12 +120,6 @@ def test_bias_is_christoffel_and_mdot_minus_2c_skew(spatial):
         assert abs(v @ Mdot @ v - 2 * v @ bias) <= 1e-7 * scale * (v @ v)
 
 
-def _torque(t, n):
-    """A smooth known torque in the q coordinates (N m)."""
-    k = np.arange(1, n + 1)
-    return 2.0 * np.sin(0.7 * k * t + 0.3 * k) * np.exp(-0.1 * k)
-
-
 class _TorqueSource(LeafSystem):
     """Plant generalized forces for tau(t) in the rpy coordinates."""
 
@@ -143,7 +138,7 @@ class _TorqueSource(LeafSystem):
     def _calc(self, context, output):
         x = self.get_input_port(0).Eval(context)
         q = x[self._q_idx]
-        tau = _torque(context.get_time(), self._dut.num_reduced())
+        tau = SmoothTorque(context.get_time(), self._dut.num_reduced())
         output.SetFromVector(self._dut.CalcGeneralizedForces(q, tau))
 
 
@@ -194,7 +189,7 @@ def test_reduced_model_matches_full_plant_simulation():
 
     def rhs(t, y):
         q, v = y[:n], y[n:]
-        return np.concatenate([v, dut.CalcForwardDynamics(q, v, _torque(t, n))])
+        return np.concatenate([v, dut.CalcForwardDynamics(q, v, SmoothTorque(t, n))])
 
     solution = solve_ivp(
         rhs,
@@ -224,19 +219,7 @@ def test_energy_balance_of_forward_dynamics(spatial):
     q0 = np.array([0.1, 0.5, -0.4, 0.2, 0.3, -0.6, 0.5, 0.1, -0.3, 0.4])
     v0 = 0.2 * np.ones(n)
 
-    def rhs(t, y):
-        q, v = y[:n], y[n : 2 * n]
-        tau = _torque(t, n)
-        vdot = spatial.CalcForwardDynamics(q, v, tau)
-        return np.concatenate([v, vdot, [v @ tau]])
-
-    y0 = np.concatenate([q0, v0, [0.0]])
-    solution = solve_ivp(rhs, (0.0, 2.0), y0, method="DOP853", rtol=1e-11, atol=1e-12)
-    assert solution.success
-    q, v, work = solution.y[:n, -1], solution.y[n : 2 * n, -1], solution.y[-1, -1]
-    energy = 0.5 * v @ spatial.CalcMassMatrix(q) @ v
-    energy0 = 0.5 * v0 @ spatial.CalcMassMatrix(q0) @ v0
-    error = abs(energy - energy0 - work)
+    error, energy, work = EnergyBalance(spatial, q0, v0)
     print(f"energy balance error = {error:.3g} (work {work:.3g} J)")
     assert abs(work) > 1e-2
     assert error <= 1e-8 * max(abs(energy), abs(work))
