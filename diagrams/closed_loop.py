@@ -39,7 +39,11 @@ from diagrams.analysis import (  # noqa: F401  (SETTLING_THRESHOLDS, re-exported
     ReadLogs,
     ReadTrackingIntegrals,
 )
-from diagrams.composition import AddReducedStateOutputs, AddReducedTorqueInput
+from diagrams.composition import (
+    AddReducedAccelerationOutput,
+    AddReducedStateOutputs,
+    AddReducedTorqueInput,
+)
 from diagrams.controllers import (
     AddController,
     ControllerConfigFromScenario,
@@ -58,7 +62,8 @@ from models import ResolveModelPath
 from systems.arguments import RequireFinitePositive, RequireInstance
 from systems.free_flying_plant import AddFreeFlyingPlant
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel, SelectorMatrix
+from systems.reduced_model_factory import LoadReducedModel, MakeReducedModel
 from systems.tracking_metrics import TrackingMetrics
 
 
@@ -69,8 +74,8 @@ class ClosedLoop:
 
     scenario: Scenario
     plant: MultibodyPlant
-    actual: ReducedDynamics
-    nominal: ReducedDynamics
+    actual: ReducedModel
+    nominal: ReducedModel
     controller: object
     monitor: LumpedDisturbanceMonitor
     metrics: TrackingMetrics
@@ -84,7 +89,9 @@ class ClosedLoop:
         momentum and the observer (if any) to vhat_e(0) = v_e(0), deltahat(0) = 0."""
         scenario = self.scenario
         plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
-        self.actual.SetReducedState(plant_context, scenario.q0, scenario.v0)
+        self.plant.SetPositionsAndVelocities(
+            plant_context, InitialPlantState(scenario, self.actual)
+        )
         if isinstance(self.control, RobustControl):
             v_d0 = self.ports["v_d"].Eval(
                 self.ports["v_d"].get_system().GetMyContextFromRoot(root_context)
@@ -96,17 +103,30 @@ class ClosedLoop:
             )
 
 
+def InitialPlantState(scenario: Scenario, actual: ReducedModel) -> np.ndarray:
+    """The plant state at the scenario's reduced (q0, v0) with the mode's zero
+    momentum: free-flying, the centre of mass at the origin; free-floating, the
+    base at `base_pose0` (default the zero pose)."""
+    if scenario.mode == "free_floating":
+        return actual.PlantStateFromReducedState(
+            scenario.q0, scenario.v0, base_pose=scenario.base_pose0 or None
+        )
+    return actual.PlantStateFromReducedState(scenario.q0, scenario.v0)
+
+
 @dataclasses.dataclass
 class PlantPorts:
     """Step 1's result: the actual plant, its reduced model and reduced
-    q, v, vdot outputs, and the nominal model the controller uses."""
+    q, v, vdot outputs, the base joint's positions, and the nominal model the
+    controller uses."""
 
     plant: MultibodyPlant
-    actual: ReducedDynamics
-    nominal: ReducedDynamics
+    actual: ReducedModel
+    nominal: ReducedModel
     q: OutputPort
     v: OutputPort
     vdot: OutputPort
+    base_pose: OutputPort
 
 
 @dataclasses.dataclass
@@ -117,14 +137,15 @@ class Monitors:
     tracking: TrackingMetrics
 
 
-def _CheckSizes(scenario: Scenario, actual: ReducedDynamics, nominal: ReducedDynamics):
+def _CheckSizes(scenario: Scenario, actual: ReducedModel, nominal: ReducedModel):
     n = nominal.num_reduced()
     for name in ("q0", "v0"):
         size = len(getattr(scenario, name))
         if size != n:
             raise ValueError(
-                f"Scenario.{name} has {size} entries; the controller model has n={n} "
-                "reduced coordinates [base attitude, joint angles]"
+                f"Scenario.{name} has {size} entries; the controller model "
+                f"{scenario.controller_model!r} in mode {scenario.mode!r} has n={n} "
+                f"reduced coordinates {nominal.coordinate_names()}"
             )
     if actual.num_reduced() != n:
         raise ValueError(
@@ -134,24 +155,32 @@ def _CheckSizes(scenario: Scenario, actual: ReducedDynamics, nominal: ReducedDyn
 
 
 def AddPlant(builder: DiagramBuilder, scenario: Scenario) -> PlantPorts:
-    """Step 1: the ACTUAL plant with its reduced q, v (plant state selector) and
-    vdot (generalized-acceleration selector) outputs; the NOMINAL model."""
+    """Step 1: the ACTUAL plant (base joint `scenario.base_joint`) with its
+    reduced model in `scenario.mode`, its reduced q, v and vdot outputs and a
+    selector of the base joint's positions; the NOMINAL model, reduced alike."""
     plant = AddFreeFlyingPlant(
-        builder, sdf_path=ResolveModelPath(scenario.plant_model), name="plant"
+        builder,
+        sdf_path=ResolveModelPath(scenario.plant_model),
+        base_joint_type=scenario.base_joint,
+        name="plant",
     ).plant
-    actual = ReducedDynamics(plant)
-    nominal = ReducedDynamics.FromSdf(ResolveModelPath(scenario.controller_model))
+    actual = MakeReducedModel(plant, mode=scenario.mode)
+    nominal = LoadReducedModel(
+        ResolveModelPath(scenario.controller_model),
+        mode=scenario.mode,
+        base_joint=scenario.base_joint,
+    )
     _CheckSizes(scenario, actual, nominal)
     state = AddReducedStateOutputs(builder, plant=plant, reduced=actual)
-    n = actual.num_reduced()
-    selector = np.zeros((n, plant.num_velocities()))
-    selector[np.arange(n), actual.reduced_velocity_indices()] = 1.0
-    to_vdot = builder.AddNamedSystem("reduced_vdot", MatrixGain(selector))
-    builder.Connect(
-        plant.get_generalized_acceleration_output_port(), to_vdot.get_input_port()
+    vdot = AddReducedAccelerationOutput(builder, plant=plant, reduced=actual)
+    nx = plant.num_positions() + plant.num_velocities()
+    base = actual.base_position_indices()
+    to_base = builder.AddNamedSystem(
+        "base_pose", MatrixGain(SelectorMatrix(len(base), nx, base))
     )
+    builder.Connect(plant.get_state_output_port(), to_base.get_input_port())
     return PlantPorts(
-        plant, actual, nominal, state.q, state.v, to_vdot.get_output_port()
+        plant, actual, nominal, state.q, state.v, vdot, to_base.get_output_port()
     )
 
 
@@ -222,6 +251,7 @@ def LoggedPorts(
         "tau": controller.tau,
         "d": disturbance.d,
         "delta": monitors.lumped_disturbance.GetOutputPort("delta"),
+        "base_pose": plant.base_pose,
         **controller.outputs,
     }
 

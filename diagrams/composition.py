@@ -3,12 +3,13 @@
 `AddFreeFlyerController(builder, plant=, controller=)` adds, around a
 MultibodyPlant already in `builder` (e.g. from `AddFreeFlyingPlant`):
 
-- the plant state -> reduced [q; v] selector (a MatrixGain) and a Demultiplexer
-  into the reduced q and v output ports,
+- the plant state -> reduced [q; v] map (a MatrixGain and a Demultiplexer
+  into the reduced q and v output ports where the reduced model's maps are
+  linear, a `ReducedStateFromPlant` system where they depend on the state),
 - the controller (unless it is in the builder already), with q and v connected,
 - optionally an Adder tau + tau_ext (an external torque input, e.g. for a
-  disturbance), and the MatrixGain from reduced torques to the plant's
-  applied generalized forces (zero on the base translation),
+  disturbance), and the map from reduced torques to the plant's applied
+  generalized forces (a MatrixGain, or a `GeneralizedForceFromReducedTorque`),
 
 and returns handles to all of it, with the controller's desired-trajectory
 inputs q_d, v_d, a_d to connect (or connected to `desired`). Ports are found by
@@ -25,7 +26,13 @@ from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort, Sys
 from pydrake.systems.primitives import Adder, Demultiplexer, MatrixGain
 
 from systems.arguments import RequireInstance
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
+from systems.reduced_model_factory import MakeReducedModel
+from systems.reduced_plant_interface import (
+    GeneralizedForceFromReducedTorque,
+    ReducedAccelerationFromPlant,
+    ReducedStateFromPlant,
+)
 
 #: The input ports a controller needs, in the order they are connected.
 CONTROLLER_INPUTS = ("q", "v", "q_d", "v_d", "a_d")
@@ -36,11 +43,12 @@ DESIRED_INPUTS = ("q_d", "v_d", "a_d")
 
 @dataclasses.dataclass
 class ReducedStatePorts:
-    """What `AddReducedStateOutputs` added: plant state -> reduced q, v."""
+    """What `AddReducedStateOutputs` added: plant state -> reduced q, v
+    (`reduced_q_v` is None where `reduced_state` is a ReducedStateFromPlant)."""
 
-    reduced: ReducedDynamics
-    reduced_state: MatrixGain
-    reduced_q_v: Demultiplexer
+    reduced: ReducedModel
+    reduced_state: System
+    reduced_q_v: Demultiplexer | None
     q: OutputPort
     v: OutputPort
 
@@ -52,7 +60,7 @@ class ReducedTorqueInput:
     torque to; `external_torque` (with an `applied_torque` Adder) is None unless
     asked for."""
 
-    generalized_force_map: MatrixGain
+    generalized_force_map: System
     applied_torque: Adder | None
     tau: InputPort
     external_torque: InputPort | None
@@ -67,10 +75,10 @@ class FreeFlyerControllerPorts:
     controller's torque before the plant (None unless requested)."""
 
     controller: System
-    reduced: ReducedDynamics
-    reduced_state: MatrixGain
-    reduced_q_v: Demultiplexer
-    generalized_force_map: MatrixGain
+    reduced: ReducedModel
+    reduced_state: System
+    reduced_q_v: Demultiplexer | None
+    generalized_force_map: System
     applied_torque: Adder | None
     q: OutputPort
     v: OutputPort
@@ -85,15 +93,18 @@ def _Named(name: str | None, base: str) -> str:
     return base if name is None else f"{name}_{base}"
 
 
-def _CheckReduced(plant, reduced) -> ReducedDynamics:
+def _CheckReduced(plant, reduced) -> ReducedModel:
     RequireInstance("plant", plant, MultibodyPlant)
     if reduced is None:
-        return ReducedDynamics(plant)
-    RequireInstance("reduced", reduced, ReducedDynamics)
+        return MakeReducedModel(plant)
+    RequireInstance(
+        "reduced", reduced, ReducedModel, example="MakeReducedModel(plant, mode=...)"
+    )
     if reduced.plant() is not plant:
         raise ValueError(
-            f"reduced is the ReducedDynamics of plant {reduced.plant().get_name()!r}, "
-            f"not of {plant.get_name()!r}; pass ReducedDynamics(plant) or None"
+            f"reduced is the {type(reduced).__name__} of plant "
+            f"{reduced.plant().get_name()!r}, not of {plant.get_name()!r}; pass "
+            "MakeReducedModel(plant, mode=...) or None"
         )
     return reduced
 
@@ -145,15 +156,32 @@ def AddReducedStateOutputs(
     builder: DiagramBuilder,
     *,
     plant: MultibodyPlant,
-    reduced: ReducedDynamics | None = None,
+    reduced: ReducedModel | None = None,
     name: str | None = None,
 ) -> ReducedStatePorts:
     """Adds plant state -> [q; v] reduced (a MatrixGain "reduced_state") and a
-    Demultiplexer "reduced_q_v" into q and v (names prefixed by `name_`)."""
+    Demultiplexer "reduced_q_v" into q and v (names prefixed by `name_`); for a
+    model with state-dependent maps, one ReducedStateFromPlant "reduced_state".
+    `reduced` defaults to MakeReducedModel(plant) (free-flying)."""
     reduced = _CheckReduced(plant, reduced)
     n = reduced.num_reduced()
+    maps = reduced.LinearPlantMaps()
+    if maps is None:
+        system = builder.AddNamedSystem(
+            _Named(name, "reduced_state"), ReducedStateFromPlant(model=reduced)
+        )
+        builder.Connect(
+            plant.get_state_output_port(), system.get_plant_state_input_port()
+        )
+        return ReducedStatePorts(
+            reduced,
+            system,
+            None,
+            system.get_q_output_port(),
+            system.get_v_output_port(),
+        )
     to_reduced = builder.AddNamedSystem(
-        _Named(name, "reduced_state"), MatrixGain(reduced.MakeReducedStateSelector())
+        _Named(name, "reduced_state"), MatrixGain(maps.state_selector)
     )
     builder.Connect(plant.get_state_output_port(), to_reduced.get_input_port())
     split = builder.AddNamedSystem(_Named(name, "reduced_q_v"), Demultiplexer(2 * n, n))
@@ -163,16 +191,45 @@ def AddReducedStateOutputs(
     )
 
 
+def AddReducedAccelerationOutput(
+    builder: DiagramBuilder,
+    *,
+    plant: MultibodyPlant,
+    reduced: ReducedModel | None = None,
+    name: str | None = None,
+) -> OutputPort:
+    """Adds the plant's generalized acceleration -> reduced q'' (a MatrixGain
+    "reduced_vdot", or a ReducedAccelerationFromPlant); returns its output."""
+    reduced = _CheckReduced(plant, reduced)
+    maps = reduced.LinearPlantMaps()
+    acceleration = plant.get_generalized_acceleration_output_port()
+    if maps is None:
+        system = builder.AddNamedSystem(
+            _Named(name, "reduced_vdot"), ReducedAccelerationFromPlant(model=reduced)
+        )
+        builder.Connect(
+            plant.get_state_output_port(), system.get_plant_state_input_port()
+        )
+        builder.Connect(acceleration, system.get_generalized_acceleration_input_port())
+        return system.get_vdot_output_port()
+    system = builder.AddNamedSystem(
+        _Named(name, "reduced_vdot"), MatrixGain(maps.acceleration_selector)
+    )
+    builder.Connect(acceleration, system.get_input_port())
+    return system.get_output_port()
+
+
 def AddReducedTorqueInput(
     builder: DiagramBuilder,
     *,
     plant: MultibodyPlant,
-    reduced: ReducedDynamics | None = None,
+    reduced: ReducedModel | None = None,
     external_torque: bool = False,
     name: str | None = None,
 ) -> ReducedTorqueInput:
     """Adds reduced torques -> the plant's applied generalized forces (a
-    MatrixGain "generalized_force_map"), with an Adder "applied_torque"
+    MatrixGain "generalized_force_map", or a GeneralizedForceFromReducedTorque
+    for a model with state-dependent maps), with an Adder "applied_torque"
     (tau + external torque) in front if `external_torque`."""
     reduced = _CheckReduced(plant, reduced)
     _CheckForceInputFree(builder, plant)
@@ -181,17 +238,29 @@ def AddReducedTorqueInput(
     total = None
     if external_torque:
         total = builder.AddNamedSystem(_Named(name, "applied_torque"), Adder(2, n))
-    to_plant = builder.AddNamedSystem(
-        _Named(name, "generalized_force_map"),
-        MatrixGain(reduced.MakeGeneralizedForceMap()),
-    )
+    maps = reduced.LinearPlantMaps()
+    if maps is None:
+        to_plant = builder.AddNamedSystem(
+            _Named(name, "generalized_force_map"),
+            GeneralizedForceFromReducedTorque(model=reduced),
+        )
+        builder.Connect(
+            plant.get_state_output_port(), to_plant.get_plant_state_input_port()
+        )
+        torque_in = to_plant.get_tau_input_port()
+        force_out = to_plant.get_generalized_force_output_port()
+    else:
+        to_plant = builder.AddNamedSystem(
+            _Named(name, "generalized_force_map"), MatrixGain(maps.force_map)
+        )
+        torque_in, force_out = to_plant.get_input_port(), to_plant.get_output_port()
     if total is not None:
-        builder.Connect(total.get_output_port(), to_plant.get_input_port())
-    builder.Connect(to_plant.get_output_port(), force_input)
+        builder.Connect(total.get_output_port(), torque_in)
+    builder.Connect(force_out, force_input)
     return ReducedTorqueInput(
         to_plant,
         total,
-        to_plant.get_input_port() if total is None else total.get_input_port(0),
+        torque_in if total is None else total.get_input_port(0),
         None if total is None else total.get_input_port(1),
     )
 
@@ -223,7 +292,7 @@ def AddFreeFlyerController(
     *,
     plant: MultibodyPlant,
     controller: System,
-    reduced: ReducedDynamics | None = None,
+    reduced: ReducedModel | None = None,
     desired=None,
     external_torque: bool = False,
     name: str | None = None,
@@ -231,8 +300,10 @@ def AddFreeFlyerController(
     """Wires `controller` to the free-flyer `plant` (already in `builder`):
     reduced q, v into the controller, its torque ("tau" or "tau_c") into the
     plant's applied generalized forces. `controller` is added to `builder`
-    unless it is there already. `reduced` is the plant's ReducedDynamics
-    (built here if None); the controller keeps its own (NOMINAL) model.
+    unless it is there already. `reduced` is the plant's reduced model
+    (`MakeReducedModel(plant)`, free-flying, if None; pass
+    `MakeReducedModel(plant, mode="free_floating")` for the other mode); the
+    controller keeps its own (NOMINAL) model.
     `desired` (optional) gives output ports q_d, v_d, a_d to connect to the
     controller; otherwise connect the returned input ports yourself.
     `external_torque=True` adds an input for a torque added to the controller's

@@ -35,7 +35,7 @@ from systems.fixed_time_laws import (
     SlidingModeParameters,
 )
 from systems.plant_acceleration_model import PlantAccelerationModel
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
 from systems.robust_controller import RobustFixedTimeController
 from systems.sampled_robust_controller import SampledRobustFixedTimeController
 from systems.tracking_controllers import FixedTimePDController, SlidingModeController
@@ -120,8 +120,8 @@ class LoopSignals:
     """What a controller may be connected to: the plant's reduced signals
     (q, v, vdot), the actual model, the nominal model, the sources."""
 
-    actual: ReducedDynamics
-    nominal: ReducedDynamics
+    actual: ReducedModel
+    nominal: ReducedModel
     q: OutputPort
     v: OutputPort
     vdot: OutputPort

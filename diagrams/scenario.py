@@ -26,6 +26,8 @@ from systems.fixed_time_laws import (
     FixedTimePDParameters,
     SlidingModeParameters,
 )
+from systems.reduced_model import MODES  # noqa: F401  (re-exported)
+from systems.reduced_model_factory import BASE_JOINTS, CheckModeAndBaseJoint  # noqa: F401
 
 CONTROLLERS = ("robust", "pd_like", "sliding_mode")
 ROBUST_INTEGRATIONS = ("event_driven", "raw", "sampled_data")
@@ -92,32 +94,104 @@ class ExternalDisturbance:
 
 @dataclasses.dataclass
 class DesiredTrajectory:
-    """The desired trajectory q_d,i(t) = offset_i + amplitude_i sin(frequency_i t
-    + phase_i), with its exact derivatives v_d, a_d. The four lists have one
-    entry per reduced coordinate, all of the same length. The defaults (all
-    zero) are the paper's regulation to q_d = 0."""
+    """The desired trajectory, one of two kinds (the lists have one entry per
+    reduced coordinate, all of the same length):
 
-    # offset_i (rad), the trajectory's mean; with all amplitudes zero the
-    # trajectory is this constant. Any finite numbers; default [0, 0, 0].
-    offset: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    # amplitude_i (rad), any finite numbers; default [0, 0, 0] (no motion).
-    amplitude: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    # frequency_i (rad/s), any finite numbers; default [0, 0, 0].
-    frequency: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    # phase_i (rad), any finite numbers; default [0, 0, 0].
-    phase: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    - a sinusoid, q_d,i(t) = offset_i + amplitude_i sin(frequency_i t +
+      phase_i), with its exact derivatives v_d, a_d (all zero amplitudes: the
+      constant offset; the defaults, all zero, are the paper's regulation to
+      q_d = 0);
+    - a rest-to-rest move (a capture manoeuvre), given by `goal`: q_d goes from
+      `offset` at `move_start` to `goal` at `move_start + move_duration` along
+      the smooth profile s(x) = 35 x^4 - 84 x^5 + 70 x^6 - 20 x^7 (zero
+      velocity, acceleration and jerk at both ends), and stays there.
+    """
+
+    # offset_i (rad), the trajectory's mean, or the move's start; with all
+    # amplitudes zero and no goal the trajectory is this constant. Any finite
+    # numbers. Each of offset, amplitude, frequency and phase may be empty
+    # (the defaults): zeros, one per reduced coordinate, so that the default
+    # is the paper's regulation to q_d = 0 for any n.
+    offset: list[float] = dataclasses.field(default_factory=list)
+    # amplitude_i (rad), any finite numbers; default empty (no motion).
+    amplitude: list[float] = dataclasses.field(default_factory=list)
+    # frequency_i (rad/s), any finite numbers; default empty.
+    frequency: list[float] = dataclasses.field(default_factory=list)
+    # phase_i (rad), any finite numbers; default empty.
+    phase: list[float] = dataclasses.field(default_factory=list)
+    # The move's end configuration goal_i (rad), as many finite numbers as
+    # offset; empty (the default): no move. A move needs all amplitudes zero.
+    goal: list[float] = dataclasses.field(default_factory=list)
+    # When the move starts (s, finite); default 0.
+    move_start: float = 0.0
+    # How long the move takes (s, finite, > 0); default 10 s.
+    move_duration: float = 10.0
 
     def __post_init__(self):
-        _check_lists(
+        # Empty lists are zeros (so that a model of any size needs none).
+        _check_finite_list(
             "DesiredTrajectory",
             offset=self.offset,
             amplitude=self.amplitude,
             frequency=self.frequency,
             phase=self.phase,
         )
+        given = {
+            name: getattr(self, name)
+            for name in ("offset", "amplitude", "frequency", "phase", "goal")
+            if len(getattr(self, name)) > 0
+        }
+        if len(given) > 1:
+            _check_lists("DesiredTrajectory", **given)
+        if self.goal:
+            if not all(a == 0.0 for a in self.amplitude):
+                raise ValueError(
+                    f"DesiredTrajectory.goal={self.goal!r} (a move) and amplitude="
+                    f"{self.amplitude!r} (a sinusoid) are both given; a desired "
+                    "trajectory is one of the two (set the amplitudes to zero)"
+                )
+        else:
+            _check_finite_list("DesiredTrajectory", goal=self.goal)
+        if not IsFiniteNumber(self.move_start):
+            raise ValueError(
+                f"DesiredTrajectory.move_start={self.move_start!r} must be a finite "
+                "number of seconds"
+            )
+        RequireFinitePositive(
+            "DesiredTrajectory.move_duration",
+            self.move_duration,
+            what="a finite number of seconds > 0",
+        )
+
+    def size(self) -> int | None:
+        """The number of components the lists give (None: all empty)."""
+        names = ("offset", "amplitude", "frequency", "phase", "goal")
+        sizes = {len(getattr(self, name)) for name in names} - {0}
+        return sizes.pop() if sizes else None
+
+    def Lists(self, size: int) -> dict[str, list]:
+        """offset, amplitude, frequency, phase (and goal if a move) with `size`
+        entries each, an empty list read as zeros."""
+        names = ("offset", "amplitude", "frequency", "phase") + (
+            ("goal",) if self.goal else ()
+        )
+        return {name: list(getattr(self, name)) or [0.0] * size for name in names}
+
+    def is_move(self) -> bool:
+        return bool(self.goal)
 
     def is_constant(self) -> bool:
-        return all(a == 0.0 for a in self.amplitude)
+        return not self.goal and all(a == 0.0 for a in self.amplitude)
+
+    def Resized(self, size: int) -> "DesiredTrajectory":
+        """This trajectory with every list of `size` entries (empty ones as
+        zeros); a ValueError if the given lists have another size."""
+        if self.size() not in (None, size):
+            raise ValueError(
+                f"the desired trajectory has {self.size()} components, the model "
+                f"has {size} reduced coordinates"
+            )
+        return dataclasses.replace(self, **self.Lists(size))
 
 
 def _default_simulator_config() -> SimulatorConfig:
@@ -142,6 +216,22 @@ class Scenario:
     # parameters (same naming rule). Default: the paper's nominal
     # values (Section 4).
     controller_model: str = "planar_free_flyer_nominal.sdf"
+    # How both model files' base joins the world, one of BASE_JOINTS: "planar"
+    # (a PlanarJoint: base x, y and angle, the paper's benchmark) or "rpy" (an
+    # RpyFloatingJoint: a base free in space, attitude as roll-pitch-yaw
+    # angles). Default "planar".
+    base_joint: str = "planar"
+    # The reduction, one of MODES: "free_flying" (the paper's: base attitude
+    # actuated, zero linear momentum; q = [base attitude, joints], base_joint
+    # planar or rpy) or "free_floating" (base unactuated, zero linear and
+    # angular momentum; q = the joints; needs base_joint "rpy"). Default
+    # "free_flying".
+    mode: str = "free_flying"
+    # Free-floating only: the base pose [roll, pitch, yaw (rad), x, y, z (m)] at
+    # t = 0, six finite numbers (the base pose is not part of q). Empty (the
+    # default): the zero pose. Must be empty in the free-flying mode (there q0
+    # holds the attitude and the centre of mass starts at the origin).
+    base_pose0: list[float] = dataclasses.field(default_factory=list)
     # The control law, one of CONTROLLERS: "robust" (30), fixed-time PD plus
     # observer; "pd_like" (17), the nominal law alone; "sliding_mode" (39)-(40),
     # the conventional comparison. Default "robust", the paper's proposal.
@@ -227,8 +317,23 @@ class Scenario:
                            ("desired", DesiredTrajectory),
                            ("simulator_config", SimulatorConfig)):  # fmt: skip
             RequireInstance(f"Scenario.{name}", getattr(self, name), kind)
-        for name in ("plant_model", "controller_model"):
+        for name in ("plant_model", "controller_model", "base_joint", "mode"):
             RequireInstance(f"Scenario.{name}", getattr(self, name), str)
+        CheckModeAndBaseJoint(self.mode, self.base_joint, owner="Scenario")
+        _check_finite_list("Scenario", base_pose0=self.base_pose0)
+        if self.mode == "free_floating":
+            if len(self.base_pose0) not in (0, 6):
+                raise ValueError(
+                    f"Scenario.base_pose0={self.base_pose0!r} has "
+                    f"{len(self.base_pose0)} entries; expected 6 [roll, pitch, yaw, "
+                    "x, y, z] or none (the zero pose)"
+                )
+        elif self.base_pose0:
+            raise ValueError(
+                f"Scenario.base_pose0={self.base_pose0!r} is given in mode "
+                f"{self.mode!r}; only the free-floating mode takes a base pose (in "
+                "the free-flying mode q0 holds the base attitude)"
+            )
         _check_finite_list("Scenario", q0=self.q0, v0=self.v0)
         if len(self.q0) != len(self.v0):
             raise ValueError(

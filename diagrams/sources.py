@@ -4,15 +4,19 @@ import dataclasses
 import math
 
 import numpy as np
+from pydrake.polynomial import Polynomial
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
+    Demultiplexer,
     Integrator,
     MatrixGain,
     Multiplexer,
     Sine,
+    TrajectorySource,
 )
+from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams.scenario import DesiredTrajectory, ExternalDisturbance
 
@@ -95,11 +99,7 @@ def AddDesiredTrajectory(
     the error stays zero to round-off (the exact solution), where against the
     analytic sinusoid it would be the integrator's truncation error of the
     trajectory (~1e-8 rad at accuracy 1e-5)."""
-    if len(config.offset) != size:
-        raise ValueError(
-            f"the desired trajectory has {len(config.offset)} components, the "
-            f"model has {size} reduced coordinates"
-        )
+    config = config.Resized(size)
     offset = builder.AddNamedSystem(
         "desired_offset", ConstantVectorSource(np.array(config.offset, float))
     )
@@ -109,6 +109,10 @@ def AddDesiredTrajectory(
         )
         rates = zeros.get_output_port()
         return DesiredTrajectoryPorts(offset.get_output_port(), rates, rates, rates)
+    if config.is_move():
+        return _AddDesiredMove(
+            builder, config, size=size, start_time=start_time, filter_rate=filter_rate
+        )
     amplitude, frequency, phase = (
         np.array(values, float)
         for values in (config.amplitude, config.frequency, config.phase)
@@ -153,6 +157,85 @@ def AddDesiredTrajectory(
     return DesiredTrajectoryPorts(
         q_d.get_output_port(),
         w.get_output_port(),
+        acceleration.get_output_port(),
+        jerk.get_output_port(),
+    )
+
+
+def MoveProfile(config: DesiredTrajectory) -> PiecewisePolynomial:
+    """The rest-to-rest move of `config` (offset -> goal over [move_start,
+    move_start + move_duration], s(x) = 35 x^4 - 84 x^5 + 70 x^6 - 20 x^7) as a
+    PiecewisePolynomial; Drake holds its end values (and zero derivatives)
+    outside the interval."""
+    start, goal = np.array(config.offset, float), np.array(config.goal, float)
+    t0, duration = config.move_start, config.move_duration
+    # Coefficients of s in powers of x = (t - t0) / T, then of (t - t0).
+    s = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
+    powers = s / duration ** np.arange(8)
+    coefficients = np.zeros((len(start), 8))
+    coefficients[:, 0] = start
+    coefficients += np.outer(goal - start, powers)
+    # Drake's segment polynomials are in the local time t - t0. A constant
+    # segment after the move makes its derivatives there exactly zero (the
+    # septic's, evaluated at its end, are round-off).
+    move = np.array([[Polynomial(row)] for row in coefficients], dtype=object)
+    rest = np.array([[Polynomial([value])] for value in goal], dtype=object)
+    end = t0 + duration
+    return PiecewisePolynomial([move, rest], [t0, end, end + max(1e9, abs(end))])
+
+
+def _AddDesiredMove(
+    builder: DiagramBuilder,
+    config: DesiredTrajectory,
+    *,
+    size: int,
+    start_time: float,
+    filter_rate: float,
+) -> DesiredTrajectoryPorts:
+    """The move's q_d, integrated with the plant like the sinusoid's: a_d =
+    a_s - w^2 (q_d - q_s) - 2 w (v_d - v_s), j_d = j_s - w^2 (v_d - v_s)
+    - 2 w (a_d - a_s), with (q_s, v_s, a_s, j_s) the profile's exact values."""
+    trajectory = MoveProfile(config)
+    profile = builder.AddNamedSystem(
+        "desired_move", TrajectorySource(trajectory, output_derivative_order=3)
+    )
+    split = builder.AddNamedSystem(
+        "desired_move_derivatives", Demultiplexer(4 * size, size)
+    )
+    builder.Connect(profile.get_output_port(), split.get_input_port())
+    q_s, v_s, a_s, j_s = (split.get_output_port(k) for k in range(4))
+    # Started on the profile at the simulation's start time.
+    q = builder.AddNamedSystem("desired_position", Integrator(size))
+    q.set_default_integral_value(trajectory.value(start_time).ravel())
+    v = builder.AddNamedSystem("desired_velocity", Integrator(size))
+    v.set_default_integral_value(trajectory.EvalDerivative(start_time, 1).ravel())
+    eye = np.eye(size)
+    rate, square = filter_rate * eye, filter_rate**2 * eye
+    # a_d from [q_d, v_d, q_s, v_s, a_s]; j_d from [v_d, v_s, a_d, a_s, j_s].
+    inputs = builder.AddNamedSystem(
+        "desired_acceleration_inputs", Multiplexer([size] * 5)
+    )
+    acceleration = builder.AddNamedSystem(
+        "desired_acceleration",
+        MatrixGain(np.hstack([-square, -2 * rate, square, 2 * rate, eye])),
+    )
+    jerk_inputs = builder.AddNamedSystem("desired_jerk_inputs", Multiplexer([size] * 5))
+    jerk = builder.AddNamedSystem(
+        "desired_jerk",
+        MatrixGain(np.hstack([-square, square, -2 * rate, 2 * rate, eye])),
+    )
+    for k, port in enumerate((q.get_output_port(), v.get_output_port(), q_s, v_s, a_s)):
+        builder.Connect(port, inputs.get_input_port(k))
+    builder.Connect(inputs.get_output_port(), acceleration.get_input_port())
+    builder.Connect(v.get_output_port(), q.get_input_port())
+    builder.Connect(acceleration.get_output_port(), v.get_input_port())
+    for k, port in enumerate((v.get_output_port(), v_s, acceleration.get_output_port(),
+                              a_s, j_s)):  # fmt: skip
+        builder.Connect(port, jerk_inputs.get_input_port(k))
+    builder.Connect(jerk_inputs.get_output_port(), jerk.get_input_port())
+    return DesiredTrajectoryPorts(
+        q.get_output_port(),
+        v.get_output_port(),
         acceleration.get_output_port(),
         jerk.get_output_port(),
     )

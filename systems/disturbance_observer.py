@@ -35,7 +35,7 @@ from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
 )
 from systems.nominal_terms import DeclareNominalTermsCache
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
 
 
 class FixedTimeDisturbanceObserver(LeafSystem):
@@ -87,14 +87,14 @@ class FixedTimeDisturbanceObserver(LeafSystem):
     def __init__(
         self,
         *,
-        nominal: ReducedDynamics,
+        nominal: ReducedModel,
         parameters: FixedTimeObserverParameters,
         exact_sliding: bool = False,
         integration: EventDrivenIntegration | None = None,
     ):
         super().__init__()
         self.set_name("fixed_time_disturbance_observer")
-        self._nominal = RequireInstance("nominal", nominal, ReducedDynamics)
+        self._nominal = RequireInstance("nominal", nominal, ReducedModel)
         self._parameters = ValidatedArgument(
             "parameters", parameters, FixedTimeObserverParameters
         )
@@ -138,7 +138,7 @@ class FixedTimeDisturbanceObserver(LeafSystem):
                 prerequisites_of_calc={self.abstract_state_ticket(self._modes)},
             )
 
-    def nominal(self) -> ReducedDynamics:
+    def nominal(self) -> ReducedModel:
         return self._nominal
 
     def parameters(self) -> FixedTimeObserverParameters:

@@ -54,13 +54,14 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from systems.free_flying_plant import MakeFreeFlyingPlant
 from systems.reduced_dynamics import ArmJoints, RequireFreeFlyerPlant, _as_vector
+from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
 from systems.rpy_reduced_dynamics import (
     PITCH_COS_TOLERANCE,
     CalcRpyRateToAngularVelocityMatrix,
 )
 
 
-class FreeFloatingReducedDynamics:
+class FreeFloatingReducedDynamics(ReducedModel):
     """Free-floating (zero linear and angular momentum) dynamics
     H*(q_m) q_m'' + C*(q_m, v_m) v_m = tau_m of a tree with an rpy base.
 
@@ -69,6 +70,8 @@ class FreeFloatingReducedDynamics:
     velocities must have as many positions as velocities. Evaluations use a
     private context of `plant`, so the plant may also live in a Diagram.
     """
+
+    mode = "free_floating"
 
     def __init__(self, plant: MultibodyPlant):
         base = RequireFreeFlyerPlant(plant, "FreeFloatingReducedDynamics")
@@ -112,6 +115,10 @@ class FreeFloatingReducedDynamics:
     def num_reduced(self) -> int:
         """n: the number of joint coordinates (7 for the spatial benchmark)."""
         return self._n
+
+    def coordinate_names(self) -> list[str]:
+        """The arm joints' names."""
+        return list(self._joint_names)
 
     def joint_position_indices(self) -> np.ndarray:
         """Indices into the plant's q of q_m."""
@@ -191,6 +198,11 @@ class FreeFloatingReducedDynamics:
         bias = c[self._mv] - M_bm.T @ X[:, self._n]
         return 0.5 * (H + H.T), bias
 
+    def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """As CalcMassMatrixAndBiasTerm at the zero base pose (H* and C* v do
+        not depend on it), for callers that guarantee float arrays of size n."""
+        return self.CalcMassMatrixAndBiasTerm(q, v)
+
     def CalcBiasTerm(self, q_m, v_m, *, base_pose=None) -> np.ndarray:
         """C*(q_m, v_m) v_m, (n,)."""
         return self.CalcMassMatrixAndBiasTerm(q_m, v_m, base_pose=base_pose)[1]
@@ -245,6 +257,35 @@ class FreeFloatingReducedDynamics:
         x = _as_vector("x", x, nq + nv, "the plant state [q_full; v_full]")
         q_full, v_full = x[:nq], x[nq:]
         return q_full[self._bq].copy(), q_full[self._mq].copy(), v_full[self._mv].copy()
+
+    def PlantStateFromReducedState(self, q, v, *, base_pose=None) -> np.ndarray:
+        """`PlantStateFromState(base_pose, q, v)` (the ReducedModel name);
+        `base_pose` [roll, pitch, yaw, x, y, z], default zero."""
+        return self.PlantStateFromState(base_pose, q, v)
+
+    def ReducedStateFromPlantState(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(q_m, v_m) from a plant state."""
+        _, q_m, v_m = self.StateFromPlantState(x)
+        return q_m, v_m
+
+    def ReducedAccelerationFromPlant(self, x, vdot_full) -> np.ndarray:
+        """The joints' part of the plant's generalized acceleration."""
+        return np.asarray(vdot_full, dtype=float)[self._mv].copy()
+
+    def GeneralizedForcesFromTorque(self, x, tau) -> np.ndarray:
+        """Joint torques on the joints (nothing acts on the base)."""
+        return self.CalcGeneralizedForces(tau)
+
+    def LinearPlantMaps(self) -> LinearPlantMaps:
+        nq, nv, n = self._plant.num_positions(), self._plant.num_velocities(), self._n
+        state_selector = np.zeros((2 * n, nq + nv))
+        state_selector[:n, :nq] = SelectorMatrix(n, nq, self._mq)
+        state_selector[n:, nq:] = SelectorMatrix(n, nv, self._mv)
+        return LinearPlantMaps(
+            state_selector=state_selector,
+            acceleration_selector=SelectorMatrix(n, nv, self._mv),
+            force_map=self.MakeGeneralizedForceMap(),
+        )
 
     def SetState(self, plant_context, base_pose, q_m, v_m) -> None:
         """Sets `plant_context` (of this plant) to a zero-momentum state."""

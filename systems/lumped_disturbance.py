@@ -5,7 +5,7 @@ from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSyste
 from systems.arguments import RequireInstance
 from systems.fixed_time_laws import CalcLumpedDisturbance
 from systems.nominal_terms import DeclareNominalTermsCache
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
 
 
 class LumpedDisturbanceMonitor(LeafSystem):
@@ -26,9 +26,9 @@ class LumpedDisturbanceMonitor(LeafSystem):
         - delta
     """
 
-    def __init__(self, *, nominal: ReducedDynamics):
+    def __init__(self, *, nominal: ReducedModel):
         super().__init__()
-        RequireInstance("nominal", nominal, ReducedDynamics)
+        RequireInstance("nominal", nominal, ReducedModel)
         self.set_name("lumped_disturbance_monitor")
         n = nominal.num_reduced()
         self._q = self.DeclareVectorInputPort("q", n)

@@ -7,7 +7,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import CacheEntry, InputPort, LeafSystem, ValueProducer
 
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
 
 
 @dataclasses.dataclass
@@ -39,7 +39,7 @@ def EvalFiniteInput(system: LeafSystem, port: InputPort, context) -> np.ndarray:
 
 
 def DeclareNominalTermsCache(
-    system: LeafSystem, nominal: ReducedDynamics, q: InputPort, v: InputPort
+    system: LeafSystem, nominal: ReducedModel, q: InputPort, v: InputPort
 ) -> CacheEntry:
     """Declares on `system` a cache entry of `NominalTerms` at inputs (q, v)."""
     n = nominal.num_reduced()

@@ -12,7 +12,7 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 from systems.arguments import RequireFinitePositive, RequireInstance
 from systems.event_driven.integration import EventDrivenIntegration
 from systems.nominal_terms import EvalFiniteInput
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
 
 
 @dataclasses.dataclass
@@ -63,15 +63,15 @@ class PlantAccelerationModel(LeafSystem):
     def __init__(
         self,
         *,
-        plant_dynamics: ReducedDynamics,
+        plant_dynamics: ReducedModel,
         time_step: float = EventDrivenIntegration.rate_time_step,
     ):
         super().__init__()
         RequireInstance(
             "plant_dynamics",
             plant_dynamics,
-            ReducedDynamics,
-            example="ReducedDynamics(plant) of the simulated plant",
+            ReducedModel,
+            example="MakeReducedModel(plant) of the simulated plant",
         )
         RequireFinitePositive("time_step", time_step)
         self.set_name("plant_acceleration_model")

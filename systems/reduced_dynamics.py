@@ -32,6 +32,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Joint
 
 from systems.free_flying_plant import MakeFreeFlyingPlant
+from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
 
 _SUPPORTED_BASE_JOINTS = ("planar", "rpy_floating")
 _FLOATING_JOINTS = _SUPPORTED_BASE_JOINTS + ("quaternion_floating",)
@@ -131,12 +132,14 @@ def ArmJoints(plant: MultibodyPlant, base: Joint) -> tuple[list, list, list]:
     return joint_q, joint_v, names
 
 
-class ReducedDynamics:
+class ReducedDynamics(ReducedModel):
     """Reduced (zero linear momentum) dynamics M*(q), C*(q, v) v of a free flyer.
 
     Evaluations use a private context of `plant`, so the plant may also live in
     a Diagram. Methods follow Drake's naming (CalcMassMatrix, CalcBiasTerm).
     """
+
+    mode = "free_flying"
 
     def __init__(self, plant: MultibodyPlant):
         base = RequireFreeFlyerPlant(plant, "ReducedDynamics")
@@ -207,6 +210,16 @@ class ReducedDynamics:
         """n: the number of reduced coordinates (3 for the planar benchmark)."""
         return self._n
 
+    def coordinate_names(self) -> list[str]:
+        """ "base_angle" (planar base) or "base_wx", "base_wy", "base_wz" (the
+        world angular velocity's integrals are no coordinates: rpy base), then
+        the arm joints' names."""
+        if self._num_attitude == 1:
+            attitude = ["base_angle"]
+        else:
+            attitude = [f"base_w{axis}" for axis in "xyz"][: self._num_attitude]
+        return attitude + list(self._joint_names)
+
     def num_base_translations(self) -> int:
         return len(self._t)
 
@@ -236,6 +249,24 @@ class ReducedDynamics:
         force_map = np.zeros((self._plant.num_velocities(), self._n))
         force_map[self._r, np.arange(self._n)] = 1.0
         return force_map
+
+    def LinearPlantMaps(self) -> LinearPlantMaps:
+        nv = self._plant.num_velocities()
+        return LinearPlantMaps(
+            state_selector=self.MakeReducedStateSelector(),
+            acceleration_selector=SelectorMatrix(self._n, nv, self._r),
+            force_map=self.MakeGeneralizedForceMap(),
+        )
+
+    def ReducedAccelerationFromPlant(self, x, vdot_full) -> np.ndarray:
+        """The reduced part of the plant's generalized acceleration."""
+        return np.asarray(vdot_full, dtype=float)[self._r].copy()
+
+    def GeneralizedForcesFromTorque(self, x, tau) -> np.ndarray:
+        """Reduced torques on the reduced velocities (zero on the translation)."""
+        return self.MakeGeneralizedForceMap() @ _as_vector(
+            "tau", tau, self._n, self._meaning
+        )
 
     def _check_q(self, q) -> np.ndarray:
         return _as_vector("q", q, self._n, self._meaning)

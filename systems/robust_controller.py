@@ -6,7 +6,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
 from systems.disturbance_observer import FixedTimeDisturbanceObserver
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
 from systems.tracking_controllers import FixedTimePDController
 
 
@@ -36,7 +36,7 @@ class RobustFixedTimeController(Diagram):
     def __init__(
         self,
         *,
-        nominal: ReducedDynamics,
+        nominal: ReducedModel,
         pd_parameters: FixedTimePDParameters,
         observer_parameters: FixedTimeObserverParameters,
     ):

@@ -35,6 +35,7 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from systems.free_flying_plant import MakeFreeFlyingPlant
 from systems.reduced_dynamics import ReducedDynamics, _as_vector
+from systems.reduced_model import ReducedModel
 
 #: States with |cos(pitch)| below this are refused (the roll-pitch-yaw
 #: coordinates are singular at pitch = +-pi/2).
@@ -62,7 +63,7 @@ def CalcRpyRateToAngularVelocityMatrixDot(rpy, rpy_dot) -> np.ndarray:
     )
 
 
-class RpyReducedDynamics:
+class RpyReducedDynamics(ReducedModel):
     """Reduced (zero linear momentum) dynamics M(q) qdot'' + C(q, qdot) qdot = tau
     of a free flyer with a roll-pitch-yaw base, q = [roll, pitch, yaw, joints].
 
@@ -71,6 +72,8 @@ class RpyReducedDynamics:
     here are in the q coordinates (v = qdot); `CalcGeneralizedForces` maps a
     torque to the plant's generalized forces.
     """
+
+    mode = "free_flying"
 
     def __init__(self, plant: MultibodyPlant):
         self._reduced = ReducedDynamics(plant)
@@ -95,6 +98,15 @@ class RpyReducedDynamics:
 
     def plant(self) -> MultibodyPlant:
         return self._reduced.plant()
+
+    def base_joint(self):
+        return self._reduced.base_joint()
+
+    def coordinate_names(self) -> list[str]:
+        """ "base_roll", "base_pitch", "base_yaw", then the arm joints' names."""
+        return ["base_roll", "base_pitch", "base_yaw"] + (
+            self._reduced.coordinate_names()[3:]
+        )
 
     def reduced_dynamics(self) -> ReducedDynamics:
         """The wrapped model in the angular-velocity coordinates."""
@@ -144,6 +156,11 @@ class RpyReducedDynamics:
         y[:3] = E.T @ y[:3]
         return 0.5 * (M + M.T), y
 
+    def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """As CalcMassMatrixAndBiasTerm; the attitude singularity is still
+        refused."""
+        return self.CalcMassMatrixAndBiasTerm(q, v)
+
     def CalcMassMatrix(self, q) -> np.ndarray:
         """M(q), (n, n), symmetric positive definite."""
         return self.CalcMassMatrixAndBiasTerm(q, np.zeros(self._n))[0]
@@ -186,6 +203,29 @@ class RpyReducedDynamics:
         v = w.copy()
         v[:3] = np.linalg.solve(CalcRpyRateToAngularVelocityMatrix(q[:3]), w[:3])
         return q, v
+
+    def PlantStateFromReducedState(self, q, v, *, com_position=None) -> np.ndarray:
+        """`PlantStateFromState` (the ReducedModel name)."""
+        return self.PlantStateFromState(q, v, com_position=com_position)
+
+    def ReducedStateFromPlantState(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """`StateFromPlantState` (the ReducedModel name)."""
+        return self.StateFromPlantState(x)
+
+    def ReducedAccelerationFromPlant(self, x, vdot_full) -> np.ndarray:
+        """q'' from the plant's acceleration: w' = T q'' + Tdot q', so the
+        attitude part is E^-1 (omega' - Edot rpy')."""
+        q, v = self.StateFromPlantState(x)
+        w_dot = self._reduced.ReducedAccelerationFromPlant(x, vdot_full)
+        E = CalcRpyRateToAngularVelocityMatrix(q[:3])
+        E_dot = CalcRpyRateToAngularVelocityMatrixDot(q[:3], v[:3])
+        w_dot[:3] = np.linalg.solve(E, w_dot[:3] - E_dot @ v[:3])
+        return w_dot
+
+    def GeneralizedForcesFromTorque(self, x, tau) -> np.ndarray:
+        """`CalcGeneralizedForces` at the plant state's attitude."""
+        q, _ = self._reduced.ReducedStateFromPlantState(x)
+        return self.CalcGeneralizedForces(q, tau)
 
     def SetState(self, plant_context, q, v, *, com_position=None) -> None:
         """Sets `plant_context` (a context of this plant) to (q, v = qdot) with

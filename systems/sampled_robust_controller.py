@@ -48,7 +48,7 @@ from systems.fixed_time_laws import (
 )
 from systems.nominal_terms import EvalFiniteInput
 from systems.ports import DeclareTrackingInputs
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
 
 
 def _SolveMagnitude(p: FixedTimeObserverParameters, period: float, r: float) -> float:
@@ -126,13 +126,13 @@ class SampledRobustFixedTimeController(LeafSystem):
     def __init__(
         self,
         *,
-        nominal: ReducedDynamics,
+        nominal: ReducedModel,
         pd_parameters: FixedTimePDParameters,
         observer_parameters: FixedTimeObserverParameters,
         period: float = 1e-3,
     ):
         super().__init__()
-        RequireInstance("nominal", nominal, ReducedDynamics)
+        RequireInstance("nominal", nominal, ReducedModel)
         RequireFinitePositive("period", period, what="a finite number of seconds > 0")
         self.set_name("sampled_robust_fixed_time_controller")
         self._nominal = nominal

@@ -20,19 +20,19 @@ from systems.fixed_time_laws import (
 )
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.ports import DeclareTrackingInputs
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
 
 
 class _ComputedTorqueController(LeafSystem):
     """Inputs q, v, q_d, v_d, a_d [, deltahat]; output tau (see subclasses)."""
 
-    def __init__(self, *, nominal: ReducedDynamics, compensate_disturbance: bool):
+    def __init__(self, *, nominal: ReducedModel, compensate_disturbance: bool):
         super().__init__()
         self._nominal = RequireInstance(
             "nominal",
             nominal,
-            ReducedDynamics,
-            example="ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)",
+            ReducedModel,
+            example="LoadReducedModel(PLANAR_NOMINAL_SDF)",
         )
         n = self._n = nominal.num_reduced()
         self._q, self._v, self._q_d, self._v_d, self._a_d = DeclareTrackingInputs(
@@ -46,7 +46,7 @@ class _ComputedTorqueController(LeafSystem):
         self._nominal_terms = DeclareNominalTermsCache(self, nominal, self._q, self._v)
         self._tau = self.DeclareVectorOutputPort("tau", n, self._CalcTau)
 
-    def nominal(self) -> ReducedDynamics:
+    def nominal(self) -> ReducedModel:
         return self._nominal
 
     def get_q_input_port(self) -> InputPort:
@@ -125,7 +125,7 @@ class FixedTimePDController(_ComputedTorqueController):
     def __init__(
         self,
         *,
-        nominal: ReducedDynamics,
+        nominal: ReducedModel,
         parameters: FixedTimePDParameters,
         compensate_disturbance: bool = False,
     ):
@@ -164,7 +164,7 @@ class SlidingModeController(_ComputedTorqueController):
         - tau
     """
 
-    def __init__(self, *, nominal: ReducedDynamics, parameters: SlidingModeParameters):
+    def __init__(self, *, nominal: ReducedModel, parameters: SlidingModeParameters):
         self._parameters = ValidatedArgument(
             "parameters", parameters, SlidingModeParameters
         )

@@ -67,7 +67,7 @@ from systems.fixed_time_laws import (
 from systems.nominal_terms import EvalFiniteInput
 from systems.plant_acceleration_model import AffineAcceleration, AffineAccelerationRate
 from systems.ports import DeclareTrackingInputs
-from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model import ReducedModel
 
 
 @dataclasses.dataclass
@@ -140,14 +140,14 @@ class EventDrivenRobustLoop(LeafSystem):
     def __init__(
         self,
         *,
-        nominal: ReducedDynamics,
+        nominal: ReducedModel,
         pd_parameters: FixedTimePDParameters,
         observer_parameters: FixedTimeObserverParameters,
         integration: EventDrivenIntegration | None = None,
     ):
         super().__init__()
         self.set_name("event_driven_robust_loop")
-        self._nominal = RequireInstance("nominal", nominal, ReducedDynamics)
+        self._nominal = RequireInstance("nominal", nominal, ReducedModel)
         self._pd = ValidatedArgument(
             "pd_parameters", pd_parameters, FixedTimePDParameters
         )
@@ -238,7 +238,7 @@ class EventDrivenRobustLoop(LeafSystem):
 
     # Accessors.
 
-    def nominal(self) -> ReducedDynamics:
+    def nominal(self) -> ReducedModel:
         return self._nominal
 
     def pd_parameters(self) -> FixedTimePDParameters:
