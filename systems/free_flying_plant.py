@@ -1,7 +1,10 @@
-"""Loads a free-flying manipulator SDF into a zero-gravity, continuous-time
-MultibodyPlant with a floating base.
+"""Loads a free-flying manipulator SDF or URDF file into a zero-gravity,
+continuous-time MultibodyPlant with a floating base.
 
-The SDF describes the base and the arm only; the base has no joint to the world.
+The file's root element decides its format (<sdf> or <robot> for URDF); its
+suffix must agree (.sdf or .urdf), since Drake's parser picks the format by
+suffix. The file describes the base and the arm only (one model); the base has
+no joint to the world.
 The loader gives the base one of three joints to the world:
 
 - ``"planar"`` (the default for the planar benchmark): a ``PlanarJoint`` with
@@ -17,7 +20,8 @@ The loader gives the base one of three joints to the world:
   added at ``Finalize()`` (useful for checks; the reduced model does not support
   it because its four attitude coordinates have three velocities).
 
-Gravity is always zero: the manipulator flies in orbit.
+Gravity is always zero: the manipulator flies in orbit (an SDF world asking
+for gravity is refused; URDF has no gravity element).
 
 Every link's inertia is checked on the file's own values before Drake parses
 it (`CheckPhysicalInertias`): Drake only warns about a non-physical inertia and
@@ -187,9 +191,24 @@ def _ReadXml(path: Path, kind: str, roots) -> ET.Element:
     return root
 
 
-def _check_sdf(sdf_path) -> Path:
-    path = Path(sdf_path)
-    root = _ReadXml(path, "SDF file", ("sdf",))
+#: Drake's parser picks the format by suffix; the root element must agree.
+_SUFFIXES = {"sdf": ".sdf", "robot": ".urdf"}
+
+
+def _check_model_file(model_path) -> tuple[Path, str]:
+    """(path, "SDF" or "URDF") of the model file at `model_path`, refused
+    unless its root element is <sdf> or <robot>, its suffix agrees, an SDF
+    world asks for no gravity, and every inertia is physical."""
+    path = Path(model_path)
+    root = _ReadXml(path, "model file", _FORMAT_NAMES)
+    kind = _FORMAT_NAMES[root.tag]
+    suffix = _SUFFIXES[root.tag]
+    if path.suffix.lower() != suffix:
+        raise ValueError(
+            f"model file {str(path)!r} has root element <{root.tag}> ({kind}) but "
+            f"suffix {path.suffix!r}; expected suffix {suffix!r} for a {kind} file "
+            "(Drake's parser picks the format by suffix)"
+        )
     for world in root.iter("world"):
         gravity = world.find("gravity")
         if gravity is not None and gravity.text is not None:
@@ -201,10 +220,12 @@ def _check_sdf(sdf_path) -> Path:
                     "be gravity-free (gravity [0, 0, 0] or no <gravity> element)"
                 )
     _CheckInertias(root, path)
-    return path
+    return path, kind
 
 
-def _find_free_body(plant: MultibodyPlant, model_instance, path) -> RigidBody:
+def _find_free_body(
+    plant: MultibodyPlant, model_instance, path, kind: str
+) -> RigidBody:
     """Returns the unique body of `model_instance` that no joint moves."""
     children = set()
     for joint_index in plant.GetJointIndices():
@@ -216,36 +237,47 @@ def _find_free_body(plant: MultibodyPlant, model_instance, path) -> RigidBody:
     ]
     if not free:
         raise ValueError(
-            f"SDF file {str(path)!r} has no floating base: every body is moved by a "
+            f"{kind} file {str(path)!r} has no floating base: every body is moved by a "
             "joint (is the base welded or jointed to the world?); the base must "
             "have no joint to the world"
         )
     if len(free) > 1:
         names = [body.name() for body in free]
         raise ValueError(
-            f"SDF file {str(path)!r} has {len(free)} bodies with no joint ({names}); "
-            "expected exactly one floating base with the arm attached to it"
+            f"{kind} file {str(path)!r} has {len(free)} bodies with no joint "
+            f"({names}); expected exactly one floating base with the arm attached to it"
         )
     return free[0]
 
 
-def _add_to_plant(plant: MultibodyPlant, scene_graph, sdf_path, base_joint_type):
+def _one_path(sdf_path, model_path):
+    """The model file path given as `sdf_path` (the older name, any format) or
+    `model_path`: exactly one of them."""
+    if (sdf_path is None) == (model_path is None):
+        raise TypeError(
+            "give the model file as exactly one of model_path= or sdf_path= (an "
+            f"SDF or URDF file); got sdf_path={sdf_path!r}, model_path={model_path!r}"
+        )
+    return model_path if sdf_path is None else sdf_path
+
+
+def _add_to_plant(plant: MultibodyPlant, scene_graph, model_path, base_joint_type):
     if base_joint_type not in BASE_JOINT_TYPES:
         raise ValueError(
             f"base_joint_type={base_joint_type!r} is not one of {BASE_JOINT_TYPES}"
         )
-    path = _check_sdf(sdf_path)
+    path, kind = _check_model_file(model_path)
     try:
         model_instances = Parser(plant).AddModels(str(path))
     except RuntimeError as e:  # Drake's parser reports errors this way.
-        raise ValueError(f"could not parse SDF file {str(path)!r}: {e}") from e
+        raise ValueError(f"could not parse {kind} file {str(path)!r}: {e}") from e
     if len(model_instances) != 1:
         raise ValueError(
-            f"SDF file {str(path)!r} defines {len(model_instances)} models; "
+            f"{kind} file {str(path)!r} defines {len(model_instances)} models; "
             "expected exactly one (the manipulator)"
         )
     (model_instance,) = model_instances
-    base_body = _find_free_body(plant, model_instance, path)
+    base_body = _find_free_body(plant, model_instance, path, kind)
     if base_joint_type == "planar":
         base_joint = plant.AddJoint(
             PlanarJoint(
@@ -280,26 +312,34 @@ def _add_to_plant(plant: MultibodyPlant, scene_graph, sdf_path, base_joint_type)
 def AddFreeFlyingPlant(
     builder: DiagramBuilder,
     *,
-    sdf_path: str,
+    sdf_path: str | None = None,
+    model_path: str | None = None,
     base_joint_type: str = "planar",
     with_scene_graph: bool = False,
     name: str | None = None,
 ) -> FreeFlyingPlant:
     """Adds a finalized, continuous-time (time_step=0), zero-gravity plant of the
-    free flyer in `sdf_path` to `builder`, with a SceneGraph if
+    free flyer in the SDF or URDF file `model_path` (or `sdf_path`, the same
+    argument under its older name) to `builder`, with a SceneGraph if
     `with_scene_graph` (needed for visualization). Returns the handles."""
+    path = _one_path(sdf_path, model_path)
     if with_scene_graph:
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     else:
         plant, scene_graph = builder.AddSystem(MultibodyPlant(time_step=0.0)), None
     if name is not None:
         plant.set_name(name)
-    return _add_to_plant(plant, scene_graph, sdf_path, base_joint_type)
+    return _add_to_plant(plant, scene_graph, path, base_joint_type)
 
 
 def MakeFreeFlyingPlant(
-    sdf_path: str, *, base_joint_type: str = "planar"
+    sdf_path: str | None = None,
+    *,
+    model_path: str | None = None,
+    base_joint_type: str = "planar",
 ) -> FreeFlyingPlant:
-    """Returns a standalone (not in a diagram) finalized plant of `sdf_path`, as
-    `AddFreeFlyingPlant` builds it; used for model computations."""
-    return _add_to_plant(MultibodyPlant(time_step=0.0), None, sdf_path, base_joint_type)
+    """Returns a standalone (not in a diagram) finalized plant of the SDF or
+    URDF file `sdf_path` (or `model_path`), as `AddFreeFlyingPlant` builds it;
+    used for model computations."""
+    path = _one_path(sdf_path, model_path)
+    return _add_to_plant(MultibodyPlant(time_step=0.0), None, path, base_joint_type)

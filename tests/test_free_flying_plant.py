@@ -1,4 +1,5 @@
-"""The free-flying plant: conservation laws, planarity, and bad input."""
+"""The free-flying plant: conservation laws, planarity, SDF and URDF input,
+and bad input."""
 
 import re
 from pathlib import Path
@@ -9,13 +10,20 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
+from models import (
+    PLANAR_ACTUAL_SDF,
+    PLANAR_NOMINAL_SDF,
+    SPATIAL_NOMINAL_SDF,
+    SPATIAL_NOMINAL_URDF,
+)
+from systems.free_floating_dynamics import FreeFloatingReducedDynamics
 from systems.free_flying_plant import (
     AddFreeFlyingPlant,
     CheckPhysicalInertias,
     MakeFreeFlyingPlant,
 )
 from systems.reduced_dynamics import ReducedDynamics
+from systems.rpy_reduced_dynamics import RpyReducedDynamics
 
 Q0 = np.array([0.2, -0.3, 0.4])
 V0 = np.array([0.4, 0.2, -0.3])
@@ -320,3 +328,84 @@ def test_urdf_inertias_are_read_from_attributes(tmp_path):
         CheckPhysicalInertias(path)
     with pytest.raises(ValueError, match=r"root element <model>, expected <sdf>"):
         CheckPhysicalInertias(_write(tmp_path, "other.xml", "<model/>"))
+
+
+def test_urdf_model_reduces_to_the_same_models_as_its_sdf_twin():
+    """The spatial benchmark as URDF loads through the same loader and gives the
+    same reduced models (rpy free-flying M*, free-floating H*) as the SDF."""
+    pairs = [
+        (RpyReducedDynamics.FromSdf(path), FreeFloatingReducedDynamics.FromSdf(path))
+        for path in (SPATIAL_NOMINAL_SDF, SPATIAL_NOMINAL_URDF)
+    ]
+    (rpy_sdf, floating_sdf), (rpy_urdf, floating_urdf) = pairs
+    assert rpy_urdf.num_reduced() == 10 and floating_urdf.num_reduced() == 7
+    assert rpy_urdf.plant().GetPositionNames() == rpy_sdf.plant().GetPositionNames()
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(10):
+        q = rng.uniform(-np.pi, np.pi, 10)
+        q[1] = rng.uniform(-1.3, 1.3)
+        v = rng.uniform(-1.0, 1.0, 10)
+        for sdf, urdf, q_, v_ in [
+            (rpy_sdf, rpy_urdf, q, v),
+            (floating_sdf, floating_urdf, q[3:], v[3:]),
+        ]:
+            M_sdf, bias_sdf = sdf.CalcMassMatrixAndBiasTerm(q_, v_)
+            M_urdf, bias_urdf = urdf.CalcMassMatrixAndBiasTerm(q_, v_)
+            worst = max(
+                worst,
+                np.abs(M_urdf - M_sdf).max() / np.abs(M_sdf).max(),
+                np.abs(bias_urdf - bias_sdf).max() / np.abs(bias_sdf).max(),
+            )
+    print(f"max relative |M*_urdf - M*_sdf|, |C*v_urdf - C*v_sdf| = {worst:.3g}")
+    assert worst < 1e-12
+    # ReducedDynamics and the keyword `model_path` take URDF too.
+    reduced = ReducedDynamics.FromSdf(SPATIAL_NOMINAL_URDF, base_joint_type="rpy")
+    assert reduced.num_reduced() == 10
+    handles = AddFreeFlyingPlant(
+        DiagramBuilder(), model_path=SPATIAL_NOMINAL_URDF, base_joint_type="rpy"
+    )
+    assert handles.base_body.name() == "base"
+    assert handles.base_joint.type_name() == "rpy_floating"
+    np.testing.assert_array_equal(handles.plant.gravity_field().gravity_vector(), 0.0)
+
+
+def test_model_file_format_is_checked(tmp_path):
+    path = _write(tmp_path, "x.txt", "<foo/>")
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            f"model file {path!r} has root element <foo>, expected <sdf> or "
+            "<robot> (URDF)"
+        ),
+    ):
+        MakeFreeFlyingPlant(path)
+    # Drake's parser picks the format by suffix, so it must agree with the root.
+    urdf_text = Path(SPATIAL_NOMINAL_URDF).read_text()
+    path = _write(tmp_path, "robot.sdf", urdf_text)
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            f"model file {path!r} has root element <robot> (URDF) but suffix "
+            "'.sdf'; expected suffix '.urdf'"
+        ),
+    ):
+        MakeFreeFlyingPlant(path, base_joint_type="rpy")
+    path = _write(tmp_path, "model.urdf", Path(PLANAR_NOMINAL_SDF).read_text())
+    with pytest.raises(ValueError, match=r"root element <sdf> \(SDF\) but suffix"):
+        AddFreeFlyingPlant(DiagramBuilder(), model_path=path)
+    # The URDF rules are the SDF rules: one floating base.
+    loose = urdf_text.replace(
+        "</robot>",
+        '<link name="loose"><inertial><mass value="1"/><inertia '
+        'ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link></robot>',
+    )
+    path = _write(tmp_path, "loose.urdf", loose)
+    with pytest.raises(
+        ValueError, match=f"URDF file {re.escape(repr(path))} has 2 bodies with no"
+    ):
+        MakeFreeFlyingPlant(path, base_joint_type="rpy")
+    with pytest.raises(TypeError, match="exactly one of model_path= or sdf_path="):
+        MakeFreeFlyingPlant(PLANAR_NOMINAL_SDF, model_path=PLANAR_NOMINAL_SDF)
+    with pytest.raises(TypeError, match="exactly one of model_path= or sdf_path="):
+        AddFreeFlyingPlant(DiagramBuilder())
