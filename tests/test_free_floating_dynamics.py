@@ -4,10 +4,8 @@ MultibodyPlant simulation, and the energy balance."""
 
 import numpy as np
 import pytest
-from pydrake.multibody.tree import BodyIndex
-from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from reduced_model_checks import EnergyBalance, SmoothTorque
+from pydrake.systems.framework import DiagramBuilder
+from reduced_model_checks import CompareWithFullPlant, EnergyBalance
 from scipy.integrate import solve_ivp
 
 from models import PLANAR_NOMINAL_SDF, SPATIAL_ACTUAL_SDF, SPATIAL_NOMINAL_SDF
@@ -91,121 +89,24 @@ def test_state_maps_round_trip_with_zero_momentum(spatial):
         assert np.abs(L.get_coeffs()).max() < 1e-12 * scale
 
 
-class _TorqueSource(LeafSystem):
-    """Plant generalized forces for the joint torques tau_m(t) (none on the base)."""
-
-    def __init__(self, dut):
-        super().__init__()
-        self._dut = dut
-        self.DeclareVectorOutputPort(
-            "generalized_force",
-            BasicVector(dut.plant().num_velocities()),
-            self._calc,
-        )
-
-    def _calc(self, context, output):
-        tau = SmoothTorque(context.get_time(), self._dut.num_reduced())
-        output.SetFromVector(self._dut.CalcGeneralizedForces(tau))
-
-
 def test_reduced_model_matches_full_plant_simulation():
-    duration = 3.0
-    builder = DiagramBuilder()
-    handles = AddFreeFlyingPlant(
-        builder, sdf_path=SPATIAL_ACTUAL_SDF, base_joint_type="rpy"
-    )
-    plant = handles.plant
-    dut = FreeFloatingReducedDynamics(plant)
-    source = builder.AddSystem(_TorqueSource(dut))
-    builder.Connect(
-        source.get_output_port(0), plant.get_applied_generalized_force_input_port()
-    )
-    diagram = builder.Build()
-    n = dut.num_reduced()
+    """10 s of the reduced model (joints from H*, C*; base pose from the
+    zero-momentum base velocity; DOP853) against the full plant (Drake's RK5 at
+    accuracy 1e-14) under the same joint torques: joints, rates and base pose
+    agree to 1e-8; linear and angular momentum stay zero."""
     pose0 = np.array([0.2, -0.3, 0.4, 0.5, -0.2, 0.1])
     q0 = np.array([0.3, -0.5, 0.4, 0.8, -0.2, 0.6, 0.1])
     v0 = np.array([0.1, -0.1, 0.2, -0.1, 0.15, 0.05, -0.2])
-
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    dut.SetState(plant_context, pose0, q0, v0)
-    ResetIntegratorFromFlags(simulator, "runge_kutta3", 1e-2)
-    simulator.get_mutable_integrator().set_target_accuracy(1e-10)
-    simulator.Initialize()
-
-    total_mass = plant.CalcTotalMass(plant_context)
-    bodies = [
-        plant.get_body(BodyIndex(i)).index() for i in range(1, plant.num_bodies())
-    ]
-    times = np.linspace(0.0, duration, 7)
-    full_pose, full_q, full_v, momentum = [], [], [], []
-    speed_scale = length_scale = 0.0
-    for t in times:
-        simulator.AdvanceTo(t)
-        pose, q, v = dut.GetState(plant_context)
-        full_pose.append(pose)
-        full_q.append(q)
-        full_v.append(v)
-        L = plant.CalcSpatialMomentumInWorldAboutPoint(
-            plant_context, plant.CalcCenterOfMassPositionInWorld(plant_context)
-        )
-        momentum.append(
-            (np.linalg.norm(L.translational()), np.linalg.norm(L.rotational()))
-        )
-        speed_scale = max(speed_scale, np.abs(plant.GetVelocities(plant_context)).max())
-        # A length scale of the system: its radius of gyration about the COM.
-        inertia = plant.CalcSpatialInertia(plant_context, plant.world_frame(), bodies)
-        length_scale = max(
-            length_scale,
-            np.sqrt(
-                np.trace(
-                    inertia.Shift(inertia.get_com())
-                    .CalcRotationalInertia()
-                    .CopyToFullMatrix3()
-                )
-                / total_mass
-            ),
-        )
-
-    # Independent integration: joints from H*, C*; the base pose from
-    # v_b = -M_bb^-1 M_bm v_m and the rpy rate map (omega = E rpy').
-    def rhs(t, y):
-        pose, q, v = y[:6], y[6 : 6 + n], y[6 + n :]
-        v_b = dut.CalcZeroMomentumBaseVelocity(q, v, pose)
-        rpy_dot = np.linalg.solve(CalcRpyRateToAngularVelocityMatrix(pose[:3]), v_b[:3])
-        vdot = dut.CalcForwardDynamics(q, v, SmoothTorque(t, n), base_pose=pose)
-        return np.concatenate([rpy_dot, v_b[3:], v, vdot])
-
-    solution = solve_ivp(
-        rhs,
-        (0.0, duration),
-        np.concatenate([pose0, q0, v0]),
-        method="DOP853",
-        rtol=1e-11,
-        atol=1e-12,
-        t_eval=times,
+    result = CompareWithFullPlant(
+        SPATIAL_ACTUAL_SDF, "free_floating", q0, v0, base_pose0=pose0, duration=10.0
     )
-    assert solution.success
-    pose_error = np.abs(solution.y[:6].T - np.array(full_pose)).max()
-    q_error = np.abs(solution.y[6 : 6 + n].T - np.array(full_q)).max()
-    v_error = np.abs(solution.y[6 + n :].T - np.array(full_v)).max()
-    momentum = np.array(momentum)
-    linear = momentum[:, 0].max() / (total_mass * speed_scale)
-    angular = momentum[:, 1].max() / (total_mass * speed_scale * length_scale)
-    print(
-        f"max |q_m error| = {q_error:.3g}, |v_m error| = {v_error:.3g}, "
-        f"|base pose error| = {pose_error:.3g}; relative linear momentum "
-        f"{linear:.3g}, angular {angular:.3g}; joints moved by "
-        f"{np.abs(np.array(full_q)[-1] - q0).max():.3g} rad, base attitude by "
-        f"{np.degrees(np.abs(np.array(full_pose)[-1][:3] - pose0[:3]).max()):.3g} deg"
-    )
-    assert np.abs(np.array(full_q)[-1] - q0).max() > 0.2
-    assert q_error < 1e-7
-    assert v_error < 1e-7
-    assert pose_error < 1e-7
-    assert linear < 1e-10
-    assert angular < 1e-10
+    print(result.Summary("spatial benchmark, free-floating"))
+    assert result.motion > 1.0
+    assert result.q_error < 1e-8
+    assert result.v_error < 1e-8
+    assert result.pose_error < 1e-8
+    assert result.linear_momentum < 1e-10
+    assert result.angular_momentum < 1e-10
 
 
 def test_cyclic_joint_motion_reorients_the_base(spatial):

@@ -4,10 +4,8 @@ differences of M, and the full MultibodyPlant simulation."""
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from reduced_model_checks import EnergyBalance, SmoothTorque
-from scipy.integrate import solve_ivp
+from pydrake.systems.framework import DiagramBuilder
+from reduced_model_checks import CompareWithFullPlant, EnergyBalance
 
 from models import PLANAR_NOMINAL_SDF, SPATIAL_ACTUAL_SDF, SPATIAL_NOMINAL_SDF
 from systems.free_flying_plant import AddFreeFlyingPlant
@@ -120,97 +118,19 @@ def test_bias_is_christoffel_and_mdot_minus_2c_skew(spatial):
         assert abs(v @ Mdot @ v - 2 * v @ bias) <= 1e-7 * scale * (v @ v)
 
 
-class _TorqueSource(LeafSystem):
-    """Plant generalized forces for tau(t) in the rpy coordinates."""
-
-    def __init__(self, dut):
-        super().__init__()
-        self._dut = dut
-        plant = dut.plant()
-        nx = plant.num_positions() + plant.num_velocities()
-        self._nq = plant.num_positions()
-        self._q_idx = dut.reduced_dynamics().reduced_position_indices()
-        self.DeclareVectorInputPort("state", nx)
-        self.DeclareVectorOutputPort(
-            "generalized_force", BasicVector(plant.num_velocities()), self._calc
-        )
-
-    def _calc(self, context, output):
-        x = self.get_input_port(0).Eval(context)
-        q = x[self._q_idx]
-        tau = SmoothTorque(context.get_time(), self._dut.num_reduced())
-        output.SetFromVector(self._dut.CalcGeneralizedForces(q, tau))
-
-
 def test_reduced_model_matches_full_plant_simulation():
-    duration = 3.0
-    builder = DiagramBuilder()
-    handles = AddFreeFlyingPlant(
-        builder, sdf_path=SPATIAL_ACTUAL_SDF, base_joint_type="rpy"
-    )
-    plant = handles.plant
-    dut = RpyReducedDynamics(plant)
-    source = builder.AddSystem(_TorqueSource(dut))
-    builder.Connect(plant.get_state_output_port(), source.get_input_port(0))
-    builder.Connect(
-        source.get_output_port(0), plant.get_applied_generalized_force_input_port()
-    )
-    diagram = builder.Build()
-    n = dut.num_reduced()
+    """10 s of the reduced model (DOP853) against the full plant (Drake's RK5
+    at accuracy 1e-14) under the same torques, from the same zero-momentum
+    state: q and v agree to 1e-8 and the linear momentum stays zero."""
     q0 = np.array([0.2, -0.3, 0.4, 0.3, -0.5, 0.4, 0.8, -0.2, 0.6, 0.1])
     v0 = np.array([0.05, -0.04, 0.03, 0.1, -0.1, 0.2, -0.1, 0.15, 0.05, -0.2])
-    assert len(q0) == n
-
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    dut.SetState(plant_context, q0, v0)
-    # Drake's RK3 (error-controlled) at accuracy 1e-10.
-    ResetIntegratorFromFlags(simulator, "runge_kutta3", 1e-2)
-    integrator = simulator.get_mutable_integrator()
-    integrator.set_target_accuracy(1e-10)
-    simulator.Initialize()
-
-    total_mass = plant.CalcTotalMass(plant_context)
-    times = np.linspace(0.0, duration, 7)
-    full_q, full_v, momentum = [], [], []
-    speed_scale = 0.0
-    for t in times:
-        simulator.AdvanceTo(t)
-        q, v = dut.GetState(plant_context)
-        full_q.append(q)
-        full_v.append(v)
-        p = plant.CalcSpatialMomentumInWorldAboutPoint(
-            plant_context, np.zeros(3)
-        ).translational()
-        momentum.append(np.linalg.norm(p))
-        v_full = plant.GetVelocities(plant_context)
-        speed_scale = max(speed_scale, np.abs(v_full).max())
-
-    def rhs(t, y):
-        q, v = y[:n], y[n:]
-        return np.concatenate([v, dut.CalcForwardDynamics(q, v, SmoothTorque(t, n))])
-
-    solution = solve_ivp(
-        rhs,
-        (0.0, duration),
-        np.concatenate([q0, v0]),
-        method="DOP853",
-        rtol=1e-11,
-        atol=1e-12,
-        t_eval=times,
-    )
-    assert solution.success
-    q_error = np.abs(solution.y[:n].T - np.array(full_q)).max()
-    v_error = np.abs(solution.y[n:].T - np.array(full_v)).max()
-    print(f"max |q_reduced - q_plant| = {q_error:.3g}, |v| error = {v_error:.3g}")
+    result = CompareWithFullPlant(SPATIAL_ACTUAL_SDF, "rpy", q0, v0, duration=10.0)
+    print(result.Summary("spatial benchmark, rpy"))
     # The motion is not trivial: the angles move by order one.
-    assert np.abs(np.array(full_q)[-1] - q0).max() > 0.2
-    assert q_error < 1e-7
-    assert v_error < 1e-7
-    relative_momentum = max(momentum) / (total_mass * speed_scale)
-    print(f"max |linear momentum| / (m max|v|) = {relative_momentum:.3g}")
-    assert relative_momentum < 1e-10
+    assert result.motion > 1.0
+    assert result.q_error < 1e-8
+    assert result.v_error < 1e-8
+    assert result.linear_momentum < 1e-10
 
 
 def test_energy_balance_of_forward_dynamics(spatial):
