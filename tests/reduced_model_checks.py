@@ -44,6 +44,24 @@ def EnergyBalance(model, q0, v0, *, duration=2.0):
     return abs(energy - energy0 - work), energy, work
 
 
+def ChristoffelMatrix(model, q, v, h=1e-5):
+    """(C, Mdot) of `model` at (q, v), from its mass matrix only:
+    C_ij = 1/2 sum_k (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) v_k and
+    Mdot = sum_k dM/dq_k v_k, with dM/dq_k by central differences of step h."""
+    n = len(q)
+    dM = np.empty((n, n, n))  # dM[k] = dM/dq_k
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        dM[k] = (model.CalcMassMatrix(q + e) - model.CalcMassMatrix(q - e)) / (2 * h)
+    Mdot = np.einsum("kij,k->ij", dM, v)
+    # term2_ij = sum_k dM_ik/dq_j v_k = dM[j][i, k] v_k;
+    # term3_ij = sum_k dM_jk/dq_i v_k = dM[i][j, k] v_k.
+    term2 = np.einsum("jik,k->ij", dM, v)
+    term3 = np.einsum("ijk,k->ij", dM, v)
+    return 0.5 * (Mdot + term2 - term3), Mdot
+
+
 @dataclasses.dataclass
 class FullPlantComparison:
     """Largest differences between the reduced model's q(t), v(t) (DOP853) and

@@ -5,7 +5,11 @@ MultibodyPlant simulation, and the energy balance."""
 import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
-from reduced_model_checks import CompareWithFullPlant, EnergyBalance
+from reduced_model_checks import (
+    ChristoffelMatrix,
+    CompareWithFullPlant,
+    EnergyBalance,
+)
 from scipy.integrate import solve_ivp
 
 from models import PLANAR_NOMINAL_SDF, SPATIAL_ACTUAL_SDF, SPATIAL_NOMINAL_SDF
@@ -87,6 +91,52 @@ def test_state_maps_round_trip_with_zero_momentum(spatial):
         L = plant.CalcSpatialMomentumInWorldAboutPoint(context, np.zeros(3))
         scale = plant.CalcTotalMass(context) * np.abs(x).max() ** 2
         assert np.abs(L.get_coeffs()).max() < 1e-12 * scale
+
+
+def _bias_christoffel_matrix(model, q, v):
+    """C(q, v) from the model's own bias term alone: C v = b(v) is quadratic
+    in v, so the Christoffel matrix C x = Gamma(v, x) is the polarization
+    (b(v + x) - b(v - x)) / 4, exact up to rounding."""
+    n = len(v)
+    return np.column_stack(
+        [
+            (model.CalcBiasTerm(q, v + e) - model.CalcBiasTerm(q, v - e)) / 4.0
+            for e in np.eye(n)
+        ]
+    )
+
+
+def test_bias_is_christoffel_and_hdot_minus_2c_skew(spatial):
+    """In the joint coordinates of the free-floating model: C from the
+    Christoffel symbols of H* (central differences of H* only) reproduces the
+    model's bias C* v; the model's own C (by polarization of its bias) agrees
+    with it, and Hdot - 2C is skew-symmetric, so x' (Hdot - 2C) x = 0 and
+    v' Hdot v = 2 v' (C* v)."""
+    rng = np.random.default_rng(12)
+    worst = dict(bias=0.0, skew=0.0, c=0.0, power=0.0)
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, 7)
+        v = rng.uniform(-1.0, 1.0, 7)
+        C_fd, Hdot = ChristoffelMatrix(spatial, q, v)
+        bias = spatial.CalcBiasTerm(q, v)
+        C = _bias_christoffel_matrix(spatial, q, v)
+        S = Hdot - 2 * C
+        scale = np.abs(Hdot).max()
+        worst["bias"] = max(worst["bias"], np.abs(C_fd @ v - bias).max() / scale)
+        worst["c"] = max(worst["c"], np.abs(C - C_fd).max() / scale)
+        worst["skew"] = max(worst["skew"], np.abs(S + S.T).max() / scale)
+        for _ in range(5):
+            x = rng.standard_normal(7)
+            worst["power"] = max(worst["power"], abs(x @ S @ x) / (scale * (x @ x)))
+        worst["power"] = max(
+            worst["power"], abs(v @ Hdot @ v - 2 * v @ bias) / (scale * (v @ v))
+        )
+    print(
+        "relative to max |Hdot|: "
+        + ", ".join(f"{key} {value:.3g}" for key, value in worst.items())
+    )
+    # Finite differences of H* (step 1e-5) measure to about 2e-10 here.
+    assert max(worst.values()) < 1e-8
 
 
 def test_reduced_model_matches_full_plant_simulation():

@@ -5,7 +5,11 @@ differences of M, and the full MultibodyPlant simulation."""
 import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
-from reduced_model_checks import CompareWithFullPlant, EnergyBalance
+from reduced_model_checks import (
+    ChristoffelMatrix,
+    CompareWithFullPlant,
+    EnergyBalance,
+)
 
 from models import PLANAR_NOMINAL_SDF, SPATIAL_ACTUAL_SDF, SPATIAL_NOMINAL_SDF
 from systems.free_flying_plant import AddFreeFlyingPlant
@@ -82,30 +86,13 @@ def test_planar_restriction_equals_planar_model():
         )
 
 
-def _christoffel_C(dut, q, v, h=1e-5):
-    """C_ij = 1/2 sum_k (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) v_k, with dM/dq_k
-    by central differences; also returns Mdot = sum_k dM/dq_k v_k."""
-    n = len(q)
-    dM = np.empty((n, n, n))  # dM[k] = dM/dq_k
-    for k in range(n):
-        e = np.zeros(n)
-        e[k] = h
-        dM[k] = (dut.CalcMassMatrix(q + e) - dut.CalcMassMatrix(q - e)) / (2 * h)
-    Mdot = np.einsum("kij,k->ij", dM, v)
-    # term2_ij = sum_k dM_ik/dq_j v_k = dM[j][i, k] v_k;
-    # term3_ij = sum_k dM_jk/dq_i v_k = dM[i][j, k] v_k.
-    term2 = np.einsum("jik,k->ij", dM, v)
-    term3 = np.einsum("ijk,k->ij", dM, v)
-    return 0.5 * (Mdot + term2 - term3), Mdot
-
-
 def test_bias_is_christoffel_and_mdot_minus_2c_skew(spatial):
     """C from the Christoffel symbols of M (finite differences of M only)
     reproduces the bias term C v, and Mdot - 2C is skew-symmetric; also
     x' (Mdot - 2C) x = 0 for random x."""
     rng = np.random.default_rng(4)
     for q, v in _random_states(5, 5, spatial.num_reduced()):
-        C, Mdot = _christoffel_C(spatial, q, v)
+        C, Mdot = ChristoffelMatrix(spatial, q, v)
         bias = spatial.CalcBiasTerm(q, v)
         scale = np.abs(Mdot).max()
         np.testing.assert_allclose(C @ v, bias, rtol=0, atol=1e-7 * scale)
