@@ -95,10 +95,10 @@ class _TorqueSource(LeafSystem):
     """The plant's generalized forces for SmoothTorque(t) on the reduced
     coordinates, mapped by `forces(q_full, tau)`."""
 
-    def __init__(self, plant, n, forces, torque_scale):
+    def __init__(self, plant, n, forces):
         super().__init__()
         self._nq, self._n = plant.num_positions(), n
-        self._forces, self._scale = forces, torque_scale
+        self._forces = forces
         self.DeclareVectorInputPort("state", plant.num_multibody_states())
         self.DeclareVectorOutputPort(
             "generalized_force", BasicVector(plant.num_velocities()), self._calc
@@ -106,7 +106,7 @@ class _TorqueSource(LeafSystem):
 
     def _calc(self, context, output):
         q_full = self.get_input_port(0).Eval(context)[: self._nq]
-        tau = self._scale * SmoothTorque(context.get_time(), self._n)
+        tau = SmoothTorque(context.get_time(), self._n)
         output.SetFromVector(self._forces(q_full, tau))
 
 
@@ -128,17 +128,16 @@ def CompareWithFullPlant(
     base_pose0=None,
     duration,
     samples=11,
-    torque_scale=1.0,
     integrator="runge_kutta5",
     accuracy=1e-14,
     rtol=1e-13,
     atol=1e-14,
 ):
-    """Simulates the full plant of `model_path` (rpy base) under
-    torque_scale * SmoothTorque on the reduced coordinates from the
-    zero-momentum state (q0, v0) with Drake's error-controlled `integrator` at
-    `accuracy`, integrates the reduced model from the same state with DOP853
-    at (`rtol`, `atol`), and compares them.
+    """Simulates the full plant of `model_path` (rpy base) under SmoothTorque
+    on the reduced coordinates from the zero-momentum state (q0, v0) with
+    Drake's error-controlled `integrator` at `accuracy`, integrates the reduced
+    model from the same state with DOP853 at (`rtol`, `atol`), and compares
+    them at `samples` times over `duration`.
 
     `mode` is "rpy" (RpyReducedDynamics: q = [rpy, joints], zero linear
     momentum, torque on the attitude too) or "free_floating"
@@ -164,7 +163,7 @@ def CompareWithFullPlant(
     else:
         raise ValueError(f"mode={mode!r} is not 'rpy' or 'free_floating'")
     n = dut.num_reduced()
-    source = builder.AddSystem(_TorqueSource(plant, n, forces, torque_scale))
+    source = builder.AddSystem(_TorqueSource(plant, n, forces))
     builder.Connect(plant.get_state_output_port(), source.get_input_port(0))
     builder.Connect(
         source.get_output_port(0), plant.get_applied_generalized_force_input_port()
@@ -199,7 +198,7 @@ def CompareWithFullPlant(
 
         def rhs(t, y):
             q, v = y[:n], y[n:]
-            tau = torque_scale * SmoothTorque(t, n)
+            tau = SmoothTorque(t, n)
             return np.concatenate([v, dut.CalcForwardDynamics(q, v, tau)])
 
         y0 = np.concatenate([q0, v0])
@@ -207,7 +206,7 @@ def CompareWithFullPlant(
         # The base pose from v_b = -M_bb^-1 M_bm v_m and omega = E(rpy) rpy'.
         def rhs(t, y):
             pose, q, v = y[:6], y[6 : 6 + n], y[6 + n :]
-            tau = torque_scale * SmoothTorque(t, n)
+            tau = SmoothTorque(t, n)
             vdot = dut.CalcForwardDynamics(q, v, tau, base_pose=pose)
             return np.concatenate([dut.CalcBasePoseDerivative(q, v, pose), v, vdot])
 
