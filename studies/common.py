@@ -48,6 +48,7 @@ RUN_ARRAYS = {
     "d": "d",
     "observer_sliding": "observer_sliding",
     "arrived": "arrived",
+    "base_pose": "base_pose",
 }
 
 #: The first DETAIL[0] s of every study run (the observer's transient) are

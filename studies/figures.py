@@ -10,6 +10,21 @@ import numpy as np
 from studies.run_store import WriteAtomically
 
 COORDINATES = ("$q_0$ (base attitude)", "$q_1$ (joint 1)", "$q_2$ (joint 2)")
+
+
+def CoordinateLabels(n: int) -> tuple[str, ...]:
+    """Axis labels of n reduced coordinates (the planar benchmark's for n = 3)."""
+    return (
+        COORDINATES
+        if n == len(COORDINATES)
+        else tuple(f"$q_{{{i}}}$" for i in range(n))
+    )
+
+
+def _Size(runs: dict[str, dict]) -> int:
+    return next(iter(runs.values()))["q"].shape[1]
+
+
 CONTROLLER_LABELS = {
     "robust": "robust fixed-time (30)",
     "pd_like": "fixed-time PD-like (17)",
@@ -60,8 +75,10 @@ def PlotTracking(
 ):
     """Left column: `signal` of every run per coordinate (with the desired
     trajectory dashed black); right column: |signal - desired| on a log scale."""
-    figure, axes = plt.subplots(3, 2, figsize=(11, 8.5), sharex=True)
-    for i in range(3):
+    n = _Size(runs)
+    labels_q = CoordinateLabels(n)
+    figure, axes = plt.subplots(n, 2, figsize=(11, 2.8 * n + 0.1), sharex=True)
+    for i in range(n):
         left, right = axes[i, 0], axes[i, 1]
         for name, run in runs.items():
             t, y = run["t"], run[signal][:, i]
@@ -73,7 +90,7 @@ def PlotTracking(
         if desired:
             first = next(iter(runs.values()))
             left.plot(first["t"], first[desired][:, i], "k:", label="desired")
-        left.set_ylabel(f"{COORDINATES[i]}\n{quantity} ({unit})")
+        left.set_ylabel(f"{labels_q[i]}\n{quantity} ({unit})")
         right.set_ylabel(f"|error| ({unit})")
         right.set_ylim(LOG_FLOOR / 10, None)
         for axis in (left, right):
@@ -98,8 +115,10 @@ def PlotTorques(
     zoom: float = 1.0,
 ):
     """Control torques per coordinate; right column: the first `zoom` seconds."""
-    figure, axes = plt.subplots(3, 2, figsize=(11, 8.5), sharex="col")
-    for i in range(3):
+    n = _Size(runs)
+    labels_q = CoordinateLabels(n)
+    figure, axes = plt.subplots(n, 2, figsize=(11, 2.8 * n + 0.1), sharex="col")
+    for i in range(n):
         for column, limit in ((0, None), (1, zoom)):
             axis = axes[i, column]
             for name, run in runs.items():
@@ -107,7 +126,7 @@ def PlotTorques(
                 keep = _Window(t, limit)
                 axis.plot(t[keep], tau[keep], label=labels[name], **styles[name])
             axis.grid(True, alpha=0.3)
-        axes[i, 0].set_ylabel(f"{COORDINATES[i]}\ntorque (N m)")
+        axes[i, 0].set_ylabel(f"{labels_q[i]}\ntorque (N m)")
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[0, 1].set_title(f"first {zoom:g} s")
     axes[0, 1].set_xlim(0.0, zoom)
@@ -122,10 +141,12 @@ def PlotDisturbanceEstimate(run: dict, *, title: str, zoom: float = 0.25):
     """The plant's lumped disturbance delta and the observer's estimate: per
     coordinate over the run and its first `zoom` seconds, and the estimation
     error on a log scale."""
-    figure = plt.figure(figsize=(11, 10))
-    grid = figure.add_gridspec(4, 2)
+    n = run["q"].shape[1]
+    labels_q = CoordinateLabels(n)
+    figure = plt.figure(figsize=(11, 2.5 * (n + 1)))
+    grid = figure.add_gridspec(n + 1, 2)
     t = run["t"]
-    for i in range(3):
+    for i in range(n):
         for column, limit in ((0, None), (1, zoom)):
             axis = figure.add_subplot(grid[i, column])
             keep = _Window(t, limit)
@@ -138,22 +159,82 @@ def PlotDisturbanceEstimate(run: dict, *, title: str, zoom: float = 0.25):
             )
             axis.grid(True, alpha=0.3)
             if column == 0:
-                axis.set_ylabel(f"{COORDINATES[i]}\n(rad/s$^2$)")
+                axis.set_ylabel(f"{labels_q[i]}\n(rad/s$^2$)")
             if i == 0:
                 axis.set_title("0-30 s" if limit is None else f"first {zoom:g} s")
                 if column == 0:
                     axis.legend(loc="best", fontsize=8)
-    axis = figure.add_subplot(grid[3, :])
-    for i in range(3):
+    axis = figure.add_subplot(grid[n, :])
+    for i in range(n):
         error = np.abs(run["delta_hat"][:, i] - run["delta"][:, i])
-        axis.semilogy(
-            t, np.maximum(error, LOG_FLOOR), label=COORDINATES[i], linewidth=0.8
-        )
+        axis.semilogy(t, np.maximum(error, LOG_FLOOR), label=labels_q[i], linewidth=0.8)
     axis.set_ylim(LOG_FLOOR / 10, None)
     axis.set_ylabel("$|\\hat\\delta - \\delta|$ (rad/s$^2$)")
     axis.set_xlabel("time (s)")
     axis.grid(True, alpha=0.3)
     axis.legend(loc="best", fontsize=8)
+    figure.suptitle(title)
+    figure.tight_layout()
+    return figure
+
+
+def PlotErrorNorms(runs: dict[str, dict], styles, labels, *, title: str):
+    """For models with many coordinates: max_i |q_e,i| and max_i |v_e,i| of
+    every run on a log scale, and the desired trajectory of each coordinate."""
+    figure, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    first = next(iter(runs.values()))
+    for i in range(first["q_d"].shape[1]):
+        axes[0].plot(first["t"], first["q_d"][:, i], linewidth=0.8)
+    axes[0].set_ylabel("desired $q_{d,i}$ (rad)")
+    for name, run in runs.items():
+        for axis, signal, desired in ((axes[1], "q", "q_d"), (axes[2], "v", "v_d")):
+            error = np.abs(run[signal] - run[desired]).max(axis=1)
+            axis.semilogy(run["t"], np.maximum(error, LOG_FLOOR), label=labels[name],
+                          **styles[name])  # fmt: skip
+    axes[1].set_ylabel("$\\max_i |q_{e,i}|$ (rad)")
+    axes[2].set_ylabel("$\\max_i |v_{e,i}|$ (rad/s)")
+    for axis in axes[1:]:
+        axis.set_ylim(LOG_FLOOR / 10, None)
+    for axis in axes:
+        axis.grid(True, alpha=0.3)
+    axes[1].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    figure.suptitle(title)
+    figure.tight_layout()
+    return figure
+
+
+def PlotTorqueNorms(runs: dict[str, dict], styles, labels, *, title: str):
+    """One panel per run: every coordinate's torque over time."""
+    figure, axes = plt.subplots(len(runs), 1, figsize=(10, 3 * len(runs) + 0.5),
+                                sharex=True, squeeze=False)  # fmt: skip
+    for axis, (name, run) in zip(axes[:, 0], runs.items(), strict=True):
+        for i in range(run["tau"].shape[1]):
+            axis.plot(
+                run["t"], run["tau"][:, i], linewidth=0.8, label=f"$\\tau_{{{i}}}$"
+            )
+        axis.set_title(labels[name], fontsize=10)
+        axis.set_ylabel("torque (N m)")
+        axis.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=7, ncol=5)
+    axes[-1, 0].set_xlabel("time (s)")
+    figure.suptitle(title)
+    figure.tight_layout()
+    return figure
+
+
+def PlotBaseAttitude(runs: dict[str, dict], styles, labels, *, title: str):
+    """The base's roll, pitch and yaw (the first three base_pose entries of an
+    rpy base) of every run."""
+    figure, axes = plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
+    for i, angle in enumerate(("roll", "pitch", "yaw")):
+        for name, run in runs.items():
+            axes[i].plot(run["t"], np.degrees(run["base_pose"][:, i]),
+                         label=labels[name], **styles[name])  # fmt: skip
+        axes[i].set_ylabel(f"base {angle} (deg)")
+        axes[i].grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("time (s)")
     figure.suptitle(title)
     figure.tight_layout()
     return figure

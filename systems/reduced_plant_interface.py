@@ -6,7 +6,13 @@ torque on the attitude maps through E^-T). Linear maps are MatrixGains
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
+from pydrake.systems.framework import (
+    BasicVector,
+    InputPort,
+    LeafSystem,
+    OutputPort,
+    ValueProducer,
+)
 
 from systems.arguments import RequireInstance
 from systems.reduced_model import ReducedModel
@@ -40,7 +46,7 @@ class ReducedStateFromPlant(LeafSystem):
         # Both outputs come from one evaluation of the map per context.
         self._state = self.DeclareCacheEntry(
             description="reduced (q, v)",
-            value_producer=self.MakeValueProducer(
+            value_producer=ValueProducer(
                 allocate=lambda: AbstractValue.Make((np.zeros(n), np.zeros(n))),
                 calc=self._CalcState,
             ),

@@ -51,7 +51,7 @@ def test_the_diagram_builds_for_every_controller(controller, integration, kind):
     )
     assert isinstance(closed_loop.controller, kind)
     assert closed_loop.plant.time_step() == 0.0
-    expected = {"q", "v", "q_d", "v_d", "tau", "d", "delta"}
+    expected = {"q", "v", "q_d", "v_d", "tau", "d", "delta", "base_pose"}
     if controller == "robust":
         expected |= {"deltahat", "vhat_e"}
         if integration == "event_driven":
