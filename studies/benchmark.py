@@ -110,7 +110,7 @@ def HandWrittenSolveIvp(
         np.array(x, float) * disturbance.enabled
         for x in (disturbance.amplitude, disturbance.frequency, disturbance.offset)
     )
-    q_d = np.array(scenario.desired.offset, float)
+    q_d = np.array(scenario.desired.Resized(3).offset, float)
     q0, v0 = np.array(scenario.q0, float), np.array(scenario.v0, float)
 
     def sig(x, a):

@@ -3,6 +3,9 @@
 # these values. The studies set controller, q0 and v0 per run.
 plant_model: planar_free_flyer_actual.sdf
 controller_model: planar_free_flyer_nominal.sdf
+base_joint: planar
+mode: free_flying
+base_pose0: []
 controller: robust
 robust_integration: event_driven
 event_driven:
@@ -35,10 +38,13 @@ disturbance:
   frequency: [1.2, 0.8, 0.9]
   offset: [0.1, 0.1, 0.1]
 desired:
-  offset: [0.0, 0.0, 0.0]
-  amplitude: [0.0, 0.0, 0.0]
-  frequency: [0.0, 0.0, 0.0]
-  phase: [0.0, 0.0, 0.0]
+  offset: []
+  amplitude: []
+  frequency: []
+  phase: []
+  goal: []
+  move_start: 0.0
+  move_duration: 10.0
 logging_period: 0.0
 duration: 30.0
 simulator_config:

@@ -101,7 +101,7 @@ def _BruteForce(scenario: Scenario, duration: float, step: float = STEP):
     pd, ob = scenario.fixed_time_pd, scenario.observer
     a1 = pd.alpha1
     a2, b1, b2 = 2 * a1 / (a1 + 1), 2 * a1 + 1, (2 * a1 + 1) / (a1 + 1)
-    dist, des = scenario.disturbance, scenario.desired
+    dist, des = scenario.disturbance, scenario.desired.Resized(3)
 
     def Desired(t, i):
         phase = des.frequency[i] * t + des.phase[i]

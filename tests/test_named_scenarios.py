@@ -73,7 +73,7 @@ def test_moving_reference_is_case1_tracking_a_sine():
     assert (scenario.q0, scenario.v0) == (q0, v0)
     assert scenario.desired.amplitude == [0.1, 0.15, 0.2]
     assert scenario.desired.frequency == [0.5, 0.7, 0.9]
-    assert scenario.desired.offset == [0.0, 0.0, 0.0]
+    assert scenario.desired.offset == []  # zeros
     assert not scenario.desired.is_constant()
 
 

@@ -146,7 +146,7 @@ def test_pd_parameters_derive_and_check_theorem_1_exponents():
 
 
 def test_constructors_reject_wrong_arguments():
-    with pytest.raises(TypeError, match="nominal must be of type ReducedDynamics"):
+    with pytest.raises(TypeError, match="nominal must be of type ReducedModel"):
         FixedTimePDController(
             nominal=PLANAR_NOMINAL_SDF, parameters=FixedTimePDParameters()
         )
