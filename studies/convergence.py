@@ -37,7 +37,7 @@ import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.scenario import DesiredTrajectory, ExternalDisturbance, Scenario
-from studies import comparison, fixed_time, run_store
+from studies import comparison, fixed_time, run_store, spatial
 from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
@@ -104,7 +104,15 @@ BROAD_RUNS = {
     "past_observer_condition_robust": (dict(disturbance=_Disturbance(10.0)), 3.0),
 }  # fmt: skip
 
-SETS = ("paper", "broad")
+#: The spatial set: the six runs of python -m studies.spatial (n = 10
+#: free-flying, n = 7 free-floating), with the default scheme at
+#: SPATIAL_ACCURACIES against SPATIAL_REFERENCE (each step of these runs costs
+#: several times a planar one, so the reference is one decade looser than the
+#: planar sets').
+SPATIAL_ACCURACIES = (1e-5, 1e-6, 1e-7)
+SPATIAL_REFERENCE = ("runge_kutta3", 1e-8)
+
+SETS = ("paper", "broad", "spatial")
 
 
 def BroadScenario(base: Scenario, name: str) -> Scenario:
@@ -115,11 +123,16 @@ def BroadScenario(base: Scenario, name: str) -> Scenario:
 
 
 def SetScenarios(base: Scenario, which: str) -> dict[str, Scenario]:
-    """The scenarios of set `which` ("paper" or "broad") built on `base`."""
+    """The scenarios of set `which` (one of SETS) built on `base`."""
     if which == "paper":
         return {
             name: CaseScenario(base, case, controller)
             for name, (case, controller) in RUNS.items()
+        }
+    if which == "spatial":
+        return {
+            name: spatial.SpatialScenario(base, mode, controller)
+            for name, (mode, controller) in spatial.RUNS.items()
         }
     return {name: BroadScenario(base, name) for name in BROAD_RUNS}
 
@@ -199,7 +212,9 @@ def run(
     schemes=SCHEMES,
     accuracies=ACCURACIES,
     broad_accuracies=BROAD_ACCURACIES,
+    spatial_accuracies=SPATIAL_ACCURACIES,
     reference=REFERENCE,
+    spatial_reference=SPATIAL_REFERENCE,
     sets=SETS,
     options: RunOptions = DEFAULT_OPTIONS,
 ) -> dict:
@@ -214,7 +229,9 @@ def run(
     grids = {
         "paper": [(s, a) for s in schemes for a in accuracies],
         "broad": [(REFERENCE[0], a) for a in broad_accuracies],
+        "spatial": [(SPATIAL_REFERENCE[0], a) for a in spatial_accuracies],
     }
+    references = {"paper": reference, "broad": reference, "spatial": spatial_reference}
     # The grid's runs are recorded, not reported one by one (a condition
     # violation is in each record and counted in the summary).
     quiet = dataclasses.replace(options, progress=False, warn=False)
@@ -222,7 +239,7 @@ def run(
     for which in sets:
         runs = SetScenarios(scenario, which)
         records[which] = {}
-        for scheme, accuracy in dict.fromkeys([reference] + grids[which]):
+        for scheme, accuracy in dict.fromkeys([references[which]] + grids[which]):
             key = _Key(scheme, accuracy)
             by_run = records[which][key] = {}
             reused = 0
@@ -246,7 +263,7 @@ def run(
                 note = f", {reused} reused" if reused else ""
                 print(f"convergence ({which} set): {key} done ({wall:.1f} s wall"
                       f"{note})", file=sys.stderr)  # fmt: skip
-    summary = Jsonable(Summarize(records, reference, scenario))
+    summary = Jsonable(Summarize(records, references, scenario))
     run_store.WriteAtomically(
         folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode()
     )
@@ -295,8 +312,19 @@ def _Rows(by_setting: dict, reference: tuple) -> list[dict]:
     return rows
 
 
-def Summarize(records: dict, reference: tuple, scenario: Scenario) -> dict:
-    sets = {which: {"rows": _Rows(by, reference)} for which, by in records.items()}
+def Summarize(records: dict, references: dict, scenario: Scenario) -> dict:
+    """`references`: the reference setting of each set, {set: (scheme,
+    accuracy)}."""
+    sets = {
+        which: {
+            "rows": _Rows(by, references[which]),
+            "reference": {
+                "scheme": references[which][0],
+                "accuracy": references[which][1],
+            },
+        }
+        for which, by in records.items()
+    }
     # A setting is converged if it is within the tolerance on every set that ran
     # it, and it must have run on all of them to be chosen.
     by_setting: dict[tuple, list[dict]] = {}
@@ -328,6 +356,7 @@ def Summarize(records: dict, reference: tuple, scenario: Scenario) -> dict:
         return {"scheme": key[0], "accuracy": key[1], "sets": len(rows),
                 "max_deviation": max(r["max_deviation"] for r in rows)}  # fmt: skip
 
+    reference = references.get("paper", next(iter(references.values())))
     return {
         "tolerance": TOLERANCE,
         "reference": {"scheme": reference[0], "accuracy": reference[1]},
@@ -348,12 +377,13 @@ def _Verdict(row: dict, tolerance: float) -> str:
 
 def WriteConvergenceTables(folder: Path, summary: dict) -> None:
     tolerance = summary["tolerance"]
-    for which, stem in (("paper", "convergence"), ("broad", "convergence_broad")):
+    for which, stem in (("paper", "convergence"), ("broad", "convergence_broad"),
+                        ("spatial", "convergence_spatial")):  # fmt: skip
         if which not in summary["sets"]:
             continue
         rows = sorted(summary["sets"][which]["rows"],
                       key=lambda r: (r["scheme"], -r["accuracy"]))  # fmt: skip
-        if which == "paper":
+        if which in ("paper", "spatial"):
             columns = list(rows[0]["deviation_by_metric"])
             values = [[r["deviation_by_metric"][c] for c in columns] for r in rows]
         else:
@@ -371,7 +401,7 @@ def WriteConvergenceTables(folder: Path, summary: dict) -> None:
 
 def WriteConvergenceFigure(folder: Path, summary: dict) -> None:
     figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))
-    for which, style in (("paper", "o-"), ("broad", "s--")):
+    for which, style in (("paper", "o-"), ("broad", "s--"), ("spatial", "^-.")):
         if which not in summary["sets"]:
             continue
         all_rows = summary["sets"][which]["rows"]
@@ -399,11 +429,12 @@ def WriteConvergenceFigure(folder: Path, summary: dict) -> None:
     left.set_xlabel("integrator accuracy")
     left.invert_xaxis()
     right.set_xlabel("derivative evaluations (all runs of the set)")
-    reference = summary["reference"]
-    figure.suptitle(
-        "Convergence of the metrics (reference: "
-        f"{reference['scheme']} at {reference['accuracy']:g})"
+    references = "; ".join(
+        f"{which}: {content['reference']['scheme']} at "
+        f"{content['reference']['accuracy']:g}"
+        for which, content in summary["sets"].items()
     )
+    figure.suptitle(f"Convergence of the metrics (references: {references})")
     figure.tight_layout()
     SaveFigure(figure, folder / "figures", "convergence")
 

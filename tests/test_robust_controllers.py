@@ -261,9 +261,7 @@ def test_plant_acceleration_model_is_the_plants_forward_dynamics():
             np.linalg.inv(ACTUAL_REFERENCE.CalcMassMatrix(q - h * v)),
             rtol=1e-9,
         )
-    with pytest.raises(
-        TypeError, match="plant_dynamics must be of type ReducedModel"
-    ):
+    with pytest.raises(TypeError, match="plant_dynamics must be of type ReducedModel"):
         PlantAccelerationModel(plant_dynamics=PLANAR_ACTUAL_SDF)
     with pytest.raises(ValueError, match=r"time_step=inf must be a finite number"):
         PlantAccelerationModel(plant_dynamics=ACTUAL, time_step=float("inf"))

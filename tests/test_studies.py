@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from diagrams.scenario import Scenario
-from studies import common, comparison, convergence, fixed_time
+from studies import common, comparison, convergence, fixed_time, spatial
 from studies.common import RunOptions
 
 QUIET = RunOptions(progress=False)
@@ -124,7 +124,9 @@ def test_convergence_smoke(tmp_path):
         schemes=("runge_kutta3", "bogacki_shampine3"),
         accuracies=(1e-3,),
         broad_accuracies=(1e-3,),
+        spatial_accuracies=(1e-3,),
         reference=("runge_kutta3", 1e-5),
+        spatial_reference=("runge_kutta3", 1e-4),
         options=QUIET,
     )
     rows = summary["sets"]["paper"]["rows"]
@@ -136,7 +138,12 @@ def test_convergence_smoke(tmp_path):
         ("runge_kutta3", 1e-5), ("runge_kutta3", 1e-3)
     }  # fmt: skip
     assert set(broad[0]["deviation_by_run"]) == set(convergence.BROAD_RUNS)
-    for reference in (r for r in rows + broad if r["is_reference"]):
+    spatial_rows = summary["sets"]["spatial"]["rows"]
+    assert {(r["scheme"], r["accuracy"]) for r in spatial_rows} == {
+        ("runge_kutta3", 1e-4), ("runge_kutta3", 1e-3)
+    }  # fmt: skip
+    assert set(spatial_rows[0]["deviation_by_run"]) == set(spatial.RUNS)
+    for reference in (r for r in rows + broad + spatial_rows if r["is_reference"]):
         assert reference["max_deviation"] == 0.0
     assert all(r["max_deviation"] >= 0 for r in rows + broad)
     # Only runge_kutta3 at 1e-3 ran on both sets; it is the only candidate.
@@ -145,8 +152,10 @@ def test_convergence_smoke(tmp_path):
         "runge_kutta3", 1e-3)  # fmt: skip
     folder = tmp_path / "convergence"
     entries = json.loads((folder / "metrics.json").read_text())
-    assert len(entries) == 3 * 6 + 2 * len(convergence.BROAD_RUNS)
-    for stem in ("convergence", "convergence_broad"):
+    assert len(entries) == (
+        3 * 6 + 2 * len(convergence.BROAD_RUNS) + 2 * len(spatial.RUNS)
+    )
+    for stem in ("convergence", "convergence_broad", "convergence_spatial"):
         assert (folder / "tables" / f"{stem}.md").exists()
     assert (folder / "figures" / "convergence.png").exists()
 
@@ -295,3 +304,25 @@ def test_benchmark_hand_written_baseline_agrees_with_drake():
     drake = benchmark._Drake(Scenario(duration=horizon, simulator_config=config))
     assert script["finished"]
     assert benchmark.MetricError(script["metrics"], drake["metrics"]) < 1e-7
+
+
+def test_spatial_study_smoke(tmp_path):
+    """python -m studies.spatial with a short horizon: six runs (three
+    controllers, two modes), their tables and figures; the runs carry the
+    spatial scenario (n = 10 and n = 7) and the logged base pose."""
+    result = _study("studies.spatial", tmp_path, 0.1)
+    assert result.returncode == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(metrics) == set(spatial.RUNS)
+    for mode, n in (("free_flying", 10), ("free_floating", 7)):
+        for suffix in ("csv", "md"):
+            assert (tmp_path / "tables" / f"spatial_{mode}.{suffix}").exists()
+        for kind in ("errors", "torques"):
+            assert (tmp_path / "figures" / f"spatial_{mode}_{kind}.png").exists()
+        record = metrics[f"spatial_{mode}_robust"]
+        assert len(record["iae_q"]) == n
+        arrays = common.LoadRun(tmp_path, record)
+        assert arrays["q"].shape[1] == n and arrays["base_pose"].shape[1] == 6
+    assert (tmp_path / "figures" / "spatial_free_floating_base.png").exists()
+    table = (tmp_path / "tables" / "spatial_free_floating.md").read_text()
+    assert all(c in table for c in ("robust", "pd_like", "sliding_mode"))

@@ -1,0 +1,174 @@
+"""The closed loop on any reduced model: the planar benchmark (free-flying,
+n = 3), the spatial benchmark free-flying in roll-pitch-yaw coordinates
+(n = 10) and free-floating (n = 7). Each check compares the diagram with
+something computed apart from it: the reduced model's forward dynamics against
+Drake's full plant, the event-driven run against a brute-force integration of
+the raw equations, and the closed-loop claims on simulated trajectories."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
+from diagrams.scenario import ExternalDisturbance, Scenario
+from studies import spatial
+from studies.verify import VerifyScenario
+from systems.reduced_plant_interface import (
+    GeneralizedForceFromReducedTorque,
+    ReducedStateFromPlant,
+)
+
+SPATIAL = dict(
+    plant_model=spatial.PLANT_MODEL,
+    controller_model=spatial.CONTROLLER_MODEL,
+    base_joint="rpy",
+)
+
+
+def _Scenario(mode: str, base_joint: str, controller: str = "pd_like") -> Scenario:
+    if base_joint == "planar":
+        return Scenario(controller=controller)
+    return spatial.SpatialScenario(Scenario(), mode, controller)
+
+
+@pytest.mark.parametrize(
+    "mode, base_joint, n",
+    [("free_flying", "planar", 3), ("free_flying", "rpy", 10),
+     ("free_floating", "rpy", 7)],
+)  # fmt: skip
+def test_reduced_signals_match_the_full_plant(mode, base_joint, n):
+    """In the built diagram, the reduced q, v are the scenario's initial state,
+    and the reduced acceleration (Drake's full forward dynamics under the
+    mapped torque, mapped back) equals the reduced model's forward dynamics
+    M*^-1 (tau + d - C* v): a wrong torque or acceleration map fails."""
+    scenario = _Scenario(mode, base_joint)
+    closed_loop = MakeClosedLoop(scenario)
+    assert closed_loop.nominal.num_reduced() == n
+    context = closed_loop.diagram.CreateDefaultContext()
+    closed_loop.SetInitialConditions(context)
+    ports = closed_loop.ports
+
+    def Eval(name):
+        port = ports[name]
+        return port.Eval(port.get_system().GetMyContextFromRoot(context))
+
+    q, v = Eval("q"), Eval("v")
+    np.testing.assert_allclose(q, scenario.q0, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(v, scenario.v0, rtol=0, atol=1e-14)
+    tau, d = Eval("tau"), Eval("d")
+    assert np.abs(tau).max() > 1.0  # a real torque reaches the plant
+    expected = closed_loop.actual.CalcForwardDynamics(q, v, tau + d)
+    vdot = closed_loop.diagram.GetSubsystemByName("reduced_vdot")
+    actual = vdot.get_output_port().Eval(vdot.GetMyContextFromRoot(context))
+    np.testing.assert_allclose(
+        actual, expected, rtol=0, atol=1e-10 * np.abs(expected).max()
+    )
+    # The state-dependent maps are systems only where the coordinates need them.
+    state = closed_loop.diagram.GetSubsystemByName("reduced_state")
+    force = closed_loop.diagram.GetSubsystemByName("generalized_force_map")
+    rpy = base_joint == "rpy" and mode == "free_flying"
+    assert isinstance(state, ReducedStateFromPlant) == rpy
+    assert isinstance(force, GeneralizedForceFromReducedTorque) == rpy
+
+
+def test_free_flying_torque_map_preserves_power():
+    """The generalized force the plant receives does the reduced torque's work:
+    v_full . f = v . tau (virtual power) in the rpy coordinates."""
+    scenario = _Scenario("free_flying", "rpy")
+    closed_loop = MakeClosedLoop(scenario)
+    context = closed_loop.diagram.CreateDefaultContext()
+    closed_loop.SetInitialConditions(context)
+    plant_context = closed_loop.plant.GetMyContextFromRoot(context)
+    x = closed_loop.plant.GetPositionsAndVelocities(plant_context)
+    nq = closed_loop.plant.num_positions()
+    tau = np.random.default_rng(3).normal(size=10)
+    force = closed_loop.actual.GeneralizedForcesFromTorque(x, tau)
+    np.testing.assert_allclose(
+        x[nq:] @ force, np.asarray(scenario.v0) @ tau, rtol=1e-12
+    )
+
+
+@pytest.mark.parametrize("mode", ["free_floating", "free_flying"])
+def test_event_driven_spatial_run_agrees_with_brute_force(mode):
+    """The first 20 ms of the robust loop (the observer's transient, its first
+    events) against a fixed-step integration of the raw equations (30) + (27)
+    at steps h, 2h, 4h with Richardson extrapolation (studies.verify)."""
+    scenario = spatial.SpatialScenario(Scenario(), mode, "robust")
+    result = VerifyScenario(scenario, seconds=0.02, step=2e-5)
+    print(result)
+    assert result["consistent"], result
+
+
+def test_free_floating_robust_loop_arrives_exactly_and_the_base_turns():
+    """Tracking the capture move, the robust loop settles in fixed time (the
+    observer first, then the law: as on the planar benchmark, about 7 s), every
+    coordinate arrives (exact arrival detected by the event-driven loop) and
+    the error then stays within the arrival band (1e-10 rad) while q_d moves;
+    the unactuated base reorients by itself (zero angular momentum,
+    nonholonomic)."""
+    scenario = dataclasses.replace(
+        spatial.SpatialScenario(Scenario(), "free_floating", "robust"), duration=9.0
+    )
+    result = SimulateClosedLoop(MakeClosedLoop(scenario))
+    settled = result.metrics["settling_time_1e-4"]
+    assert settled is not None and 6.0 < settled < 8.0, settled
+    q_e = result["q"] - result["q_d"]
+    arrived = result["arrived"].all(axis=1)
+    assert arrived[-1]
+    all_arrived = result.t[np.argmax(arrived)]
+    assert settled < all_arrived < 8.0, all_arrived
+    assert np.abs(q_e[result.t > all_arrived + 0.5]).max() < 1e-10
+    # q_d is moving then (the move lasts 20 s): this is tracking, not rest.
+    assert np.abs(result["v_d"][-1]).max() > 1e-2
+    # The arm moves 0.1-0.8 rad; the base turns by a visible angle with it.
+    turned = np.abs(result["base_pose"][-1, :3] - result["base_pose"][0, :3]).max()
+    assert turned > 0.01, turned
+
+
+def test_free_floating_scenario_validation():
+    with pytest.raises(ValueError, match="needs Scenario.base_joint='rpy'"):
+        Scenario(mode="free_floating", q0=[0.0] * 3, v0=[0.0] * 3)
+    with pytest.raises(ValueError, match="only the free-floating mode takes"):
+        Scenario(base_pose0=[0.0] * 6)
+    with pytest.raises(ValueError, match="expected 6"):
+        Scenario(mode="free_floating", base_joint="rpy", base_pose0=[0.0] * 5)
+    with pytest.raises(ValueError, match="mode='floating' is not one of"):
+        Scenario(mode="floating")
+    # A 7-joint scenario with the planar disturbance's 3 components is refused
+    # when the loop is built, naming both sizes.
+    bad = Scenario(
+        **SPATIAL,
+        mode="free_floating",
+        q0=[0.1] * 7,
+        v0=[0.0] * 7,
+        disturbance=ExternalDisturbance(),
+    )
+    with pytest.raises(ValueError, match="3 components, the model has 7"):
+        MakeClosedLoop(bad)
+
+
+def test_base_pose0_places_the_free_floating_base():
+    pose = [0.1, -0.2, 0.3, 1.0, 2.0, -3.0]
+    scenario = dataclasses.replace(
+        spatial.SpatialScenario(Scenario(), "free_floating", "pd_like"),
+        base_pose0=pose,
+    )
+    closed_loop = MakeClosedLoop(scenario)
+    context = closed_loop.diagram.CreateDefaultContext()
+    closed_loop.SetInitialConditions(context)
+    port = closed_loop.ports["base_pose"]
+    np.testing.assert_allclose(
+        port.Eval(port.get_system().GetMyContextFromRoot(context)), pose, atol=1e-15
+    )
+
+
+def test_the_singular_attitude_is_refused_in_the_loop():
+    """Free-flying rpy coordinates at pitch = pi/2: a clear error, not garbage."""
+    scenario = spatial.SpatialScenario(Scenario(), "free_flying", "pd_like")
+    q0 = list(scenario.q0)
+    q0[1] = np.pi / 2
+    closed_loop = MakeClosedLoop(dataclasses.replace(scenario, q0=q0))
+    context = closed_loop.diagram.CreateDefaultContext()
+    with pytest.raises(ValueError, match="pitch"):
+        closed_loop.SetInitialConditions(context)
