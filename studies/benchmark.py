@@ -13,8 +13,18 @@ with steps of at most 1 ms for the figures). The naive baselines cannot run the
 all three are compared on a short horizon by cost per simulated second and by
 the metric error against the tightest converged run (event-driven, RK3 at 1e-9)
 on that same horizon; the default is also timed on the full Section 4 (six 30 s
-runs), and on 30 s against 120 s (cost linear in the horizon). Prints a table
-with the ratios and writes benchmark.json into the output folder.
+runs), and on 30 s against 120 s (cost linear in the horizon).
+
+The section "cost against n" times one run of the robust controller for each
+model size, n = 3 (case 1, planar), 7 (spatial, free-floating) and 10 (spatial,
+free-flying, both along `studies.spatial`'s capture move), per integrator step
+and per derivative evaluation, next to the cost of the model evaluations one
+derivative evaluation needs (M* and C* v of the nominal and the actual reduced
+models; Drake's M and C v of the full plant): the ratios to n = 3 and power fits
+~ n^p show whether the step cost grows like the multibody computations or
+faster. `--only cost_against_n` runs this section alone.
+
+Prints a table with the ratios and writes benchmark.json into the output folder.
 """
 
 import argparse
@@ -30,9 +40,10 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import Scenario
+from models import ResolveModelPath
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
-from studies import comparison, fixed_time
+from studies import comparison, fixed_time, spatial
 from studies.common import (
     DEFAULT_OUT,
     DETAIL,
@@ -42,8 +53,11 @@ from studies.common import (
     LoadStudyScenario,
 )
 from studies.run_store import WriteAtomically
+from systems.reduced_model_factory import LoadReducedModel
 
 METRICS = ("iae_q", "iae_v", "itae_q", "itae_v")
+#: The benchmark's sections, each of which `--only` may run alone.
+SECTIONS = ("section4", "short_horizon", "cost_against_n")
 
 
 def _Config(scheme: str, accuracy: float) -> SimulatorConfig:
@@ -186,6 +200,135 @@ def _PerSecond(row: dict) -> float:
     return row["wall_seconds"] / row.get("reached", row["horizon"])
 
 
+def CostScenarios(base: Scenario) -> dict[int, tuple[str, Scenario]]:
+    """n -> (label, scenario): the robust controller on the planar benchmark's
+    case 1 (n = 3) and on the spatial benchmark's capture move, free-floating
+    (n = 7) and free-flying (n = 10)."""
+    return {
+        3: ("planar, case 1", CaseScenario(base, "case1", "robust")),
+        7: (
+            "spatial, free-floating",
+            spatial.SpatialScenario(base, "free_floating", "robust"),
+        ),
+        10: (
+            "spatial, free-flying",
+            spatial.SpatialScenario(base, "free_flying", "robust"),
+        ),
+    }
+
+
+def _MeanSeconds(evaluate, states) -> float:
+    """Mean wall seconds of `evaluate(state)` over `states`, after a few
+    untimed calls (first-call allocations and caches are not the steady cost)."""
+    for state in states[:10]:
+        evaluate(state)
+    start = time.perf_counter()
+    for state in states:
+        evaluate(state)
+    return (time.perf_counter() - start) / len(states)
+
+
+def ModelEvaluationCost(scenario: Scenario, *, calls: int = 2000, seed=0) -> dict:
+    """Mean seconds per call of the model terms of `scenario` at random states
+    near its initial state: (M*, C* v) of the nominal and the actual reduced
+    models (the unchecked calls the systems make), and Drake's CalcMassMatrix +
+    CalcBiasTerm on the full (actual) plant."""
+    rng = np.random.default_rng(seed)
+    nominal, actual = (
+        LoadReducedModel(
+            ResolveModelPath(path), mode=scenario.mode, base_joint=scenario.base_joint
+        )
+        for path in (scenario.controller_model, scenario.plant_model)
+    )
+    n = nominal.num_reduced()
+    # Near q0 (and away from the rpy singularity at pitch = +-pi/2).
+    q = np.asarray(scenario.q0, float) + rng.uniform(-0.2, 0.2, (calls, n))
+    v = rng.uniform(-0.5, 0.5, (calls, n))
+    reduced = list(zip(q, v, strict=True))
+
+    def Reduced(model):
+        return lambda state: model.CalcMassMatrixAndBiasTermUnchecked(*state)
+
+    plant = actual.plant()
+    context = plant.CreateDefaultContext()
+    # A full plant state from each reduced one, so the plant sees states like
+    # the simulation's (the rpy base's angles stay small).
+    full = [actual.PlantStateFromReducedState(*state) for state in reduced]
+
+    def FullPlant(x):
+        plant.SetPositionsAndVelocities(context, x)
+        plant.CalcMassMatrix(context)
+        plant.CalcBiasTerm(context)
+
+    cost = {
+        "n": n,
+        "calls": calls,
+        "nominal_reduced_seconds": _MeanSeconds(Reduced(nominal), reduced),
+        "actual_reduced_seconds": _MeanSeconds(Reduced(actual), reduced),
+        "full_plant_seconds": _MeanSeconds(FullPlant, full),
+        "full_plant_nv": plant.num_velocities(),
+    }
+    cost["reduced_models_seconds"] = (
+        cost["nominal_reduced_seconds"] + cost["actual_reduced_seconds"]
+    )
+    return cost
+
+
+def PowerFitExponent(n, values) -> float:
+    """p of the least-squares fit log(value) = p log(n) + c."""
+    return float(np.polyfit(np.log(n), np.log(values), 1)[0])
+
+
+#: What the cost-against-n section compares across n: per-step and
+#: per-evaluation simulation cost, and the model computations per evaluation.
+COST_MEASURES = (
+    "wall_per_step_us",
+    "wall_per_evaluation_us",
+    "reduced_models_us",
+    "full_plant_us",
+)
+
+
+def CostAgainstN(
+    base: Scenario, *, horizon: float, calls: int = 2000, say=lambda message: None
+) -> dict:
+    """One run of `horizon` s (with the studies' DETAIL) per n of
+    `CostScenarios(base)`, the model evaluation costs per n, their ratios to the
+    smallest n and power-fit exponents across n, all measured in this process."""
+    rows = {}
+    for n, (label, scenario) in CostScenarios(base).items():
+        say(f"  n = {n} ({label}): {horizon:g} s run, then {calls} model calls")
+        run = _Drake(dataclasses.replace(scenario, duration=horizon), detail=DETAIL)
+        cost = ModelEvaluationCost(scenario, calls=calls)
+        if cost["n"] != n:
+            raise AssertionError(f"{label}: the model has n = {cost['n']}, not {n}")
+        simulation = run["simulation_seconds"]
+        rows[n] = {
+            "label": label,
+            **run,
+            "wall_per_step_us": 1e6 * simulation / run["steps"],
+            "wall_per_evaluation_us": 1e6 * simulation / run["derivative_evaluations"],
+            "reduced_models_us": 1e6 * cost["reduced_models_seconds"],
+            "full_plant_us": 1e6 * cost["full_plant_seconds"],
+            "model_cost": cost,
+        }
+    smallest = rows[min(rows)]
+    for row in rows.values():
+        row["ratio_to_smallest_n"] = {
+            key: row[key] / smallest[key] for key in COST_MEASURES
+        }
+    sizes = sorted(rows)
+    return {
+        "horizon": horizon,
+        "detail": list(DETAIL),
+        "rows": rows,
+        "power_fit_exponent": {
+            key: PowerFitExponent(sizes, [rows[n][key] for n in sizes])
+            for key in COST_MEASURES
+        },
+    }
+
+
 def run(
     *,
     scenario: Scenario | None = None,
@@ -195,69 +338,92 @@ def run(
     raw_accuracies=(1e-3, 3e-4, 1e-4),
     solve_ivp_rtols=(1e-3, 1e-6),
     wall_limit: float = 60.0,
+    model_calls: int = 2000,
+    only: str | None = None,
     progress: bool = True,
 ) -> dict:
+    """Runs the benchmark's SECTIONS (or only the section `only`), prints the
+    table and writes benchmark.json into `out`; `full_horizon` is the horizon
+    of the Section 4 runs and of the cost-against-n runs."""
+
     def say(message):
         if progress:
             print(message, file=sys.stderr, flush=True)
+
+    if only is not None and only not in SECTIONS:
+        raise ValueError(f"only={only!r} is not one of {SECTIONS}")
+
+    def wanted(section):
+        return only is None or only == section
 
     base = Scenario() if scenario is None else scenario
     default_config = base.simulator_config
     scheme, accuracy = default_config.integration_scheme, default_config.accuracy
     case1 = CaseScenario(base, "case1", "robust")
+    summary = {"default": {"scheme": scheme, "accuracy": accuracy}}
 
-    say("default configuration on the paper's Section 4 (six runs)")
-    section4 = {}
-    for name, (case, controller) in {
-        **{n: ("case1", c) for n, c in comparison.RUNS.items()},
-        **{n: (c, "robust") for n, c in fixed_time.RUNS.items()},
-    }.items():
-        scenario = dataclasses.replace(
-            CaseScenario(base, case, controller), duration=full_horizon
-        )
-        section4[name] = _Drake(scenario, detail=DETAIL)
-    long = _Drake(dataclasses.replace(case1, duration=4 * full_horizon), detail=DETAIL)
-
-    say(f"short horizon: {short_horizon:g} s, case 1, robust controller")
-    short = dataclasses.replace(case1, duration=short_horizon)
-    reference = _Drake(
-        dataclasses.replace(short, simulator_config=_Config(scheme, 1e-9))
-    )
-    rows = {"default (event-driven)": _Drake(short)}
-    for raw_accuracy in raw_accuracies:
-        say(f"  naive: raw right-hand side, {scheme} at {raw_accuracy:g}")
-        rows[f"naive raw, {scheme} {raw_accuracy:g}"] = _Drake(
-            dataclasses.replace(
-                short,
-                robust_integration="raw",
-                simulator_config=_Config(scheme, raw_accuracy),
+    if wanted("section4"):
+        say("default configuration on the paper's Section 4 (six runs)")
+        section4 = {}
+        for name, (case, controller) in {
+            **{n: ("case1", c) for n, c in comparison.RUNS.items()},
+            **{n: (c, "robust") for n, c in fixed_time.RUNS.items()},
+        }.items():
+            scenario = dataclasses.replace(
+                CaseScenario(base, case, controller), duration=full_horizon
             )
+            section4[name] = _Drake(scenario, detail=DETAIL)
+        long = _Drake(
+            dataclasses.replace(case1, duration=4 * full_horizon), detail=DETAIL
         )
-    for rtol in solve_ivp_rtols:
-        say(f"  hand-written solve_ivp RK45, rtol {rtol:g}")
-        rows[f"hand-written solve_ivp RK45 {rtol:g}"] = HandWrittenSolveIvp(
-            short, horizon=short_horizon, rtol=rtol, wall_limit=wall_limit
-        )
-    for row in rows.values():
-        row["metric_error"] = MetricError(row["metrics"], reference["metrics"])
-    default_row = rows["default (event-driven)"]
-    for row in rows.values():
-        row["cost_ratio_per_simulated_second"] = _PerSecond(row) / _PerSecond(
-            default_row
-        )
+        summary.update({
+            "section4_wall_seconds": sum(r["wall_seconds"] for r in section4.values()),
+            "section4_runs": section4,
+            "case1_robust_30s_wall_seconds": section4["case1_robust"]["wall_seconds"],
+            "case1_robust_120s_wall_seconds": long["wall_seconds"],
+            "horizon_cost_ratio_120_over_30": long["wall_seconds"]
+            / section4["case1_robust"]["wall_seconds"],
+        })  # fmt: skip
 
-    summary = {
-        "default": {"scheme": scheme, "accuracy": accuracy},
-        "section4_wall_seconds": sum(r["wall_seconds"] for r in section4.values()),
-        "section4_runs": section4,
-        "case1_robust_30s_wall_seconds": section4["case1_robust"]["wall_seconds"],
-        "case1_robust_120s_wall_seconds": long["wall_seconds"],
-        "horizon_cost_ratio_120_over_30": long["wall_seconds"]
-        / section4["case1_robust"]["wall_seconds"],
-        "short_horizon": short_horizon,
-        "reference_short": reference,
-        "short_horizon_rows": rows,
-    }
+    if wanted("short_horizon"):
+        say(f"short horizon: {short_horizon:g} s, case 1, robust controller")
+        short = dataclasses.replace(case1, duration=short_horizon)
+        reference = _Drake(
+            dataclasses.replace(short, simulator_config=_Config(scheme, 1e-9))
+        )
+        rows = {"default (event-driven)": _Drake(short)}
+        for raw_accuracy in raw_accuracies:
+            say(f"  naive: raw right-hand side, {scheme} at {raw_accuracy:g}")
+            rows[f"naive raw, {scheme} {raw_accuracy:g}"] = _Drake(
+                dataclasses.replace(
+                    short,
+                    robust_integration="raw",
+                    simulator_config=_Config(scheme, raw_accuracy),
+                )
+            )
+        for rtol in solve_ivp_rtols:
+            say(f"  hand-written solve_ivp RK45, rtol {rtol:g}")
+            rows[f"hand-written solve_ivp RK45 {rtol:g}"] = HandWrittenSolveIvp(
+                short, horizon=short_horizon, rtol=rtol, wall_limit=wall_limit
+            )
+        for row in rows.values():
+            row["metric_error"] = MetricError(row["metrics"], reference["metrics"])
+        default_row = rows["default (event-driven)"]
+        for row in rows.values():
+            row["cost_ratio_per_simulated_second"] = _PerSecond(row) / _PerSecond(
+                default_row
+            )
+        summary.update({
+            "short_horizon": short_horizon,
+            "reference_short": reference,
+            "short_horizon_rows": rows,
+        })  # fmt: skip
+
+    if wanted("cost_against_n"):
+        say(f"cost against n: one {full_horizon:g} s robust run per n")
+        summary["cost_against_n"] = CostAgainstN(
+            base, horizon=full_horizon, calls=model_calls, say=say
+        )
     out.mkdir(parents=True, exist_ok=True)
     WriteAtomically(
         out / "benchmark.json", json.dumps(Jsonable(summary), indent=2).encode()
@@ -273,36 +439,82 @@ def _Format(value, spec):
 def Print(summary: dict) -> None:
     default = summary["default"]
     print(f"default: event-driven, {default['scheme']} at {default['accuracy']:g}")
-    print("Section 4, six 30 s runs (default):")
-    for name, row in summary["section4_runs"].items():
+    if "section4_runs" in summary:
+        print("Section 4, six 30 s runs (default):")
+        for name, row in summary["section4_runs"].items():
+            print(
+                f"  {name:22s} {row['wall_seconds']:6.2f} s wall, "
+                f"{row['steps']:6d} steps, {row['derivative_evaluations']:7d} "
+                "derivative evaluations, max |q_e| after settling "
+                f"{_Format(row['max_abs_q_error_after_settling'], '.1e')}"
+            )
+        print(f"  total {summary['section4_wall_seconds']:.2f} s wall")
         print(
-            f"  {name:22s} {row['wall_seconds']:6.2f} s wall, {row['steps']:6d} steps, "
-            f"{row['derivative_evaluations']:7d} derivative evaluations, max |q_e| "
-            f"after settling {_Format(row['max_abs_q_error_after_settling'], '.1e')}"
+            f"case 1 robust: 30 s in {summary['case1_robust_30s_wall_seconds']:.2f} s, "
+            f"120 s in {summary['case1_robust_120s_wall_seconds']:.2f} s wall "
+            f"(ratio {summary['horizon_cost_ratio_120_over_30']:.2f}, 4.00 = linear)"
         )
-    print(f"  total {summary['section4_wall_seconds']:.2f} s wall")
-    print(
-        f"case 1 robust: 30 s in {summary['case1_robust_30s_wall_seconds']:.2f} s, "
-        f"120 s in {summary['case1_robust_120s_wall_seconds']:.2f} s wall "
-        f"(ratio {summary['horizon_cost_ratio_120_over_30']:.2f}, 4.00 = linear)"
-    )
-    print(
-        f"short horizon {summary['short_horizon']:g} s "
-        "(reference: event-driven RK3 at 1e-9):"
-    )
-    print(
-        f"  {'configuration':38s} {'wall s':>8s} {'reached s':>9s} {'steps':>8s} "
-        f"{'evals':>9s} {'wall/sim s':>10s} {'ratio':>8s} {'metric error':>12s}"
-    )
-    for name, row in summary["short_horizon_rows"].items():
+    if "short_horizon_rows" in summary:
         print(
-            f"  {name:38s} {row['wall_seconds']:8.2f} "
-            f"{row.get('reached', row['horizon']):9.3f} "
-            f"{_Format(row['steps'], '8d')} "
-            f"{_Format(row['derivative_evaluations'], '9d')} "
-            f"{_PerSecond(row):10.2f} {row['cost_ratio_per_simulated_second']:8.1f} "
-            f"{_Format(row['metric_error'], '12.2e')}"
+            f"short horizon {summary['short_horizon']:g} s "
+            "(reference: event-driven RK3 at 1e-9):"
         )
+        print(
+            f"  {'configuration':38s} {'wall s':>8s} {'reached s':>9s} {'steps':>8s} "
+            f"{'evals':>9s} {'wall/sim s':>10s} {'ratio':>8s} {'metric error':>12s}"
+        )
+        for name, row in summary["short_horizon_rows"].items():
+            print(
+                f"  {name:38s} {row['wall_seconds']:8.2f} "
+                f"{row.get('reached', row['horizon']):9.3f} "
+                f"{_Format(row['steps'], '8d')} "
+                f"{_Format(row['derivative_evaluations'], '9d')} "
+                f"{_PerSecond(row):10.2f} "
+                f"{row['cost_ratio_per_simulated_second']:8.1f} "
+                f"{_Format(row['metric_error'], '12.2e')}"
+            )
+    if "cost_against_n" in summary:
+        PrintCostAgainstN(summary["cost_against_n"])
+
+
+def PrintCostAgainstN(cost: dict) -> None:
+    print(
+        f"cost against n: one {cost['horizon']:g} s robust run per n (simulation "
+        "wall time; per evaluation = per derivative evaluation), and the model "
+        "computations one evaluation needs (reduced: M*, C* v of the nominal + the "
+        "actual reduced models; full plant: Drake's CalcMassMatrix + CalcBiasTerm)"
+    )
+    print(
+        f"  {'n':>3s} {'scenario':24s} {'wall s':>7s} {'steps':>7s} {'evals':>8s} "
+        f"{'us/step':>8s} {'us/eval':>8s} {'reduced us':>10s} {'full us':>8s} "
+        f"{'eval/reduced':>12s}"
+    )
+    for n, row in cost["rows"].items():
+        print(
+            f"  {n:3d} {row['label']:24s} {row['simulation_seconds']:7.2f} "
+            f"{row['steps']:7d} {row['derivative_evaluations']:8d} "
+            f"{row['wall_per_step_us']:8.1f} {row['wall_per_evaluation_us']:8.1f} "
+            f"{row['reduced_models_us']:10.1f} {row['full_plant_us']:8.1f} "
+            f"{row['wall_per_evaluation_us'] / row['reduced_models_us']:12.1f}"
+        )
+    print(f"  ratios to n = {min(cost['rows'])}:")
+    print(
+        f"  {'n':>3s} {'per step':>9s} {'per eval':>9s} {'reduced':>9s} "
+        f"{'full plant':>10s}"
+    )
+    for n, row in cost["rows"].items():
+        ratio = row["ratio_to_smallest_n"]
+        print(
+            f"  {n:3d} {ratio['wall_per_step_us']:9.2f} "
+            f"{ratio['wall_per_evaluation_us']:9.2f} "
+            f"{ratio['reduced_models_us']:9.2f} {ratio['full_plant_us']:10.2f}"
+        )
+    p = cost["power_fit_exponent"]
+    print(
+        f"  power fit ~ n^p: per step p = {p['wall_per_step_us']:.2f}, per "
+        f"evaluation p = {p['wall_per_evaluation_us']:.2f}, reduced models p = "
+        f"{p['reduced_models_us']:.2f}, full plant p = {p['full_plant_us']:.2f}"
+    )
 
 
 def main():
@@ -317,6 +529,18 @@ def main():
         default=60.0,
         help="seconds each hand-written run may take",
     )
+    parser.add_argument(
+        "--model-calls",
+        type=int,
+        default=2000,
+        help="calls each model evaluation cost is averaged over (cost against n)",
+    )
+    parser.add_argument(
+        "--only",
+        choices=SECTIONS,
+        default=None,
+        help="run this section alone (default: all)",
+    )
     parser.add_argument("--quiet", action="store_true")
     arguments = parser.parse_args()
     run(
@@ -330,6 +554,8 @@ def main():
         short_horizon=arguments.short_horizon,
         full_horizon=arguments.full_horizon,
         wall_limit=arguments.wall_limit,
+        model_calls=arguments.model_calls,
+        only=arguments.only,
         progress=not arguments.quiet,
     )
 
