@@ -124,7 +124,8 @@ def HandWrittenSolveIvp(
         np.array(x, float) * disturbance.enabled
         for x in (disturbance.amplitude, disturbance.frequency, disturbance.offset)
     )
-    q_d = np.array(scenario.desired.offset, float)
+    # An empty desired offset (the default) is zeros, one per coordinate.
+    q_d = np.array(scenario.desired.Lists(3)["offset"], float)
     q0, v0 = np.array(scenario.q0, float), np.array(scenario.v0, float)
 
     def sig(x, a):

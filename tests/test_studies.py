@@ -266,10 +266,12 @@ def test_benchmark_smoke(tmp_path, capsys):
         raw_accuracies=(1e-3,),
         solve_ivp_rtols=(1e-3,),
         wall_limit=20.0,
+        model_calls=20,
         progress=False,
     )
     printed = capsys.readouterr().out
     assert "Section 4, six 30 s runs" in printed and "ratio" in printed
+    assert "cost against n" in printed
     rows = summary["short_horizon_rows"]
     default = rows["default (event-driven)"]
     assert default["cost_ratio_per_simulated_second"] == 1.0
@@ -279,6 +281,37 @@ def test_benchmark_smoke(tmp_path, capsys):
     assert len(summary["section4_runs"]) == 6
     saved = json.loads((tmp_path / "benchmark.json").read_text())
     assert set(saved["short_horizon_rows"]) == set(rows)
+    assert set(saved["cost_against_n"]["rows"]) == {"3", "7", "10"}
+
+    # --only cost_against_n runs that section alone: one run per n, the model
+    # costs, ratios to n = 3 and power-fit exponents (speed is printed, not
+    # asserted).
+    alone = tmp_path / "cost_against_n"
+    summary = benchmark.run(
+        out=alone,
+        full_horizon=0.05,
+        model_calls=20,
+        only="cost_against_n",
+        progress=False,
+    )
+    printed = capsys.readouterr().out
+    assert "cost against n" in printed and "power fit" in printed
+    assert "section4_runs" not in summary and "short_horizon_rows" not in summary
+    cost = summary["cost_against_n"]
+    assert sorted(cost["rows"]) == [3, 7, 10]
+    for row in cost["rows"].values():
+        assert row["horizon"] == 0.05 and row["steps"] > 0
+        assert row["derivative_evaluations"] >= row["steps"]
+        assert row["model_cost"]["calls"] == 20
+        assert all(row[key] > 0 for key in benchmark.COST_MEASURES)
+    assert all(
+        value == 1.0 for value in cost["rows"][3]["ratio_to_smallest_n"].values()
+    )
+    assert set(cost["power_fit_exponent"]) == set(benchmark.COST_MEASURES)
+    saved = json.loads((alone / "benchmark.json").read_text())
+    assert set(saved) == {"default", "cost_against_n"}
+    with pytest.raises(ValueError, match="only="):
+        benchmark.run(out=alone, only="no_such_section", progress=False)
 
 
 def test_benchmark_hand_written_baseline_agrees_with_drake():
