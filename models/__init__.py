@@ -35,7 +35,7 @@ def ResolveModelPath(name: str) -> str:
     if not path.is_file():
         raise FileNotFoundError(
             f"model file {name!r} not found (looked at {str(path)!r}); give an "
-            "existing SDF path or the name of a file in models/"
+            "existing SDF or URDF path or the name of a file in models/"
         )
     return str(path)
 

@@ -101,7 +101,8 @@ class FreeFloatingReducedDynamics(ReducedModel):
 
     @staticmethod
     def FromSdf(sdf_path: str) -> "FreeFloatingReducedDynamics":
-        """Loads `sdf_path` with an RpyFloatingJoint base and reduces it."""
+        """Loads the SDF or URDF file `sdf_path` with an RpyFloatingJoint base
+        and reduces it."""
         return FreeFloatingReducedDynamics(
             MakeFreeFlyingPlant(sdf_path, base_joint_type="rpy").plant
         )

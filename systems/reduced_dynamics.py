@@ -17,14 +17,14 @@ dynamics M vdot_full + c = [0; tau] by a Schur complement over v_t:
     v_t   = -M_tt^-1 M_tr v            (zero linear momentum: the rows of M for the
                                         base translation are the linear momentum).
 
-What is planar-only today: the reduction is written for any tree whose base
-joint has Cartesian translation coordinates in the world (PlanarJoint or
-RpyFloatingJoint). With a PlanarJoint, the reduced v equals qdot. With an
-RpyFloatingJoint the reduced velocity holds the base angular velocity in the
-world frame, which is not the derivative of the roll-pitch-yaw angles; the
-controllers of this project assume qdot = v and so are planar-only. A
-QuaternionFloatingJoint base is rejected (four attitude coordinates, three
-rates).
+The reduction is written for any tree whose base joint has Cartesian
+translation coordinates in the world (PlanarJoint or RpyFloatingJoint). With a
+PlanarJoint, the reduced v equals qdot: this is the model the controllers use
+for a planar base. With an RpyFloatingJoint the reduced velocity holds the base
+angular velocity in the world frame, which is not the derivative of the
+roll-pitch-yaw angles; `RpyReducedDynamics` wraps this class into coordinates
+with qdot = v, which the controllers need. A QuaternionFloatingJoint base is
+rejected (four attitude coordinates, three rates).
 """
 
 import numpy as np
@@ -81,8 +81,8 @@ def _find_base_joint(plant: MultibodyPlant) -> Joint:
     if joint.type_name() not in _SUPPORTED_BASE_JOINTS:
         raise ValueError(
             f"base joint {joint.name()!r} is a {joint.type_name()} joint; the "
-            f"reduced model supports {_SUPPORTED_BASE_JOINTS} (load the SDF with "
-            "base_joint_type='planar' or 'rpy')"
+            f"reduced model supports {_SUPPORTED_BASE_JOINTS} (load the model file "
+            "with base_joint_type='planar' or 'rpy')"
         )
     return joint
 
@@ -94,7 +94,7 @@ def RequireFreeFlyerPlant(plant, owner: str) -> Joint:
     if not isinstance(plant, MultibodyPlant):
         raise TypeError(
             f"plant must be a MultibodyPlant, got {type(plant).__name__} (for an "
-            f"SDF file use {owner}.FromSdf(path))"
+            f"SDF or URDF file use {owner}.FromSdf(path))"
         )
     if not plant.is_finalized():
         raise ValueError("the plant must be finalized before reducing it")
@@ -195,7 +195,8 @@ class ReducedDynamics(ReducedModel):
 
     @staticmethod
     def FromSdf(sdf_path: str, *, base_joint_type: str = "planar") -> "ReducedDynamics":
-        """Loads `sdf_path` with `MakeFreeFlyingPlant` and reduces it."""
+        """Loads the SDF or URDF file `sdf_path` with `MakeFreeFlyingPlant` and
+        reduces it."""
         return ReducedDynamics(
             MakeFreeFlyingPlant(sdf_path, base_joint_type=base_joint_type).plant
         )

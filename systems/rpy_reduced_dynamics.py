@@ -91,7 +91,8 @@ class RpyReducedDynamics(ReducedModel):
 
     @staticmethod
     def FromSdf(sdf_path: str) -> "RpyReducedDynamics":
-        """Loads `sdf_path` with an RpyFloatingJoint base and reduces it."""
+        """Loads the SDF or URDF file `sdf_path` with an RpyFloatingJoint base
+        and reduces it."""
         return RpyReducedDynamics(
             MakeFreeFlyingPlant(sdf_path, base_joint_type="rpy").plant
         )
@@ -118,14 +119,19 @@ class RpyReducedDynamics(ReducedModel):
 
     def _check_q(self, q) -> np.ndarray:
         q = _as_vector("q", q, self._n, self._meaning)
-        cos_pitch = np.cos(q[1])
+        self._CheckPitch(q[1])
+        return q
+
+    @staticmethod
+    def _CheckPitch(pitch) -> None:
+        cos_pitch = np.cos(pitch)
         if abs(cos_pitch) < PITCH_COS_TOLERANCE:
             raise ValueError(
-                f"pitch = {q[1]!r} rad has |cos(pitch)| = {abs(cos_pitch):.3g} < "
-                f"{PITCH_COS_TOLERANCE}: roll-pitch-yaw coordinates are singular "
-                "at pitch = +-pi/2 (the rpy rates are undefined there)"
+                f"pitch = {float(pitch)!r} rad has |cos(pitch)| = "
+                f"{abs(cos_pitch):.3g} < {PITCH_COS_TOLERANCE}: roll-pitch-yaw "
+                "coordinates are singular at pitch = +-pi/2 (the rpy rates are "
+                "undefined there)"
             )
-        return q
 
     def _check_v(self, v) -> np.ndarray:
         return _as_vector("v", v, self._n, f"the derivative of {self._meaning}")
@@ -140,11 +146,13 @@ class RpyReducedDynamics(ReducedModel):
 
     def CalcMassMatrixAndBiasTerm(self, q, v) -> tuple[np.ndarray, np.ndarray]:
         """(M(q), C(q, v) v) = (T^T M* T, T^T (M* Tdot v + C* T v))."""
-        q, v = self._check_q(q), self._check_v(v)
+        return self._Terms(self._check_q(q), self._check_v(v))
+
+    def _Terms(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         E = CalcRpyRateToAngularVelocityMatrix(q[:3])
         w = v.copy()
         w[:3] = E @ v[:3]
-        M_star, bias_star = self._reduced.CalcMassMatrixAndBiasTerm(q, w)
+        M_star, bias_star = self._reduced.CalcMassMatrixAndBiasTermUnchecked(q, w)
         # T^T X T and T^T y with T = blockdiag(E, I), without forming T.
         MT = M_star.copy()
         MT[:, :3] = M_star[:, :3] @ E
@@ -157,9 +165,10 @@ class RpyReducedDynamics(ReducedModel):
         return 0.5 * (M + M.T), y
 
     def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
-        """As CalcMassMatrixAndBiasTerm; the attitude singularity is still
-        refused."""
-        return self.CalcMassMatrixAndBiasTerm(q, v)
+        """As CalcMassMatrixAndBiasTerm for float arrays of size n (the
+        systems' sized ports); the attitude singularity is still refused."""
+        self._CheckPitch(q[1])
+        return self._Terms(q, v)
 
     def CalcMassMatrix(self, q) -> np.ndarray:
         """M(q), (n, n), symmetric positive definite."""
