@@ -172,3 +172,21 @@ def test_the_singular_attitude_is_refused_in_the_loop():
     context = closed_loop.diagram.CreateDefaultContext()
     with pytest.raises(ValueError, match="pitch"):
         closed_loop.SetInitialConditions(context)
+
+
+def test_a_urdf_scenario_is_the_same_closed_loop():
+    """The spatial benchmark's URDF twins in a Scenario give the SDF loop's
+    reduced acceleration at the same state."""
+    values = []
+    for suffix in ("sdf", "urdf"):
+        scenario = dataclasses.replace(
+            spatial.SpatialScenario(Scenario(), "free_flying", "pd_like"),
+            plant_model=f"spatial_free_flyer_actual.{suffix}",
+            controller_model=f"spatial_free_flyer_nominal.{suffix}",
+        )
+        closed_loop = MakeClosedLoop(scenario)
+        context = closed_loop.diagram.CreateDefaultContext()
+        closed_loop.SetInitialConditions(context)
+        vdot = closed_loop.diagram.GetSubsystemByName("reduced_vdot")
+        values.append(vdot.get_output_port().Eval(vdot.GetMyContextFromRoot(context)))
+    np.testing.assert_allclose(values[1], values[0], rtol=0, atol=1e-12)
