@@ -356,6 +356,25 @@ def Summarize(records: dict, references: dict, scenario: Scenario) -> dict:
         return {"scheme": key[0], "accuracy": key[1], "sets": len(rows),
                 "max_deviation": max(r["max_deviation"] for r in rows)}  # fmt: skip
 
+    # Each set judged at the setting its study runs (the spatial study tightens
+    # the scenario's accuracy to spatial.SPATIAL_ACCURACY).
+    for which, content in sets.items():
+        study = StudySetting(which, scenario)
+        rows = [r for r in content["rows"] if not r["is_reference"]]
+        row = next((r for r in rows if r["scheme"] == study[0]
+                    and math.isclose(r["accuracy"], study[1])), None)  # fmt: skip
+        content["study_setting"] = {"scheme": study[0], "accuracy": study[1]}
+        content["study_setting_converged"] = (
+            None if row is None else row["max_deviation"] <= TOLERANCE
+        )
+        good = [r for r in rows if r["max_deviation"] <= TOLERANCE]
+        best = min(good, key=lambda r: r["derivative_evaluations"], default=None)
+        content["cheapest_converged"] = (
+            None if best is None else {"scheme": best["scheme"],
+                                       "accuracy": best["accuracy"],
+                                       "max_deviation": best["max_deviation"]}
+        )  # fmt: skip
+    verdicts = [content["study_setting_converged"] for content in sets.values()]
     reference = references.get("paper", next(iter(references.values())))
     return {
         "tolerance": TOLERANCE,
@@ -363,10 +382,18 @@ def Summarize(records: dict, references: dict, scenario: Scenario) -> dict:
         "sets": sets,
         "cheapest_converged": Setting(cheapest),
         "scenario_default": Setting(default),
-        "scenario_default_converged": None
-        if default is None
-        else all(r["max_deviation"] <= TOLERANCE for r in by_setting[default]),
+        # Every set converged at the setting its study runs.
+        "scenario_default_converged": None if None in verdicts else all(verdicts),
     }
+
+
+def StudySetting(which: str, scenario: Scenario) -> tuple[str, float]:
+    """(scheme, accuracy) that the studies of set `which` run `scenario` at."""
+    config = scenario.simulator_config
+    accuracy = config.accuracy
+    if which == "spatial":
+        accuracy = min(accuracy, spatial.SPATIAL_ACCURACY)
+    return config.integration_scheme, accuracy
 
 
 def _Verdict(row: dict, tolerance: float) -> str:
@@ -441,13 +468,14 @@ def WriteConvergenceFigure(folder: Path, summary: dict) -> None:
 
 def main():
     summary = RunFromCommandLine(run, __doc__)
-    cheapest = summary["cheapest_converged"]
-    if cheapest is not None:
+    for which, content in summary["sets"].items():
+        cheapest, study = content["cheapest_converged"], content["study_setting"]
+        best = "none" if cheapest is None else (
+            f"{cheapest['scheme']} at {cheapest['accuracy']:g}")  # fmt: skip
         print(
-            f"cheapest converged on every set: {cheapest['scheme']} at "
-            f"{cheapest['accuracy']:g} (max deviation {cheapest['max_deviation']:.2e});"
-            f" the scenario's setting converged: "
-            f"{summary['scenario_default_converged']}"
+            f"{which} set: cheapest converged {best}; its study's setting "
+            f"({study['scheme']} at {study['accuracy']:g}) converged: "
+            f"{content['study_setting_converged']}"
         )
 
 

@@ -12,7 +12,10 @@ capture configuration CAPTURE to the berthing configuration BERTH along a
 rest-to-rest move over MOVE_DURATION s, from an initial error (the paper's case 1
 pattern, repeated over the n coordinates), under the paper's disturbance scaled
 to n (`ScaledDisturbance`) and the nominal/actual model error of the spatial
-benchmark. Integration is the Scenario's (the robust controller event-driven).
+benchmark. Integration is the Scenario's (the robust controller event-driven),
+at an accuracy of at most SPATIAL_ACCURACY: the convergence study's spatial set
+(python -m studies.convergence) finds the planar studies' 1e-5 within 0.37% of
+its reference on these runs (the PD-like law's ITAE of v_e), 1e-6 within 0.1%.
 
 Writes runs spatial_<mode>_<controller>.npz with their metrics.json entries,
 figures spatial_<mode>_{errors,torques}.png/.pdf, spatial_free_floating_base.png
@@ -24,6 +27,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.scenario import (
     CONTROLLERS,
@@ -61,6 +65,9 @@ CAPTURE = (0.0, 0.6, 0.0, -0.9, 0.0, 0.5, 0.0)
 BERTH = (0.8, 1.0, 0.3, -1.4, 0.2, 0.6, -0.3)
 #: The capture move's duration (s), from t = 0.
 MOVE_DURATION = 20.0
+#: The loosest integrator accuracy of these runs: the loosest the convergence
+#: study's spatial set finds within 0.1% of its reference.
+SPATIAL_ACCURACY = 1e-6
 #: Section 4's disturbance (amplitude, frequency, offset per planar coordinate)
 #: and the planar nominal model's inertia at q = 0 per coordinate, which turn
 #: it into an acceleration (see ScaledDisturbance).
@@ -109,7 +116,8 @@ def SpatialScenario(base: Scenario, mode: str, controller: str) -> Scenario:
     """`base` (gains, integration, duration) on the spatial benchmark in
     `mode` with `controller`: capture move, initial error, scaled disturbance
     (the models, base joint, q0, v0, desired trajectory and disturbance of
-    `base` are replaced)."""
+    `base` are replaced, and its accuracy tightened to SPATIAL_ACCURACY if it is
+    looser)."""
     if mode not in MODES:
         raise ValueError(f"mode={mode!r} is not one of {MODES}")
     attitude = [0.0, 0.0, 0.0] if mode == "free_flying" else []
@@ -117,8 +125,18 @@ def SpatialScenario(base: Scenario, mode: str, controller: str) -> Scenario:
     goal = np.array(attitude + list(BERTH))
     n = len(start)
     q_error, v_error = (np.resize(values, n) for values in PAPER_CASES["case1"])
+    config = base.simulator_config
     return dataclasses.replace(
         base,
+        simulator_config=SimulatorConfig(
+            integration_scheme=config.integration_scheme,
+            max_step_size=config.max_step_size,
+            accuracy=min(config.accuracy, SPATIAL_ACCURACY),
+            use_error_control=config.use_error_control,
+            start_time=config.start_time,
+            target_realtime_rate=config.target_realtime_rate,
+            publish_every_time_step=config.publish_every_time_step,
+        ),
         plant_model=PLANT_MODEL,
         controller_model=CONTROLLER_MODEL,
         base_joint="rpy",

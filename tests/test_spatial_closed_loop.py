@@ -190,3 +190,15 @@ def test_a_urdf_scenario_is_the_same_closed_loop():
         vdot = closed_loop.diagram.GetSubsystemByName("reduced_vdot")
         values.append(vdot.get_output_port().Eval(vdot.GetMyContextFromRoot(context)))
     np.testing.assert_allclose(values[1], values[0], rtol=0, atol=1e-12)
+
+
+def test_the_spatial_study_runs_at_its_converged_accuracy():
+    """A looser scenario accuracy is tightened to SPATIAL_ACCURACY (the loosest
+    the spatial convergence set supports); a tighter one is kept."""
+    loose = spatial.SpatialScenario(Scenario(), "free_flying", "robust")
+    assert loose.simulator_config.accuracy == spatial.SPATIAL_ACCURACY < 1e-5
+    tight = Scenario()
+    tight.simulator_config.accuracy = 1e-8
+    kept = spatial.SpatialScenario(tight, "free_floating", "robust")
+    assert kept.simulator_config.accuracy == 1e-8
+    assert kept.simulator_config.integration_scheme == "runge_kutta3"

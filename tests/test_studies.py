@@ -143,6 +143,12 @@ def test_convergence_smoke(tmp_path):
         ("runge_kutta3", 1e-4), ("runge_kutta3", 1e-3)
     }  # fmt: skip
     assert set(spatial_rows[0]["deviation_by_run"]) == set(spatial.RUNS)
+    # Each set is judged at its study's setting: the spatial study tightens the
+    # scenario's accuracy to SPATIAL_ACCURACY (not run in this grid).
+    assert summary["sets"]["spatial"]["study_setting"]["accuracy"] == min(
+        scenario.simulator_config.accuracy, spatial.SPATIAL_ACCURACY
+    )
+    assert summary["sets"]["spatial"]["study_setting_converged"] is None
     for reference in (r for r in rows + broad + spatial_rows if r["is_reference"]):
         assert reference["max_deviation"] == 0.0
     assert all(r["max_deviation"] >= 0 for r in rows + broad)
