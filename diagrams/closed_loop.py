@@ -147,10 +147,12 @@ def _CheckSizes(scenario: Scenario, actual: ReducedModel, nominal: ReducedModel)
                 f"{scenario.controller_model!r} in mode {scenario.mode!r} has n={n} "
                 f"reduced coordinates {nominal.coordinate_names()}"
             )
-    if actual.num_reduced() != n:
+    if actual.coordinate_names() != nominal.coordinate_names():
         raise ValueError(
-            f"plant model {scenario.plant_model!r} has {actual.num_reduced()} reduced "
-            f"coordinates, controller model {scenario.controller_model!r} has {n}"
+            f"plant model {scenario.plant_model!r} has the reduced coordinates "
+            f"{actual.coordinate_names()}, controller model "
+            f"{scenario.controller_model!r} has {nominal.coordinate_names()}; the "
+            "two must describe the same joints in the same order"
         )
 
 

@@ -26,7 +26,7 @@ from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort, Sys
 from pydrake.systems.primitives import Adder, Demultiplexer, MatrixGain
 
 from systems.arguments import RequireInstance
-from systems.reduced_model import ReducedModel
+from systems.reduced_model import ReducedModel, RequireReducedModel
 from systems.reduced_model_factory import MakeReducedModel
 from systems.reduced_plant_interface import (
     GeneralizedForceFromReducedTorque,
@@ -97,9 +97,7 @@ def _CheckReduced(plant, reduced) -> ReducedModel:
     RequireInstance("plant", plant, MultibodyPlant)
     if reduced is None:
         return MakeReducedModel(plant)
-    RequireInstance(
-        "reduced", reduced, ReducedModel, example="MakeReducedModel(plant, mode=...)"
-    )
+    RequireReducedModel("reduced", reduced, example="MakeReducedModel(plant, mode=...)")
     if reduced.plant() is not plant:
         raise ValueError(
             f"reduced is the {type(reduced).__name__} of plant "

@@ -135,6 +135,7 @@ class DesiredTrajectory:
             amplitude=self.amplitude,
             frequency=self.frequency,
             phase=self.phase,
+            goal=self.goal,
         )
         given = {
             name: getattr(self, name)
@@ -150,8 +151,6 @@ class DesiredTrajectory:
                     f"{self.amplitude!r} (a sinusoid) are both given; a desired "
                     "trajectory is one of the two (set the amplitudes to zero)"
                 )
-        else:
-            _check_finite_list("DesiredTrajectory", goal=self.goal)
         if not IsFiniteNumber(self.move_start):
             raise ValueError(
                 f"DesiredTrajectory.move_start={self.move_start!r} must be a finite "

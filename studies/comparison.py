@@ -72,8 +72,9 @@ def WriteTables(out: Path, records: dict[str, dict]) -> None:
         ("table2_iae", "iae", "IAE"),
         ("table3_itae", "itae", "ITAE"),
     ):
-        header = ["controller"] + [f"{caption} q_e{i}" for i in range(3)]
-        header += [f"{caption} v_e{i}" for i in range(3)]
+        n = len(next(iter(records.values()))[f"{key}_q"])
+        header = ["controller"] + [f"{caption} q_e{i}" for i in range(n)]
+        header += [f"{caption} v_e{i}" for i in range(n)]
         rows = [
             [RUNS[name], *record[f"{key}_q"], *record[f"{key}_v"]]
             for name, record in records.items()

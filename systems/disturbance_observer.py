@@ -13,7 +13,7 @@ from pydrake.systems.framework import (
     State,
 )
 
-from systems.arguments import ObserverEstimateVector, RequireInstance, ValidatedArgument
+from systems.arguments import ObserverEstimateVector, ValidatedArgument
 from systems.event_driven.integration import (
     ContextAccuracy,
     EventDrivenIntegration,
@@ -35,7 +35,7 @@ from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
 )
 from systems.nominal_terms import DeclareNominalTermsCache
-from systems.reduced_model import ReducedModel
+from systems.reduced_model import ReducedModel, RequireReducedModel
 
 
 class FixedTimeDisturbanceObserver(LeafSystem):
@@ -94,7 +94,7 @@ class FixedTimeDisturbanceObserver(LeafSystem):
     ):
         super().__init__()
         self.set_name("fixed_time_disturbance_observer")
-        self._nominal = RequireInstance("nominal", nominal, ReducedModel)
+        self._nominal = RequireReducedModel("nominal", nominal)
         self._parameters = ValidatedArgument(
             "parameters", parameters, FixedTimeObserverParameters
         )

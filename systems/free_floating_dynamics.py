@@ -225,14 +225,7 @@ class FreeFloatingReducedDynamics(ReducedModel):
         """d/dt [roll, pitch, yaw, x, y, z] = [E(rpy)^-1 w; base origin velocity]
         at zero momentum; refuses |cos(pitch)| < PITCH_COS_TOLERANCE."""
         base_pose = self._check_base_pose(base_pose)
-        cos_pitch = np.cos(base_pose[1])
-        if abs(cos_pitch) < PITCH_COS_TOLERANCE:
-            raise ValueError(
-                f"base pitch = {base_pose[1]!r} rad has |cos(pitch)| = "
-                f"{abs(cos_pitch):.3g} < {PITCH_COS_TOLERANCE}: roll-pitch-yaw "
-                "coordinates are singular at pitch = +-pi/2 (the rpy rates are "
-                "undefined there)"
-            )
+        _CheckBasePitch(base_pose[1])
         v_b = self.CalcZeroMomentumBaseVelocity(q_m, v_m, base_pose)
         E = CalcRpyRateToAngularVelocityMatrix(base_pose[:3])
         return np.concatenate([np.linalg.solve(E, v_b[:3]), v_b[3:]])
@@ -241,8 +234,11 @@ class FreeFloatingReducedDynamics(ReducedModel):
 
     def PlantStateFromState(self, base_pose, q_m, v_m) -> np.ndarray:
         """The plant state [q_full; v_full] at base pose `base_pose`, joints
-        (q_m, v_m) and zero total linear and angular momentum."""
+        (q_m, v_m) and zero total linear and angular momentum. A base pitch with
+        |cos(pitch)| < PITCH_COS_TOLERANCE is refused: the plant's rpy base joint
+        cannot be integrated there."""
         base_pose = self._check_base_pose(base_pose)
+        _CheckBasePitch(base_pose[1])
         q_m, v_m = self._check("q_m", q_m), self._check("v_m", v_m)
         M = self._set_positions(q_m, base_pose)
         q_full = self._q_full.copy()
@@ -298,4 +294,15 @@ class FreeFloatingReducedDynamics(ReducedModel):
         """(base_pose, q_m, v_m) from `plant_context` (of this plant)."""
         return self.StateFromPlantState(
             self._plant.GetPositionsAndVelocities(plant_context)
+        )
+
+
+def _CheckBasePitch(pitch) -> None:
+    cos_pitch = np.cos(pitch)
+    if abs(cos_pitch) < PITCH_COS_TOLERANCE:
+        raise ValueError(
+            f"base pitch = {float(pitch)!r} rad has |cos(pitch)| = "
+            f"{abs(cos_pitch):.3g} < {PITCH_COS_TOLERANCE}: roll-pitch-yaw "
+            "coordinates are singular at pitch = +-pi/2 (the rpy rates are "
+            "undefined there)"
         )

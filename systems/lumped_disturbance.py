@@ -2,10 +2,9 @@
 
 from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSystem
 
-from systems.arguments import RequireInstance
 from systems.fixed_time_laws import CalcLumpedDisturbance
 from systems.nominal_terms import DeclareNominalTermsCache
-from systems.reduced_model import ReducedModel
+from systems.reduced_model import ReducedModel, RequireReducedModel
 
 
 class LumpedDisturbanceMonitor(LeafSystem):
@@ -28,7 +27,7 @@ class LumpedDisturbanceMonitor(LeafSystem):
 
     def __init__(self, *, nominal: ReducedModel):
         super().__init__()
-        RequireInstance("nominal", nominal, ReducedModel)
+        RequireReducedModel("nominal", nominal)
         self.set_name("lumped_disturbance_monitor")
         n = nominal.num_reduced()
         self._q = self.DeclareVectorInputPort("q", n)

@@ -9,10 +9,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
-from systems.arguments import RequireFinitePositive, RequireInstance
+from systems.arguments import RequireFinitePositive
 from systems.event_driven.integration import EventDrivenIntegration
 from systems.nominal_terms import EvalFiniteInput
-from systems.reduced_model import ReducedModel
+from systems.reduced_model import ReducedModel, RequireReducedModel
 
 
 @dataclasses.dataclass
@@ -67,10 +67,9 @@ class PlantAccelerationModel(LeafSystem):
         time_step: float = EventDrivenIntegration.rate_time_step,
     ):
         super().__init__()
-        RequireInstance(
+        RequireReducedModel(
             "plant_dynamics",
             plant_dynamics,
-            ReducedModel,
             example="MakeReducedModel(plant) of the simulated plant",
         )
         RequireFinitePositive("time_step", time_step)

@@ -109,18 +109,19 @@ def RequireFreeFlyerPlant(plant, owner: str) -> Joint:
 
 def ArmJoints(plant: MultibodyPlant, base: Joint) -> tuple[list, list, list]:
     """(position indices, velocity indices, names) of every joint of `plant` with
-    velocities but `base`, refusing one whose positions are not its velocities
-    (the reduced models need qdot = v for the arm)."""
+    velocities but `base`, refusing any but single-DoF joints (the reduced
+    models need qdot = v and one named coordinate per joint)."""
     joint_q, joint_v, names = [], [], []
     for index in plant.GetJointIndices():
         joint = plant.get_joint(index)
         if joint.index() == base.index() or joint.num_velocities() == 0:
             continue
-        if joint.num_positions() != joint.num_velocities():
+        if joint.num_positions() != 1 or joint.num_velocities() != 1:
             raise ValueError(
                 f"joint {joint.name()!r} ({joint.type_name()}) has "
-                f"{joint.num_positions()} positions but {joint.num_velocities()} "
-                "velocities; the reduced model needs qdot = v for the arm"
+                f"{joint.num_positions()} positions and {joint.num_velocities()} "
+                "velocities; the reduced models take single-DoF arm joints "
+                "(revolute or prismatic: one coordinate each, qdot = v)"
             )
         joint_q += range(
             joint.position_start(), joint.position_start() + joint.num_positions()
@@ -220,6 +221,11 @@ class ReducedDynamics(ReducedModel):
         else:
             attitude = [f"base_w{axis}" for axis in "xyz"][: self._num_attitude]
         return attitude + list(self._joint_names)
+
+    def qdot_equals_v(self) -> bool:
+        """True for a planar base; with an rpy base v holds the base's angular
+        velocity (wrap it in RpyReducedDynamics)."""
+        return self._base_joint.type_name() == "planar"
 
     def num_base_translations(self) -> int:
         return len(self._t)

@@ -108,6 +108,30 @@ class ReducedModel(abc.ABC):
     def base_joint(self):
         """The plant's floating base joint."""
 
+    def qdot_equals_v(self) -> bool:
+        """Whether the reduced velocity is the derivative of q, as (11) and the
+        controllers need (False only for `ReducedDynamics` of an rpy base, whose
+        velocity holds the base's angular velocity)."""
+        return True
+
+
+def RequireReducedModel(name: str, value, *, example: str = "") -> ReducedModel:
+    """Returns `value` if it is a ReducedModel in coordinates with q' = v; else
+    a TypeError (not a ReducedModel) or a ValueError (q' != v) naming `name`."""
+    if not isinstance(value, ReducedModel):
+        hint = f" (e.g. {example})" if example else ""
+        raise TypeError(
+            f"{name} must be of type ReducedModel{hint}, got {type(value).__name__}"
+        )
+    if not value.qdot_equals_v():
+        raise ValueError(
+            f"{name} is a {type(value).__name__} whose velocity is not the "
+            "derivative of its coordinates (an rpy base's angular velocity); the "
+            "controllers need q' = v: use MakeReducedModel(plant, mode=...) "
+            "(RpyReducedDynamics for an rpy base)"
+        )
+    return value
+
 
 def SelectorMatrix(rows: int, columns: int, indices) -> np.ndarray:
     """(rows, columns) with a one at (i, indices[i]): selects `indices`."""

@@ -35,7 +35,6 @@ from pydrake.systems.framework import (
 from systems.arguments import (
     ObserverEstimateVector,
     RequireFinitePositive,
-    RequireInstance,
     ValidatedArgument,
 )
 from systems.fixed_time_laws import (
@@ -48,7 +47,7 @@ from systems.fixed_time_laws import (
 )
 from systems.nominal_terms import EvalFiniteInput
 from systems.ports import DeclareTrackingInputs
-from systems.reduced_model import ReducedModel
+from systems.reduced_model import ReducedModel, RequireReducedModel
 
 
 def _SolveMagnitude(p: FixedTimeObserverParameters, period: float, r: float) -> float:
@@ -132,7 +131,7 @@ class SampledRobustFixedTimeController(LeafSystem):
         period: float = 1e-3,
     ):
         super().__init__()
-        RequireInstance("nominal", nominal, ReducedModel)
+        RequireReducedModel("nominal", nominal)
         RequireFinitePositive("period", period, what="a finite number of seconds > 0")
         self.set_name("sampled_robust_fixed_time_controller")
         self._nominal = nominal

@@ -9,7 +9,7 @@ compensated by the disturbance estimate as in (30): tau_c = tau - M*(q) deltahat
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSystem
 
-from systems.arguments import RequireInstance, ValidatedArgument
+from systems.arguments import ValidatedArgument
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
@@ -20,7 +20,7 @@ from systems.fixed_time_laws import (
 )
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.ports import DeclareTrackingInputs
-from systems.reduced_model import ReducedModel
+from systems.reduced_model import ReducedModel, RequireReducedModel
 
 
 class _ComputedTorqueController(LeafSystem):
@@ -28,11 +28,8 @@ class _ComputedTorqueController(LeafSystem):
 
     def __init__(self, *, nominal: ReducedModel, compensate_disturbance: bool):
         super().__init__()
-        self._nominal = RequireInstance(
-            "nominal",
-            nominal,
-            ReducedModel,
-            example="LoadReducedModel(PLANAR_NOMINAL_SDF)",
+        self._nominal = RequireReducedModel(
+            "nominal", nominal, example="LoadReducedModel(PLANAR_NOMINAL_SDF)"
         )
         n = self._n = nominal.num_reduced()
         self._q, self._v, self._q_d, self._v_d, self._a_d = DeclareTrackingInputs(

@@ -11,13 +11,18 @@ import numpy as np
 import pytest
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-from diagrams.scenario import ExternalDisturbance, Scenario
+from diagrams.scenario import DesiredTrajectory, ExternalDisturbance, Scenario
+from models import SPATIAL_NOMINAL_SDF
 from studies import spatial
 from studies.verify import VerifyScenario
+from systems.fixed_time_laws import FixedTimePDParameters
+from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model_factory import LoadReducedModel
 from systems.reduced_plant_interface import (
     GeneralizedForceFromReducedTorque,
     ReducedStateFromPlant,
 )
+from systems.tracking_controllers import FixedTimePDController
 
 SPATIAL = dict(
     plant_model=spatial.PLANT_MODEL,
@@ -202,3 +207,91 @@ def test_the_spatial_study_runs_at_its_converged_accuracy():
     kept = spatial.SpatialScenario(tight, "free_floating", "robust")
     assert kept.simulator_config.accuracy == 1e-8
     assert kept.simulator_config.integration_scheme == "runge_kutta3"
+
+
+def test_bad_models_and_trajectories_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="goal"):
+        DesiredTrajectory(goal=[float("nan")] * 3)
+    # The angular-velocity coordinates of an rpy base are no coordinates for
+    # the controllers (q' != v).
+    omega = ReducedDynamics.FromSdf(SPATIAL_NOMINAL_SDF, base_joint_type="rpy")
+    with pytest.raises(ValueError, match="q' = v"):
+        FixedTimePDController(nominal=omega, parameters=FixedTimePDParameters())
+    # A two-DoF arm joint: one coordinate per joint is what the models take.
+    (tmp_path / "universal.sdf").write_text(_UNIVERSAL_SDF)
+    with pytest.raises(ValueError, match="single-DoF arm joints"):
+        LoadReducedModel(str(tmp_path / "universal.sdf"))
+    # Plant and controller models must describe the same coordinates.
+    scenario = spatial.SpatialScenario(Scenario(), "free_floating", "pd_like")
+    mixed = dataclasses.replace(scenario, plant_model="planar_free_flyer_actual.sdf",
+                                base_joint="rpy")  # fmt: skip
+    with pytest.raises(ValueError, match="same joints in the same order"):
+        MakeClosedLoop(mixed)
+    # A free-floating base at the roll-pitch-yaw singularity.
+    singular = dataclasses.replace(scenario, base_pose0=[0, np.pi / 2, 0, 0, 0, 0])
+    closed_loop = MakeClosedLoop(singular)
+    with pytest.raises(ValueError, match="base pitch"):
+        closed_loop.SetInitialConditions(closed_loop.diagram.CreateDefaultContext())
+
+
+def _Link(name, mass=1.0):
+    inertia = "".join(
+        f"<{k}>{v}</{k}>"
+        for k, v in (
+            ("ixx", 0.1),
+            ("iyy", 0.1),
+            ("izz", 0.1),
+            ("ixy", 0),
+            ("ixz", 0),
+            ("iyz", 0),
+        )
+    )
+    return (f'<link name="{name}"><inertial><mass>{mass}</mass>'
+            f"<inertia>{inertia}</inertia></inertial></link>")  # fmt: skip
+
+
+_UNIVERSAL_SDF = f"""<?xml version="1.0"?>
+<sdf version="1.7"><model name="universal_arm">
+{_Link("base", 10.0)}{_Link("link")}
+<joint name="shoulder" type="universal"><parent>base</parent><child>link</child>
+<axis><xyz>1 0 0</xyz></axis><axis2><xyz>0 1 0</xyz></axis2></joint>
+</model></sdf>
+"""
+
+
+def test_spatial_model_restricted_to_the_plane_is_its_planar_model():
+    """The spatial benchmark with roll = pitch = 0 and its y-axis joints (2, 4,
+    6) at zero moves in the horizontal plane under yaw and its z-axis joints
+    (1, 3, 5, 7): over those coordinates, its free-flying M* and C* v (rpy
+    base) equal those of the same SDF on a PlanarJoint base, an independent
+    reduction (two base translations, not three; no rpy rate map)."""
+    spatial_model = LoadReducedModel(
+        SPATIAL_NOMINAL_SDF, mode="free_flying", base_joint="rpy"
+    )
+    planar_model = LoadReducedModel(SPATIAL_NOMINAL_SDF)  # PlanarJoint base
+    assert planar_model.coordinate_names()[1:] == spatial_model.coordinate_names()[3:]
+    in_plane = [2, 3, 5, 7, 9]  # yaw, joints 1, 3, 5, 7 in the rpy coordinates
+    planar_in_plane = [0, 1, 3, 5, 7]  # base angle, joints 1, 3, 5, 7
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(5):
+        q, v = np.zeros(10), np.zeros(10)
+        q[in_plane] = rng.uniform(-np.pi, np.pi, 5)
+        v[in_plane] = rng.uniform(-1.0, 1.0, 5)
+        q_planar, v_planar = np.zeros(8), np.zeros(8)
+        q_planar[planar_in_plane], v_planar[planar_in_plane] = q[in_plane], v[in_plane]
+        M, bias = spatial_model.CalcMassMatrixAndBiasTerm(q, v)
+        M_p, bias_p = planar_model.CalcMassMatrixAndBiasTerm(q_planar, v_planar)
+        scale = np.abs(M_p).max()
+        np.testing.assert_allclose(
+            M[np.ix_(in_plane, in_plane)],
+            M_p[np.ix_(planar_in_plane, planar_in_plane)],
+            rtol=0, atol=1e-12 * scale,
+        )  # fmt: skip
+        np.testing.assert_allclose(
+            bias[in_plane], bias_p[planar_in_plane], rtol=0, atol=1e-12 * scale
+        )
+        worst = max(worst, np.abs(M[np.ix_(in_plane, in_plane)]
+                                  - M_p[np.ix_(planar_in_plane, planar_in_plane)]).max()
+                    / scale)  # fmt: skip
+    print(f"max relative |M* spatial - M* planar| over the plane: {worst:.2g}")

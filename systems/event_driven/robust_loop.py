@@ -47,7 +47,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from systems.arguments import ObserverEstimateVector, RequireInstance, ValidatedArgument
+from systems.arguments import ObserverEstimateVector, ValidatedArgument
 from systems.event_driven import arrival_modes, observer_modes
 from systems.event_driven.arrival_modes import ArrivalEvent
 from systems.event_driven.integration import (
@@ -67,7 +67,7 @@ from systems.fixed_time_laws import (
 from systems.nominal_terms import EvalFiniteInput
 from systems.plant_acceleration_model import AffineAcceleration, AffineAccelerationRate
 from systems.ports import DeclareTrackingInputs
-from systems.reduced_model import ReducedModel
+from systems.reduced_model import ReducedModel, RequireReducedModel
 
 
 @dataclasses.dataclass
@@ -147,7 +147,7 @@ class EventDrivenRobustLoop(LeafSystem):
     ):
         super().__init__()
         self.set_name("event_driven_robust_loop")
-        self._nominal = RequireInstance("nominal", nominal, ReducedModel)
+        self._nominal = RequireReducedModel("nominal", nominal)
         self._pd = ValidatedArgument(
             "pd_parameters", pd_parameters, FixedTimePDParameters
         )
