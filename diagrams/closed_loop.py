@@ -147,6 +147,16 @@ def _CheckSizes(scenario: Scenario, actual: ReducedModel, nominal: ReducedModel)
                 f"{scenario.controller_model!r} in mode {scenario.mode!r} has n={n} "
                 f"reduced coordinates {nominal.coordinate_names()}"
             )
+    names = nominal.coordinate_names()
+    sizes = {"disturbance": len(scenario.disturbance.amplitude),
+             "desired": scenario.desired.size()}  # fmt: skip
+    for name, size in sizes.items():
+        if size not in (None, n):
+            raise ValueError(
+                f"Scenario.{name} has {size} components, the model has {n} reduced "
+                f"coordinates {names} (mode {scenario.mode!r}); give one entry per "
+                "coordinate"
+            )
     if actual.coordinate_names() != nominal.coordinate_names():
         raise ValueError(
             f"plant model {scenario.plant_model!r} has the reduced coordinates "

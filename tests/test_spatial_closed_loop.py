@@ -149,7 +149,9 @@ def test_free_floating_scenario_validation():
         v0=[0.0] * 7,
         disturbance=ExternalDisturbance(),
     )
-    with pytest.raises(ValueError, match="3 components, the model has 7"):
+    with pytest.raises(
+        ValueError, match="disturbance has 3 components, the model has 7"
+    ):
         MakeClosedLoop(bad)
 
 
