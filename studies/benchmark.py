@@ -24,13 +24,25 @@ models; Drake's M and C v of the full plant): the ratios to n = 3 and power fits
 ~ n^p show whether the step cost grows like the multibody computations or
 faster. `--only cost_against_n` runs this section alone.
 
+Every run is timed in seconds and in yardsticks (`studies.yardstick`: a fixed
+compiled workload, a fixed-step RK4 integration of the raw closed loop of case
+1, timed in the same process), so that the figures in yardsticks mean the same
+on a busier machine. The section "yardstick" prints it and its IAE against the
+exact (event-driven) run's; the section "profile" shows where the time of a
+case 1 run goes (cProfile's own time, grouped by module into witness functions,
+solves, model evaluations, small linear algebra, the integrator and framework,
+and the rest), for the exact run and for the sampled-data controller at 1 kHz.
+
 Prints a table with the ratios and writes benchmark.json into the output folder.
 """
 
 import argparse
+import cProfile
 import dataclasses
 import json
 import math
+import pstats
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -43,13 +55,14 @@ from diagrams.scenario import Scenario
 from models import ResolveModelPath
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
-from studies import comparison, fixed_time, spatial
+from studies import comparison, fixed_time, spatial, yardstick
 from studies.common import (
     DEFAULT_OUT,
     DETAIL,
     AddScenarioArguments,
     CaseScenario,
     Jsonable,
+    LoadNamedScenario,
     LoadStudyScenario,
 )
 from studies.run_store import WriteAtomically
@@ -57,7 +70,7 @@ from systems.reduced_model_factory import LoadReducedModel
 
 METRICS = ("iae_q", "iae_v", "itae_q", "itae_v")
 #: The benchmark's sections, each of which `--only` may run alone.
-SECTIONS = ("section4", "short_horizon", "cost_against_n")
+SECTIONS = ("yardstick", "section4", "short_horizon", "cost_against_n", "profile")
 
 
 def _Config(scheme: str, accuracy: float) -> SimulatorConfig:
@@ -66,9 +79,18 @@ def _Config(scheme: str, accuracy: float) -> SimulatorConfig:
     )
 
 
-def _Drake(scenario: Scenario, *, detail=None) -> dict:
+def _Drake(scenario: Scenario, *, detail=None, profile=None) -> dict:
+    """One run of `scenario`, timed (wall: building the diagram and simulating);
+    with a cProfile.Profile `profile`, the simulation runs under it."""
     start = time.perf_counter()
-    result = SimulateClosedLoop(MakeClosedLoop(scenario), detail=detail)
+    loop = MakeClosedLoop(scenario)
+    if profile is not None:
+        profile.enable()
+    try:
+        result = SimulateClosedLoop(loop, detail=detail)
+    finally:
+        if profile is not None:
+            profile.disable()
     wall = time.perf_counter() - start
     settled = result.metrics["settling_time_1e-4"]
     after = result.t >= (settled + 1.0 if settled is not None else math.inf)
@@ -330,6 +352,195 @@ def CostAgainstN(
     }
 
 
+def YardstickSection(
+    base: Scenario, ruler: dict | None, *, say=lambda message: None
+) -> dict:
+    """The yardstick `ruler` (from `yardstick.Measure`) against the exact run of
+    the same closed loop: case 1 (robust, event-driven, with the studies'
+    DETAIL) over the yardstick's horizon; relative metric deviations per metric
+    (the largest over the coordinates)."""
+    case1 = CaseScenario(base, "case1", "robust")
+    horizon = 30.0 if ruler is None else ruler["horizon"]
+    say(f"  exact run: case 1, robust, {horizon:g} s")
+    exact = _Drake(dataclasses.replace(case1, duration=horizon), detail=DETAIL)
+    section = {"exact_run": exact}
+    if ruler is not None:
+        section["metric_deviation"] = {
+            key: max(
+                abs(value - expected) / abs(expected)
+                for value, expected in zip(
+                    ruler["metrics"][key], exact["metrics"][key], strict=True
+                )
+            )
+            for key in METRICS
+        }
+    return section
+
+
+#: Where the time goes: each category's module files (systems/ and
+#: systems/event_driven/ stems) and, for functions without a Python file (C++
+#: methods of pydrake, NumPy), patterns of their names. A function belongs to
+#: the first category that matches; grouping by file keeps the categories
+#: right when functions are renamed or added.
+PROFILE_CATEGORIES = {
+    "witness functions": {
+        "files": ("observer_modes", "arrival_modes"),
+        "names": (),
+    },
+    "solves (loop, controllers, observer)": {
+        "files": (
+            "robust_loop",
+            "sampled_robust_controller",
+            "robust_controller",
+            "disturbance_observer",
+            "fixed_time_laws",
+            "lumped_disturbance",
+            "tracking_controllers",
+        ),
+        "names": (),
+    },
+    "model evaluations": {
+        "files": (
+            "reduced_dynamics",
+            "rpy_reduced_dynamics",
+            "free_floating_dynamics",
+            "reduced_model",
+            "reduced_model_factory",
+            "plant_acceleration_model",
+            "nominal_terms",
+            "free_flying_plant",
+            "reduced_plant_interface",
+        ),
+        "names": ("CalcMassMatrix", "CalcBiasTerm", "CalcInverseDynamics"),
+    },
+    "small linear algebra (numpy.linalg)": {
+        "folders": ("numpy/linalg",),
+        "files": (),
+        "names": ("numpy.linalg", "_umath_linalg"),
+    },
+    "other NumPy (array helpers, ufunc methods)": {
+        "folders": ("numpy/",),
+        "files": (),
+        "names": ("numpy",),
+    },
+    "integrator and framework (AdvanceTo, Eval, ports)": {
+        "folders": ("pydrake",),
+        "files": ("ports", "integration"),
+        "names": ("pydrake",),
+    },
+}
+REST = "the rest"
+
+
+def ProfileCategory(function: tuple[str, int, str]) -> str:
+    """The PROFILE_CATEGORIES name (or REST) of a pstats key (file, line,
+    name)."""
+    filename, _, name = function
+    path = Path(filename)
+    in_project = "systems" in path.parts
+    for category, rule in PROFILE_CATEGORIES.items():
+        if in_project and path.stem in rule["files"]:
+            return category
+        if any(
+            folder in filename.replace("\\", "/") for folder in rule.get("folders", ())
+        ):
+            return category
+        if filename == "~" and any(pattern in name for pattern in rule["names"]):
+            return category
+    return REST
+
+
+def _FunctionLabel(function: tuple[str, int, str]) -> str:
+    filename, line, name = function
+    if filename == "~":
+        return name
+    return f"{Path(filename).parent.name}/{Path(filename).name}:{line}({name})"
+
+
+def WhereTheTimeGoes(stats: pstats.Stats, *, top: int = 3) -> dict:
+    """Own time (tottime) per PROFILE_CATEGORIES category, summed over every
+    profiled function (so the categories add up to the total), with each
+    category's `top` functions."""
+    seconds = dict.fromkeys([*PROFILE_CATEGORIES, REST], 0.0)
+    functions = {category: [] for category in seconds}
+    for function, (_, calls, own, _, _) in stats.stats.items():
+        category = ProfileCategory(function)
+        seconds[category] += own
+        functions[category].append((own, calls, _FunctionLabel(function)))
+    total = sum(seconds.values())
+    return {
+        "total_own_seconds": total,
+        "categories": {
+            category: {
+                "seconds": seconds[category],
+                "fraction": seconds[category] / total if total else 0.0,
+                "top_functions": [
+                    {"function": label, "own_seconds": own, "calls": calls}
+                    for own, calls, label in sorted(functions[category], reverse=True)[
+                        :top
+                    ]
+                ],
+            }
+            for category in seconds
+        },
+    }
+
+
+def ProfileRun(scenario: Scenario) -> dict:
+    """One run of `scenario` (with the studies' DETAIL), its simulation under
+    cProfile (the diagram is built outside it): the run's record (its times
+    include the profiler's overhead) and WhereTheTimeGoes."""
+    profile = cProfile.Profile()
+    run = _Drake(scenario, detail=DETAIL, profile=profile)
+    return {"run": run, **WhereTheTimeGoes(pstats.Stats(profile))}
+
+
+def ProfileScenarios(base: Scenario, horizon: float) -> dict[str, Scenario]:
+    """The profiled runs: case 1 exact (robust, event-driven) and case 1 with
+    the sampled-data controller at 1 kHz, `horizon` s each."""
+    return {
+        "case1 exact": dataclasses.replace(
+            CaseScenario(base, "case1", "robust"), duration=horizon
+        ),
+        "case1 sampled 1 kHz": dataclasses.replace(
+            SampledScenario(base), duration=horizon
+        ),
+    }
+
+
+def SampledScenario(base: Scenario) -> Scenario:
+    """Case 1 with the sampled-data robust controller at 1 kHz (the named
+    scenario sampled_1kHz on `base`)."""
+    return CaseScenario(LoadNamedScenario("sampled_1kHz", base=base), "case1", "robust")
+
+
+def InYardsticks(summary, unit: float | None):
+    """Adds, next to every wall time in `summary` (keys "wall_seconds",
+    "simulation_seconds" and "*_wall_seconds"), the
+    same time in yardsticks (key with "yardsticks" for "seconds"; None without a
+    yardstick). The yardstick's own record is left alone."""
+    if isinstance(summary, dict):
+        for key in list(summary):
+            value = summary[key]
+            if key == "yardstick":
+                continue
+            if (
+                isinstance(key, str)
+                and key.endswith("seconds")
+                and ("wall" in key or key.startswith("simulation"))
+            ):
+                if isinstance(value, int | float):
+                    summary[key.removesuffix("seconds") + "yardsticks"] = (
+                        None if unit is None else value / unit
+                    )
+            else:
+                InYardsticks(value, unit)
+    elif isinstance(summary, list):
+        for item in summary:
+            InYardsticks(item, unit)
+    return summary
+
+
 def run(
     *,
     scenario: Scenario | None = None,
@@ -342,10 +553,17 @@ def run(
     model_calls: int = 2000,
     only: str | None = None,
     progress: bool = True,
+    yardstick_steps: int | None = None,
+    yardstick_kind: str = "auto",
+    profile_horizon: float | None = None,
 ) -> dict:
     """Runs the benchmark's SECTIONS (or only the section `only`), prints the
     table and writes benchmark.json into `out`; `full_horizon` is the horizon
-    of the Section 4 runs and of the cost-against-n runs."""
+    of the Section 4 runs and of the cost-against-n runs, `profile_horizon`
+    (default: `full_horizon`) that of the profiled runs. The yardstick is
+    measured first, whatever the sections: `yardstick_steps` (default
+    yardstick.STEPS) RK4 steps, `yardstick_kind` "auto" (compiled if a C
+    compiler is available, else pure Python), "c" or "python"."""
 
     def say(message):
         if progress:
@@ -363,6 +581,16 @@ def run(
     case1 = CaseScenario(base, "case1", "robust")
     summary = {"default": {"scheme": scheme, "accuracy": accuracy}}
 
+    say("yardstick: a fixed workload, the raw closed loop of case 1 (min of 3)")
+    try:
+        ruler = yardstick.Measure(steps=yardstick_steps, kind=yardstick_kind)
+    except (OSError, RuntimeError, subprocess.CalledProcessError) as error:
+        say(f"  no yardstick ({error}); times are reported in seconds only")
+        ruler = None
+    summary["yardstick"] = ruler
+    if wanted("yardstick"):
+        summary["yardstick_check"] = YardstickSection(base, ruler, say=say)
+
     if wanted("section4"):
         say("default configuration on the paper's Section 4 (six runs)")
         section4 = {}
@@ -377,6 +605,11 @@ def run(
         long = _Drake(
             dataclasses.replace(case1, duration=4 * full_horizon), detail=DETAIL
         )
+        say("case 1, sampled-data robust controller at 1 kHz")
+        sampled = _Drake(
+            dataclasses.replace(SampledScenario(base), duration=full_horizon),
+            detail=DETAIL,
+        )
         summary.update({
             "section4_wall_seconds": sum(r["wall_seconds"] for r in section4.values()),
             "section4_runs": section4,
@@ -384,6 +617,7 @@ def run(
             "case1_robust_120s_wall_seconds": long["wall_seconds"],
             "horizon_cost_ratio_120_over_30": long["wall_seconds"]
             / section4["case1_robust"]["wall_seconds"],
+            "case1_sampled_1kHz": sampled,
         })  # fmt: skip
 
     if wanted("short_horizon"):
@@ -425,6 +659,13 @@ def run(
         summary["cost_against_n"] = CostAgainstN(
             base, horizon=full_horizon, calls=model_calls, say=say
         )
+    if wanted("profile"):
+        horizon = full_horizon if profile_horizon is None else profile_horizon
+        summary["profile"] = {}
+        for name, scenario in ProfileScenarios(base, horizon).items():
+            say(f"profile: {name}, {horizon:g} s under cProfile")
+            summary["profile"][name] = ProfileRun(scenario)
+    InYardsticks(summary, None if ruler is None else ruler["wall_seconds"])
     out.mkdir(parents=True, exist_ok=True)
     WriteAtomically(
         out / "benchmark.json", json.dumps(Jsonable(summary), indent=2).encode()
@@ -437,23 +678,70 @@ def _Format(value, spec):
     return "n/a" if value is None else format(value, spec)
 
 
+def _Yardsticks(value) -> str:
+    return _Format(value, ".2f") + " yd"
+
+
+def PrintYardstick(ruler: dict | None, check: dict | None) -> None:
+    if ruler is None:
+        print("yardstick: none (see the message above); times in seconds only")
+        return
+    print(
+        f"yardstick (1 yd): {ruler['label']}, the raw closed loop of case 1: "
+        f"{ruler['wall_seconds']:.3f} s wall (min of {ruler['repeats']}: "
+        + ", ".join(f"{w:.3f}" for w in ruler["all_wall_seconds"])
+        + ")"
+    )
+    if check is None:
+        return
+    exact = check["exact_run"]
+    print(
+        f"  its metrics against the exact run (case 1, event-driven, "
+        f"{exact['horizon']:g} s, {exact['wall_seconds']:.2f} s = "
+        f"{_Yardsticks(exact['wall_yardsticks'])}), relative deviation, largest "
+        "over the coordinates:"
+    )
+    for key in METRICS:
+        values = ", ".join(f"{x:.4f}" for x in ruler["metrics"][key])
+        expected = ", ".join(f"{x:.4f}" for x in exact["metrics"][key])
+        print(
+            f"  {key:7s} yardstick [{values}]  exact [{expected}]  "
+            f"{100 * check['metric_deviation'][key]:.2f}%"
+        )
+
+
 def Print(summary: dict) -> None:
     default = summary["default"]
     print(f"default: event-driven, {default['scheme']} at {default['accuracy']:g}")
+    PrintYardstick(summary.get("yardstick"), summary.get("yardstick_check"))
     if "section4_runs" in summary:
-        print("Section 4, six 30 s runs (default):")
+        print("Section 4, six 30 s runs (default; yd = yardsticks):")
         for name, row in summary["section4_runs"].items():
             print(
-                f"  {name:22s} {row['wall_seconds']:6.2f} s wall, "
+                f"  {name:22s} {row['wall_seconds']:6.2f} s wall "
+                f"{_Yardsticks(row['wall_yardsticks']):>9s}, "
                 f"{row['steps']:6d} steps, {row['derivative_evaluations']:7d} "
                 "derivative evaluations, max |q_e| after settling "
                 f"{_Format(row['max_abs_q_error_after_settling'], '.1e')}"
             )
-        print(f"  total {summary['section4_wall_seconds']:.2f} s wall")
         print(
-            f"case 1 robust: 30 s in {summary['case1_robust_30s_wall_seconds']:.2f} s, "
+            f"  total {summary['section4_wall_seconds']:.2f} s wall, "
+            f"{_Yardsticks(summary['section4_wall_yardsticks'])}"
+        )
+        print(
+            f"case 1 robust: 30 s in {summary['case1_robust_30s_wall_seconds']:.2f} s "
+            f"({_Yardsticks(summary['case1_robust_30s_wall_yardsticks'])}), "
             f"120 s in {summary['case1_robust_120s_wall_seconds']:.2f} s wall "
+            f"({_Yardsticks(summary['case1_robust_120s_wall_yardsticks'])}) "
             f"(ratio {summary['horizon_cost_ratio_120_over_30']:.2f}, 4.00 = linear)"
+        )
+        sampled = summary["case1_sampled_1kHz"]
+        print(
+            f"case 1 sampled-data at 1 kHz: {sampled['horizon']:g} s in "
+            f"{sampled['wall_seconds']:.2f} s "
+            f"({_Yardsticks(sampled['wall_yardsticks'])}), "
+            f"{sampled['steps']} steps, {sampled['derivative_evaluations']} "
+            "derivative evaluations"
         )
     if "short_horizon_rows" in summary:
         print(
@@ -462,7 +750,8 @@ def Print(summary: dict) -> None:
         )
         print(
             f"  {'configuration':38s} {'wall s':>8s} {'reached s':>9s} {'steps':>8s} "
-            f"{'evals':>9s} {'wall/sim s':>10s} {'ratio':>8s} {'metric error':>12s}"
+            f"{'evals':>9s} {'wall/sim s':>10s} {'yd/sim s':>9s} {'ratio':>8s} "
+            f"{'metric error':>12s}"
         )
         for name, row in summary["short_horizon_rows"].items():
             print(
@@ -471,11 +760,42 @@ def Print(summary: dict) -> None:
                 f"{_Format(row['steps'], '8d')} "
                 f"{_Format(row['derivative_evaluations'], '9d')} "
                 f"{_PerSecond(row):10.2f} "
+                f"{_PerSecondYardsticks(row):>9s} "
                 f"{row['cost_ratio_per_simulated_second']:8.1f} "
                 f"{_Format(row['metric_error'], '12.2e')}"
             )
     if "cost_against_n" in summary:
         PrintCostAgainstN(summary["cost_against_n"])
+    if "profile" in summary:
+        PrintProfile(summary["profile"])
+
+
+def _PerSecondYardsticks(row: dict) -> str:
+    if row.get("wall_yardsticks") is None:
+        return "n/a"
+    return format(row["wall_yardsticks"] / row.get("reached", row["horizon"]), ".3f")
+
+
+def PrintProfile(profile: dict) -> None:
+    for name, record in profile.items():
+        run = record["run"]
+        print(
+            f"where the time goes: {name}, {run['horizon']:g} s ({run['steps']} "
+            f"steps, {run['derivative_evaluations']} evaluations), "
+            f"simulation {run['simulation_seconds']:.2f} s under cProfile "
+            f"({_Yardsticks(run['simulation_yardsticks'])}); own time per category:"
+        )
+        print(f"  {'category':52s} {'s':>7s} {'%':>6s}  largest own times")
+        for category, row in record["categories"].items():
+            top = "; ".join(
+                f"{f['function']} {f['own_seconds']:.2f} s"
+                for f in row["top_functions"][:2]
+            )
+            print(
+                f"  {category:52s} {row['seconds']:7.2f} "
+                f"{100 * row['fraction']:6.1f}  {top}"
+            )
+        print(f"  {'total':52s} {record['total_own_seconds']:7.2f} {100.0:6.1f}")
 
 
 def PrintCostAgainstN(cost: dict) -> None:
@@ -488,7 +808,7 @@ def PrintCostAgainstN(cost: dict) -> None:
     print(
         f"  {'n':>3s} {'scenario':24s} {'wall s':>7s} {'steps':>7s} {'evals':>8s} "
         f"{'us/step':>8s} {'us/eval':>8s} {'reduced us':>10s} {'full us':>8s} "
-        f"{'eval/reduced':>12s}"
+        f"{'eval/reduced':>12s} {'wall yd':>8s}"
     )
     for n, row in cost["rows"].items():
         print(
@@ -496,7 +816,8 @@ def PrintCostAgainstN(cost: dict) -> None:
             f"{row['steps']:7d} {row['derivative_evaluations']:8d} "
             f"{row['wall_per_step_us']:8.1f} {row['wall_per_evaluation_us']:8.1f} "
             f"{row['reduced_models_us']:10.1f} {row['full_plant_us']:8.1f} "
-            f"{row['wall_per_evaluation_us'] / row['reduced_models_us']:12.1f}"
+            f"{row['wall_per_evaluation_us'] / row['reduced_models_us']:12.1f} "
+            f"{_Format(row['simulation_yardsticks'], '8.2f')}"
         )
     print(f"  ratios to n = {min(cost['rows'])}:")
     print(
@@ -542,6 +863,13 @@ def main():
         default=None,
         help="run this section alone (default: all)",
     )
+    parser.add_argument(
+        "--yardstick",
+        choices=("auto", "c", "python"),
+        default="auto",
+        help="the yardstick's kind: compiled C (auto: if a C compiler is "
+        "available) or pure Python",
+    )
     parser.add_argument("--quiet", action="store_true")
     arguments = parser.parse_args()
     run(
@@ -558,6 +886,7 @@ def main():
         model_calls=arguments.model_calls,
         only=arguments.only,
         progress=not arguments.quiet,
+        yardstick_kind=arguments.yardstick,
     )
 
 

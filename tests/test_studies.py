@@ -283,9 +283,18 @@ def test_benchmark_smoke(tmp_path, capsys):
         wall_limit=20.0,
         model_calls=20,
         progress=False,
+        yardstick_steps=100,
+        profile_horizon=0.05,
     )
     printed = capsys.readouterr().out
     assert "Section 4, six 30 s runs" in printed and "ratio" in printed
+    assert "sampled-data at 1 kHz" in printed and " yd" in printed
+    assert summary["case1_sampled_1kHz"]["steps"] > 0
+    assert summary["section4_wall_yardsticks"] > 0
+    assert all(
+        row["simulation_yardsticks"] > 0
+        for row in summary["cost_against_n"]["rows"].values()
+    )
     assert "cost against n" in printed
     rows = summary["short_horizon_rows"]
     default = rows["default (event-driven)"]
@@ -308,6 +317,7 @@ def test_benchmark_smoke(tmp_path, capsys):
         model_calls=20,
         only="cost_against_n",
         progress=False,
+        yardstick_steps=100,
     )
     printed = capsys.readouterr().out
     assert "cost against n" in printed and "power fit" in printed
@@ -324,7 +334,7 @@ def test_benchmark_smoke(tmp_path, capsys):
     )
     assert set(cost["power_fit_exponent"]) == set(benchmark.COST_MEASURES)
     saved = json.loads((alone / "benchmark.json").read_text())
-    assert set(saved) == {"default", "cost_against_n"}
+    assert set(saved) == {"default", "yardstick", "cost_against_n"}
     with pytest.raises(ValueError, match="only="):
         benchmark.run(out=alone, only="no_such_section", progress=False)
 
@@ -343,6 +353,95 @@ def test_benchmark_hand_written_baseline_agrees_with_drake():
     drake = benchmark._Drake(Scenario(duration=horizon, simulator_config=config))
     assert script["finished"]
     assert benchmark.MetricError(script["metrics"], drake["metrics"]) < 1e-7
+
+
+def test_yardstick_model_matches_the_reference_model():
+    """The yardstick's C model (and its pure-Python fallback) is
+    PlanarReferenceModel's M*(q), C*(q, v) v, to 1e-12, at random states; the
+    two workloads integrate the same closed loop."""
+    from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
+    from models.planar_reference import PlanarReferenceModel
+    from studies import yardstick
+
+    kind, compiled = yardstick.Loop("auto")
+    if kind != "c":
+        pytest.skip("no C compiler")
+    rng = np.random.default_rng(0)
+    for parameters in (NOMINAL_PARAMETERS, ACTUAL_PARAMETERS):
+        reference = PlanarReferenceModel(parameters)
+        for _ in range(50):
+            q, v = rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2.0, 2.0, 3)
+            M, bias = reference.CalcMassMatrix(q), reference.CalcBiasTerm(q, v)
+            for loop in (compiled, yardstick.PythonLoop()):
+                M_c, bias_c = loop.MassMatrixAndBias(parameters, q, v)
+                np.testing.assert_allclose(M_c, M, rtol=1e-12, atol=1e-12)
+                np.testing.assert_allclose(bias_c, bias, rtol=1e-12, atol=1e-12)
+    inputs = yardstick._Inputs()
+    np.testing.assert_allclose(
+        compiled.Integrate(inputs, 50, yardstick.STEP),
+        yardstick.PythonLoop().Integrate(inputs, 50, yardstick.STEP),
+        rtol=1e-12,
+        atol=1e-15,
+    )
+
+
+def test_benchmark_yardstick_and_profile_smoke(tmp_path, capsys):
+    """--only yardstick: a short yardstick computes the closed loop (its IAE
+    within 5% of the exact run's over the same horizon) and every time has its
+    figure in yardsticks; --only profile: the categories add up to the total
+    (speed is printed, not asserted)."""
+    from studies import benchmark
+
+    summary = benchmark.run(
+        out=tmp_path / "yardstick",
+        yardstick_steps=2000,
+        only="yardstick",
+        progress=False,
+    )
+    printed = capsys.readouterr().out
+    assert "yardstick (1 yd)" in printed and "iae_q" in printed
+    ruler = summary["yardstick"]
+    assert ruler["steps"] == 2000 and ruler["horizon"] == pytest.approx(0.2)
+    assert ruler["wall_seconds"] == min(ruler["all_wall_seconds"]) > 0
+    check = summary["yardstick_check"]
+    assert check["exact_run"]["horizon"] == pytest.approx(0.2)
+    for key in ("iae_q", "iae_v"):
+        assert all(np.isfinite(ruler["metrics"][key]))
+        assert check["metric_deviation"][key] < 0.05
+    unit = ruler["wall_seconds"]
+    assert check["exact_run"]["wall_yardsticks"] == pytest.approx(
+        check["exact_run"]["wall_seconds"] / unit
+    )
+    saved = json.loads((tmp_path / "yardstick" / "benchmark.json").read_text())
+    assert set(saved) == {"default", "yardstick", "yardstick_check"}
+
+    summary = benchmark.run(
+        out=tmp_path / "profile",
+        yardstick_steps=100,
+        profile_horizon=0.2,
+        only="profile",
+        progress=False,
+    )
+    printed = capsys.readouterr().out
+    assert "where the time goes" in printed
+    assert set(summary["profile"]) == {"case1 exact", "case1 sampled 1 kHz"}
+    for record in summary["profile"].values():
+        assert record["run"]["horizon"] == 0.2
+        categories = record["categories"]
+        assert set(categories) == {*benchmark.PROFILE_CATEGORIES, benchmark.REST}
+        total = sum(row["seconds"] for row in categories.values())
+        assert total == pytest.approx(record["total_own_seconds"], rel=0.01)
+        assert sum(row["fraction"] for row in categories.values()) == pytest.approx(1)
+        assert record["run"]["simulation_yardsticks"] > 0
+    exact = summary["profile"]["case1 exact"]["categories"]
+    for category in ("witness functions", "model evaluations"):
+        assert exact[category]["seconds"] > 0
+    saved = json.loads((tmp_path / "profile" / "benchmark.json").read_text())
+    assert set(saved["profile"]) == set(summary["profile"])
+
+    # Without a C compiler: the labelled pure-Python workload.
+    python = benchmark.yardstick.Measure(steps=20, repeats=1, kind="python")
+    assert python["kind"] == "python" and "pure Python" in python["label"]
 
 
 def test_spatial_study_smoke(tmp_path):
