@@ -665,6 +665,12 @@ def run(
         for name, scenario in ProfileScenarios(base, horizon).items():
             say(f"profile: {name}, {horizon:g} s under cProfile")
             summary["profile"][name] = ProfileRun(scenario)
+    if ruler is not None:
+        # Measured again after the sections: how much the machine's load moved
+        # during the run (the unit stays the first measurement).
+        again = yardstick.Measure(steps=ruler["steps"], kind=ruler["kind"])
+        ruler["after_sections_wall_seconds"] = again["wall_seconds"]
+        ruler["drift_after_sections"] = again["wall_seconds"] / ruler["wall_seconds"]
     InYardsticks(summary, None if ruler is None else ruler["wall_seconds"])
     out.mkdir(parents=True, exist_ok=True)
     WriteAtomically(
@@ -692,6 +698,13 @@ def PrintYardstick(ruler: dict | None, check: dict | None) -> None:
         + ", ".join(f"{w:.3f}" for w in ruler["all_wall_seconds"])
         + ")"
     )
+    if "after_sections_wall_seconds" in ruler:
+        print(
+            f"  measured again after the sections: "
+            f"{ruler['after_sections_wall_seconds']:.3f} s "
+            f"({ruler['drift_after_sections']:.2f} x: the machine's load during the "
+            "run moved the unit by that much)"
+        )
     if check is None:
         return
     exact = check["exact_run"]
