@@ -18,7 +18,6 @@ Each event has one guard (a witness function) and one transition (a pure
 function of the modes and the numbers it needs).
 """
 
-import copy
 import dataclasses
 import enum
 
@@ -52,7 +51,16 @@ class ArrivalModes:
         )
 
     def Copy(self) -> "ArrivalModes":
-        return copy.deepcopy(self)
+        return ArrivalModes(
+            self.arrived.copy(),
+            self.departing.copy(),
+            self.error_sign.copy(),
+            self.velocity_error_sign.copy(),
+        )
+
+    def __deepcopy__(self, memo) -> "ArrivalModes":
+        # As `ObserverModes.__deepcopy__`: the same copy, without the generic walk.
+        return self.Copy()
 
 
 def ArrivalBands(

@@ -29,7 +29,6 @@ Sliding needs deltatilde_i = 0: the sliding set of (28) has codimension two
 never at a mere crossing.
 """
 
-import copy
 import dataclasses
 import enum
 
@@ -59,7 +58,13 @@ class ObserverModes:
         return ObserverModes(np.zeros(n, dtype=bool), np.ones(n))
 
     def Copy(self) -> "ObserverModes":
-        return copy.deepcopy(self)
+        return ObserverModes(self.sliding.copy(), self.sign.copy())
+
+    def __deepcopy__(self, memo) -> "ObserverModes":
+        # Drake clones the abstract state holding the modes at every step:
+        # copying the two arrays directly is the same copy, without deepcopy's
+        # generic walk.
+        return self.Copy()
 
 
 def CalcFreeObserverRates(

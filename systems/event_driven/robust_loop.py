@@ -30,7 +30,6 @@ Without the plant model (a user's own diagram), use `RobustFixedTimeController`
 with any Drake integrator: same solution, at a much higher cost.
 """
 
-import copy
 import dataclasses
 
 import numpy as np
@@ -84,6 +83,14 @@ class EventDrivenLoopModes:
             observer_modes.ObserverModes.AllFree(n),
             arrival_modes.ArrivalModes.AllMoving(n),
         )
+
+    def Copy(self) -> "EventDrivenLoopModes":
+        return EventDrivenLoopModes(self.observer.Copy(), self.arrival.Copy())
+
+    def __deepcopy__(self, memo) -> "EventDrivenLoopModes":
+        # Drake clones the abstract state at every step (Value.Clone is a
+        # deepcopy): the same copy, without deepcopy's generic walk.
+        return self.Copy()
 
 
 @dataclasses.dataclass
@@ -308,8 +315,9 @@ class EventDrivenRobustLoop(LeafSystem):
             deltahat = deltahat_state.copy()
             if S.any():
                 F = ~S
-                rhs = c[S] - G[np.ix_(S, F)] @ deltahat[F]
-                deltahat[S] = np.linalg.solve(G[np.ix_(S, S)], rhs)
+                G_S = G[S]  # the rows of the sliding coordinates
+                rhs = c[S] - G_S[:, F] @ deltahat[F]
+                deltahat[S] = np.linalg.solve(G_S[:, S], rhs)
         tau_c = CalcRobustTorque(M, tau, deltahat)
         delta = c + deltahat - G @ deltahat
         vdot = model.offset + K @ tau_c
@@ -401,7 +409,7 @@ class EventDrivenRobustLoop(LeafSystem):
         """d delta_i / dt with coordinate i sliding (the other coordinates as in
         `modes`), the rate the equivalent sgn must balance (it is -2 / mu2 times
         it), and the solution with coordinate i sliding."""
-        candidate = copy.deepcopy(modes)
+        candidate = modes.Copy()
         candidate.observer.sliding[i] = True
         solution = self._SolveIn(context, candidate)
         return float(self._DeltaRate(context, candidate, solution)[i]), solution
@@ -528,7 +536,7 @@ class EventDrivenRobustLoop(LeafSystem):
     def _StateModes(self, state: State) -> EventDrivenLoopModes:
         """A copy of the modes in `state` (an event's, with the changes of the
         events handled before it)."""
-        return copy.deepcopy(state.get_abstract_state(int(self._modes)).get_value())
+        return state.get_abstract_state(int(self._modes)).get_value().Copy()
 
     def _SetModes(self, state: State, modes: EventDrivenLoopModes):
         state.get_mutable_abstract_state(int(self._modes)).set_value(modes)
@@ -623,7 +631,7 @@ class EventDrivenRobustLoop(LeafSystem):
         arrival = arrival_modes.PerStepArrivalTransition(modes.arrival, arriving)
         if arrival is None:
             return EventStatus.DidNothing()
-        modes = copy.deepcopy(modes)
+        modes = modes.Copy()
         modes.arrival = arrival
         return self._SetModes(state, modes)
 
