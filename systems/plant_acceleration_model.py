@@ -11,6 +11,7 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
 from systems.arguments import RequireFinitePositive
 from systems.event_driven.integration import EventDrivenIntegration
+from systems.event_driven.last_value import ArraysKey, LastValue
 from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_model import ReducedModel, RequireReducedModel
 
@@ -82,6 +83,9 @@ class PlantAccelerationModel(LeafSystem):
         self._d = self.DeclareVectorInputPort("d", n)
         self._d_rate = self.DeclareVectorInputPort("d_rate", n)
         self._vdot = self.DeclareVectorInputPort("vdot", n)
+        # Drake recomputes the model at unchanged inputs about once per step
+        # (see `LastValue`).
+        self._last_model = LastValue(8)
         zero = AffineAcceleration(np.zeros(n), np.eye(n))
         self._model = self.DeclareAbstractOutputPort(
             "acceleration_model",
@@ -136,11 +140,12 @@ class PlantAccelerationModel(LeafSystem):
         return _Affine(*self._dynamics.CalcMassMatrixAndBiasTermUnchecked(q, v), d)
 
     def _CalcModel(self, context: Context, value: AbstractValue) -> None:
+        q = EvalFiniteInput(self, self._q, context)
+        v = EvalFiniteInput(self, self._v, context)
+        d = self._d.Eval(context)
         value.set_value(
-            self._AffineUnchecked(
-                EvalFiniteInput(self, self._q, context),
-                EvalFiniteInput(self, self._v, context),
-                self._d.Eval(context),
+            self._last_model.Get(
+                ArraysKey(q, v, d), lambda: self._AffineUnchecked(q, v, d)
             )
         )
 

@@ -54,6 +54,7 @@ from systems.event_driven.integration import (
     EventDrivenIntegration,
     ValidatedIntegration,
 )
+from systems.event_driven.last_value import ArraysKey, LastValue
 from systems.event_driven.observer_modes import ObserverEvent
 from systems.fixed_time_laws import (
     CalcComputedTorque,
@@ -177,6 +178,9 @@ class EventDrivenRobustLoop(LeafSystem):
             AbstractValue.Make(AffineAccelerationRate(zero, zero, 1.0)),
         )
         self.DeclareContinuousState(2 * n)
+        # Drake recomputes the solution at unchanged inputs about once per step
+        # (`LastValue`: the recent keys cover the repeats of a witness isolation).
+        self._last_solution = LastValue(8)
         self._modes = self.DeclareAbstractState(
             AbstractValue.Make(EventDrivenLoopModes.Initial(n))
         )
@@ -315,9 +319,8 @@ class EventDrivenRobustLoop(LeafSystem):
             deltahat = deltahat_state.copy()
             if S.any():
                 F = ~S
-                G_S = G[S]  # the rows of the sliding coordinates
-                rhs = c[S] - G_S[:, F] @ deltahat[F]
-                deltahat[S] = np.linalg.solve(G_S[:, S], rhs)
+                rhs = c[S] - G[np.ix_(S, F)] @ deltahat[F]
+                deltahat[S] = np.linalg.solve(G[np.ix_(S, S)], rhs)
         tau_c = CalcRobustTorque(M, tau, deltahat)
         delta = c + deltahat - G @ deltahat
         vdot = model.offset + K @ tau_c
@@ -333,12 +336,16 @@ class EventDrivenRobustLoop(LeafSystem):
         )
 
     def _CalcSolution(self, context: Context, value: AbstractValue) -> None:
+        inputs = self._Inputs(context)
+        deltahat = self._state(context)[1]
+        model = self._model.Eval(context)
+        modes = self.GetModes(context)
+        # Everything _Solve reads.
+        key = ArraysKey(*inputs, deltahat, model.offset, model.gain,
+                        modes.observer.sliding, modes.arrival.arrived)  # fmt: skip
         value.set_value(
-            self._Solve(
-                *self._Inputs(context),
-                self._state(context)[1],
-                self._model.Eval(context),
-                self.GetModes(context),
+            self._last_solution.Get(
+                key, lambda: self._Solve(*inputs, deltahat, model, modes)
             )
         )
 
