@@ -12,6 +12,7 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 from systems.arguments import RequireFinitePositive
 from systems.event_driven.integration import EventDrivenIntegration
 from systems.event_driven.last_value import ArraysKey, LastValue
+from systems.event_driven.small_linalg import Inverse
 from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_model import ReducedModel, RequireReducedModel
 
@@ -164,5 +165,5 @@ class PlantAccelerationModel(LeafSystem):
 
 
 def _Affine(M: np.ndarray, bias: np.ndarray, d: np.ndarray) -> AffineAcceleration:
-    gain = np.linalg.inv(M)
+    gain = Inverse(M)
     return AffineAcceleration(gain @ (d - bias), gain)

@@ -56,6 +56,7 @@ from systems.event_driven.integration import (
 )
 from systems.event_driven.last_value import ArraysKey, LastValue
 from systems.event_driven.observer_modes import ObserverEvent
+from systems.event_driven.small_linalg import Solve
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
@@ -181,6 +182,7 @@ class EventDrivenRobustLoop(LeafSystem):
         # Drake recomputes the solution at unchanged inputs about once per step
         # (`LastValue`: the recent keys cover the repeats of a witness isolation).
         self._last_solution = LastValue(8)
+        self._blocks = {}  # `_Blocks`
         self._modes = self.DeclareAbstractState(
             AbstractValue.Make(EventDrivenLoopModes.Initial(n))
         )
@@ -314,17 +316,28 @@ class EventDrivenRobustLoop(LeafSystem):
         c = CalcLumpedDisturbance(model.offset + K @ tau, u + a_d)
         S = modes.observer.sliding
         if S.all():  # the usual case once the observer has converged
-            deltahat = np.linalg.solve(G, c)
+            deltahat = Solve(G, c)
         else:
             deltahat = deltahat_state.copy()
             if S.any():
-                F = ~S
-                rhs = c[S] - G[np.ix_(S, F)] @ deltahat[F]
-                deltahat[S] = np.linalg.solve(G[np.ix_(S, S)], rhs)
+                sliding_rows, free_columns, sliding_columns = self._Blocks(S)
+                rhs = c[S] - G[sliding_rows, free_columns] @ deltahat[~S]
+                deltahat[S] = Solve(G[sliding_rows, sliding_columns], rhs)
         tau_c = CalcRobustTorque(M, tau, deltahat)
         delta = c + deltahat - G @ deltahat
         vdot = model.offset + K @ tau_c
         return _Solution(q_e, v_e, u, tau, deltahat, tau_c, delta, vdot)
+
+    def _Blocks(self, S: np.ndarray) -> tuple:
+        """np.ix_'s index arrays of the blocks (S, ~S) and (S, S) of a matrix,
+        remembered per sliding set (indexing with the same arrays gives the
+        same arrays, in the same memory order, so the same products)."""
+        key = S.tobytes()
+        blocks = self._blocks.get(key)
+        if blocks is None:
+            rows, free = np.ix_(S, ~S)
+            blocks = self._blocks[key] = (rows, free, np.ix_(S, S)[1])
+        return blocks
 
     def _Inputs(self, context: Context):
         return (
