@@ -14,12 +14,10 @@ computation being a deterministic function of those bytes, the result is the
 same, bit for bit.
 """
 
-import numpy as np
-
 
 class LastValue:
-    """The results of the last `size` distinct keys of `Get` calls, returned
-    again for an equal key (compared exactly, as bytes)."""
+    """The results of the last `size` keys computed by `Get` (first in, first
+    out), returned again for an equal key (compared exactly, as bytes)."""
 
     def __init__(self, size: int = 1):
         self._size = size
@@ -37,6 +35,7 @@ class LastValue:
 
 
 def ArraysKey(*arrays) -> bytes:
-    """The exact bytes of `arrays`, as one key (for a call site whose arrays
-    have fixed dtypes and sizes, so that equal keys mean equal arrays)."""
-    return b"".join(np.ascontiguousarray(a).tobytes() for a in arrays)
+    """The exact bytes of `arrays` (numpy arrays), as one key (for a call site
+    whose arrays have fixed dtypes and shapes, so that equal keys mean equal
+    arrays)."""
+    return b"".join([a.tobytes() for a in arrays])  # tobytes is in C order
