@@ -30,7 +30,6 @@ Without the plant model (a user's own diagram), use `RobustFixedTimeController`
 with any Drake integrator: same solution, at a much higher cost.
 """
 
-import copy
 import dataclasses
 
 import numpy as np
@@ -55,7 +54,9 @@ from systems.event_driven.integration import (
     EventDrivenIntegration,
     ValidatedIntegration,
 )
+from systems.event_driven.last_value import ArraysKey, LastValue
 from systems.event_driven.observer_modes import ObserverEvent
+from systems.event_driven.small_linalg import Solve
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
@@ -84,6 +85,14 @@ class EventDrivenLoopModes:
             observer_modes.ObserverModes.AllFree(n),
             arrival_modes.ArrivalModes.AllMoving(n),
         )
+
+    def Copy(self) -> "EventDrivenLoopModes":
+        return EventDrivenLoopModes(self.observer.Copy(), self.arrival.Copy())
+
+    def __deepcopy__(self, memo) -> "EventDrivenLoopModes":
+        # Drake clones the abstract state at every step (Value.Clone is a
+        # deepcopy): the same copy, without deepcopy's generic walk.
+        return self.Copy()
 
 
 @dataclasses.dataclass
@@ -170,6 +179,10 @@ class EventDrivenRobustLoop(LeafSystem):
             AbstractValue.Make(AffineAccelerationRate(zero, zero, 1.0)),
         )
         self.DeclareContinuousState(2 * n)
+        # Drake recomputes the solution at unchanged inputs about once per step
+        # (`LastValue`: the recent keys cover the repeats of a witness isolation).
+        self._last_solution = LastValue(8)
+        self._blocks = {}  # `_Blocks`
         self._modes = self.DeclareAbstractState(
             AbstractValue.Make(EventDrivenLoopModes.Initial(n))
         )
@@ -303,17 +316,28 @@ class EventDrivenRobustLoop(LeafSystem):
         c = CalcLumpedDisturbance(model.offset + K @ tau, u + a_d)
         S = modes.observer.sliding
         if S.all():  # the usual case once the observer has converged
-            deltahat = np.linalg.solve(G, c)
+            deltahat = Solve(G, c)
         else:
             deltahat = deltahat_state.copy()
             if S.any():
-                F = ~S
-                rhs = c[S] - G[np.ix_(S, F)] @ deltahat[F]
-                deltahat[S] = np.linalg.solve(G[np.ix_(S, S)], rhs)
+                sliding_rows, free_columns, sliding_columns = self._Blocks(S)
+                rhs = c[S] - G[sliding_rows, free_columns] @ deltahat[~S]
+                deltahat[S] = Solve(G[sliding_rows, sliding_columns], rhs)
         tau_c = CalcRobustTorque(M, tau, deltahat)
         delta = c + deltahat - G @ deltahat
         vdot = model.offset + K @ tau_c
         return _Solution(q_e, v_e, u, tau, deltahat, tau_c, delta, vdot)
+
+    def _Blocks(self, S: np.ndarray) -> tuple:
+        """np.ix_'s index arrays of the blocks (S, ~S) and (S, S) of a matrix,
+        remembered per sliding set (indexing with the same arrays gives the
+        same arrays, in the same memory order, so the same products)."""
+        key = S.tobytes()
+        blocks = self._blocks.get(key)
+        if blocks is None:
+            rows, free = np.ix_(S, ~S)
+            blocks = self._blocks[key] = (rows, free, np.ix_(S, S)[1])
+        return blocks
 
     def _Inputs(self, context: Context):
         return (
@@ -325,12 +349,16 @@ class EventDrivenRobustLoop(LeafSystem):
         )
 
     def _CalcSolution(self, context: Context, value: AbstractValue) -> None:
+        inputs = self._Inputs(context)
+        deltahat = self._state(context)[1]
+        model = self._model.Eval(context)
+        modes = self.GetModes(context)
+        # Everything _Solve reads.
+        key = ArraysKey(*inputs, deltahat, model.offset, model.gain,
+                        modes.observer.sliding, modes.arrival.arrived)  # fmt: skip
         value.set_value(
-            self._Solve(
-                *self._Inputs(context),
-                self._state(context)[1],
-                self._model.Eval(context),
-                self.GetModes(context),
+            self._last_solution.Get(
+                key, lambda: self._Solve(*inputs, deltahat, model, modes)
             )
         )
 
@@ -401,7 +429,7 @@ class EventDrivenRobustLoop(LeafSystem):
         """d delta_i / dt with coordinate i sliding (the other coordinates as in
         `modes`), the rate the equivalent sgn must balance (it is -2 / mu2 times
         it), and the solution with coordinate i sliding."""
-        candidate = copy.deepcopy(modes)
+        candidate = modes.Copy()
         candidate.observer.sliding[i] = True
         solution = self._SolveIn(context, candidate)
         return float(self._DeltaRate(context, candidate, solution)[i]), solution
@@ -528,7 +556,7 @@ class EventDrivenRobustLoop(LeafSystem):
     def _StateModes(self, state: State) -> EventDrivenLoopModes:
         """A copy of the modes in `state` (an event's, with the changes of the
         events handled before it)."""
-        return copy.deepcopy(state.get_abstract_state(int(self._modes)).get_value())
+        return state.get_abstract_state(int(self._modes)).get_value().Copy()
 
     def _SetModes(self, state: State, modes: EventDrivenLoopModes):
         state.get_mutable_abstract_state(int(self._modes)).set_value(modes)
@@ -623,7 +651,7 @@ class EventDrivenRobustLoop(LeafSystem):
         arrival = arrival_modes.PerStepArrivalTransition(modes.arrival, arriving)
         if arrival is None:
             return EventStatus.DidNothing()
-        modes = copy.deepcopy(modes)
+        modes = modes.Copy()
         modes.arrival = arrival
         return self._SetModes(state, modes)
 
