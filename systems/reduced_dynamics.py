@@ -168,6 +168,7 @@ class ReducedDynamics(ReducedModel):
         self._context = plant.CreateDefaultContext()
         self._q_full = plant.GetPositions(self._context).copy()
         self._v_full = np.zeros(plant.num_velocities())
+        self._memo_key, self._memo = None, None
         # Index sets as slices where they are contiguous (the usual case), since
         # fancy indexing dominates the cost of these small computations.
         self._rs, self._ts = _as_slice(self._r), _as_slice(self._t)
@@ -309,13 +310,26 @@ class ReducedDynamics(ReducedModel):
     def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
         """As CalcMassMatrixAndBiasTerm, for callers that guarantee q, v are float
         arrays of size n (the systems of this package: their ports are sized)."""
+        # One-entry memo: the systems of a closed loop evaluate the nominal model
+        # at the same (q, v) several times per step (e.g. a sampled controller and
+        # the lumped-disturbance monitor); the terms are a function of (q, v) only.
+        key = q.tobytes() + v.tobytes()
+        if key == self._memo_key:
+            M_star, bias = self._memo
+            return M_star.copy(), bias.copy()
         M = self._set_positions(q)
-        self._plant.SetVelocities(self._context, self._zero_momentum_velocity(M, v))
-        c = self._plant.CalcBiasTerm(self._context)
         M_tr = M[self._TR]
-        M_star = M[self._RR] - (M_tr.T @ M_tr) / self._translation_mass
-        bias = c[self._rs] - (M_tr.T @ c[self._ts]) / self._translation_mass
-        return M_star, bias
+        m = self._translation_mass
+        v_full = self._v_full
+        v_full[self._rs] = v
+        v_full[self._ts] = -(M_tr @ v) / m
+        self._plant.SetVelocities(self._context, v_full)
+        c = self._plant.CalcBiasTerm(self._context)
+        M_tr_T = M_tr.T
+        M_star = M[self._RR] - (M_tr_T @ M_tr) / m
+        bias = c[self._rs] - (M_tr_T @ c[self._ts]) / m
+        self._memo_key, self._memo = key, (M_star, bias)
+        return M_star.copy(), bias.copy()
 
     def CalcBiasTerm(self, q, v) -> np.ndarray:
         """C*(q, v) v, (n,): Coriolis and centrifugal terms of the reduced model."""

@@ -88,14 +88,16 @@ def ImplicitObserverStep(
     T = period
     threshold = 0.5 * T * T * p.mu2
     w = vhat_e - v_e_now + T * (drift + deltahat)
-    e = np.zeros_like(w)
-    s = np.empty_like(w)
-    for i, wi in enumerate(w):
+    n = len(w)
+    e = [0.0] * n
+    s = [0.0] * n
+    for i, wi in enumerate(w.tolist()):
         if abs(wi) <= threshold:
             s[i] = wi / threshold
         else:
-            s[i] = math.copysign(1.0, wi)
-            e[i] = s[i] * _SolveMagnitude(p, T, abs(wi) - threshold) ** 2
+            s[i] = si = math.copysign(1.0, wi)
+            e[i] = si * _SolveMagnitude(p, T, abs(wi) - threshold) ** 2
+    e, s = np.array(e), np.array(s)
     _, disturbance_step = CalcObserverInjection(p, e, s, scale=T)
     deltahat_next = deltahat - disturbance_step
     return v_e_now + e, deltahat_next, s
@@ -189,10 +191,12 @@ class SampledRobustFixedTimeController(LeafSystem):
         values[: 2 * n] = ObserverEstimateVector(n, vhat_e=vhat_e, deltahat=deltahat)
         context.SetDiscreteState(int(self._state), values)
 
-    def _Torque(self, context: Context, deltahat: np.ndarray):
-        """(tau_c, drift) at the current measurement and estimate."""
+    def _Torque(self, context: Context, deltahat: np.ndarray, v=None):
+        """(tau_c, drift) at the current measurement and estimate (`v`: the v
+        input's value, if the caller has evaluated it already)."""
         q = EvalFiniteInput(self, self._q, context)
-        v = EvalFiniteInput(self, self._v, context)
+        if v is None:
+            v = EvalFiniteInput(self, self._v, context)
         a_d = self._a_d.Eval(context)
         M, bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)
         u = CalcFixedTimePDAcceleration(
@@ -204,9 +208,12 @@ class SampledRobustFixedTimeController(LeafSystem):
         return tau_c, drift
 
     def _Write(self, discrete_state: DiscreteValues, vhat_e, deltahat, tau_c, drift):
-        discrete_state.get_mutable_vector(int(self._state)).SetFromVector(
-            np.concatenate([vhat_e, deltahat, tau_c, drift])
-        )
+        n = self._n
+        values = discrete_state.get_mutable_vector(int(self._state)).get_mutable_value()
+        values[:n] = vhat_e
+        values[n : 2 * n] = deltahat
+        values[2 * n : 3 * n] = tau_c
+        values[3 * n :] = drift
 
     def _Initialize(self, context: Context, discrete_state: DiscreteValues):
         vhat_e, deltahat = self._Block(context, 0), self._Block(context, 1)
@@ -214,10 +221,12 @@ class SampledRobustFixedTimeController(LeafSystem):
         return EventStatus.Succeeded()
 
     def _Sample(self, context: Context, discrete_state: DiscreteValues):
-        v_e = EvalFiniteInput(self, self._v, context) - self._v_d.Eval(context)
+        n = self._n
+        state = context.get_discrete_state(self._state).value()
+        v = EvalFiniteInput(self, self._v, context)
         vhat_e, deltahat, _ = ImplicitObserverStep(
-            self._observer, self._period, self._Block(context, 0),
-            self._Block(context, 1), self._Block(context, 3), v_e,
+            self._observer, self._period, state[:n], state[n : 2 * n],
+            state[3 * n :], v - self._v_d.Eval(context),
         )  # fmt: skip
-        self._Write(discrete_state, vhat_e, deltahat, *self._Torque(context, deltahat))
+        self._Write(discrete_state, vhat_e, deltahat, *self._Torque(context, deltahat, v))
         return EventStatus.Succeeded()
