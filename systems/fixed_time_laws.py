@@ -123,11 +123,14 @@ def CalcFixedTimePDAcceleration(
     of (18): -(k1 sig^a1(q_e) + k2 sig^a2(v_e) + h1 sig^b1(q_e) + h2 sig^b2(v_e)).
     `exponents` may pass p.Exponents() precomputed."""
     alpha1, alpha2, beta1, beta2 = exponents or p.Exponents()
+    # sig^a(x) = |x|^a sgn(x) (`sig`), with |q_e| and |v_e| taken once.
+    abs_q, abs_v = np.abs(q_e), np.abs(v_e)
+    copysign = np.copysign
     return -(
-        p.k1 * sig(q_e, alpha1)
-        + p.k2 * sig(v_e, alpha2)
-        + p.h1 * sig(q_e, beta1)
-        + p.h2 * sig(v_e, beta2)
+        p.k1 * copysign(abs_q**alpha1, q_e)
+        + p.k2 * copysign(abs_v**alpha2, v_e)
+        + p.h1 * copysign(abs_q**beta1, q_e)
+        + p.h2 * copysign(abs_v**beta2, v_e)
     )
 
 
@@ -157,13 +160,30 @@ def CalcObserverInjection(
     held sign in {-1, +1} (the event-driven observer's free mode), or the value
     selected from the set-valued Sgn (the implicit sampled-data step)."""
     g = p.gamma
+    abs_v = np.abs(v_tilde)
+    velocity = (scale * p.mu1) * (
+        np.copysign(abs_v**0.5, v_tilde) + g * np.copysign(abs_v**1.5, v_tilde)
+    )
+    return velocity, CalcObserverDisturbanceInjection(p, v_tilde, sign, scale, abs_v)
+
+
+def CalcObserverDisturbanceInjection(
+    p: FixedTimeObserverParameters,
+    v_tilde: np.ndarray,
+    sign: np.ndarray | None = None,
+    scale: float = 1.0,
+    abs_v_tilde: np.ndarray | None = None,
+) -> np.ndarray:
+    """The second term of `CalcObserverInjection` alone (the disturbance
+    estimate's injection of (27)): scale mu2 (1/2 sgn + 2 gamma sig + 3/2
+    gamma^2 sig^2) at vtilde_e; `abs_v_tilde` may pass |vtilde_e| precomputed."""
+    g = p.gamma
     if sign is None:
         sign = np.sign(v_tilde)
-    velocity = (scale * p.mu1) * (sig(v_tilde, 0.5) + g * sig(v_tilde, 1.5))
-    disturbance = (scale * p.mu2) * (
-        0.5 * sign + 2 * g * v_tilde + 1.5 * g * g * sig(v_tilde, 2.0)
+    abs_v = np.abs(v_tilde) if abs_v_tilde is None else abs_v_tilde
+    return (scale * p.mu2) * (
+        0.5 * sign + 2 * g * v_tilde + 1.5 * g * g * np.copysign(abs_v**2.0, v_tilde)
     )
-    return velocity, disturbance
 
 
 def CalcObserverRates(

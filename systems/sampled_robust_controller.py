@@ -40,7 +40,7 @@ from systems.arguments import (
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
-    CalcObserverInjection,
+    CalcObserverDisturbanceInjection,
     CalcRobustTorque,
     FixedTimeObserverParameters,
     FixedTimePDParameters,
@@ -48,6 +48,20 @@ from systems.fixed_time_laws import (
 from systems.nominal_terms import EvalFiniteInput
 from systems.ports import DeclareTrackingInputs
 from systems.reduced_model import ReducedModel, RequireReducedModel
+
+try:  # the gufunc behind np.linalg.solve, without its per-call Python overhead
+    from numpy.linalg import _umath_linalg
+
+    def _Solve(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """np.linalg.solve(M, b) for a float (n, n) M and (n,) b (bit for bit the
+        same LAPACK call); a singular or non-finite M is refused."""
+        x = _umath_linalg.solve1(M, b, signature="dd->d")
+        if not math.isfinite(x.sum()):
+            return np.linalg.solve(M, b)  # raises LinAlgError if M is singular
+        return x
+
+except ImportError:  # pragma: no cover (a numpy without the private module)
+    _Solve = np.linalg.solve
 
 
 def _SolveMagnitude(p: FixedTimeObserverParameters, period: float, r: float) -> float:
@@ -98,7 +112,7 @@ def ImplicitObserverStep(
             s[i] = si = math.copysign(1.0, wi)
             e[i] = si * _SolveMagnitude(p, T, abs(wi) - threshold) ** 2
     e, s = np.array(e), np.array(s)
-    _, disturbance_step = CalcObserverInjection(p, e, s, scale=T)
+    disturbance_step = CalcObserverDisturbanceInjection(p, e, s, scale=T)
     deltahat_next = deltahat - disturbance_step
     return v_e_now + e, deltahat_next, s
 
@@ -156,11 +170,15 @@ class SampledRobustFixedTimeController(LeafSystem):
         )
         ticket = {self.discrete_state_ticket(self._state)}
         self._outputs = {}
+        group = self._state
         for k, name in ((2, "tau_c"), (1, "deltahat"), (0, "vhat_e")):
+            block = slice(k * n, (k + 1) * n)
             self._outputs[name] = self.DeclareVectorOutputPort(
                 name,
                 n,
-                lambda context, out, k=k: out.SetFromVector(self._Block(context, k)),
+                lambda context, out, block=block: out.SetFromVector(
+                    context.get_discrete_state(group).value()[block]
+                ),
                 prerequisites_of_calc=ticket,
             )
 
@@ -191,20 +209,20 @@ class SampledRobustFixedTimeController(LeafSystem):
         values[: 2 * n] = ObserverEstimateVector(n, vhat_e=vhat_e, deltahat=deltahat)
         context.SetDiscreteState(int(self._state), values)
 
-    def _Torque(self, context: Context, deltahat: np.ndarray, v=None):
-        """(tau_c, drift) at the current measurement and estimate (`v`: the v
-        input's value, if the caller has evaluated it already)."""
+    def _Torque(self, context: Context, deltahat: np.ndarray, v=None, v_e=None):
+        """(tau_c, drift) at the current measurement and estimate (`v`, `v_e`:
+        the v input's value and v - v_d, if the caller has evaluated them)."""
         q = EvalFiniteInput(self, self._q, context)
         if v is None:
             v = EvalFiniteInput(self, self._v, context)
+            v_e = v - self._v_d.Eval(context)
         a_d = self._a_d.Eval(context)
         M, bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)
         u = CalcFixedTimePDAcceleration(
-            self._pd, q - self._q_d.Eval(context), v - self._v_d.Eval(context),
-            self._exponents,
-        )  # fmt: skip
+            self._pd, q - self._q_d.Eval(context), v_e, self._exponents
+        )
         tau_c = CalcRobustTorque(M, CalcComputedTorque(M, bias, u, a_d), deltahat)
-        drift = np.linalg.solve(M, tau_c - bias) - a_d
+        drift = _Solve(M, tau_c - bias) - a_d
         return tau_c, drift
 
     def _Write(self, discrete_state: DiscreteValues, vhat_e, deltahat, tau_c, drift):
@@ -224,9 +242,11 @@ class SampledRobustFixedTimeController(LeafSystem):
         n = self._n
         state = context.get_discrete_state(self._state).value()
         v = EvalFiniteInput(self, self._v, context)
+        v_e = v - self._v_d.Eval(context)
         vhat_e, deltahat, _ = ImplicitObserverStep(
             self._observer, self._period, state[:n], state[n : 2 * n],
-            state[3 * n :], v - self._v_d.Eval(context),
+            state[3 * n :], v_e,
         )  # fmt: skip
-        self._Write(discrete_state, vhat_e, deltahat, *self._Torque(context, deltahat, v))
+        tau_c, drift = self._Torque(context, deltahat, v, v_e)
+        self._Write(discrete_state, vhat_e, deltahat, tau_c, drift)
         return EventStatus.Succeeded()

@@ -54,6 +54,14 @@ class TrackingMetrics(LeafSystem):
         self._q_d = self.DeclareVectorInputPort("q_d", size)
         self._v_d = self.DeclareVectorInputPort("v_d", size)
         self.DeclareContinuousState(4 * size)
+        self._rates = np.zeros(4 * size)
+        n = size
+        self._slots = (
+            self._rates[:n],
+            self._rates[n : 2 * n],
+            self._rates[: 2 * n],
+            self._rates[2 * n :],
+        )
         self._integrals = self.DeclareVectorOutputPort(
             "integrals",
             4 * size,
@@ -86,11 +94,14 @@ class TrackingMetrics(LeafSystem):
     def DoCalcTimeDerivatives(
         self, context: Context, derivatives: ContinuousState
     ) -> None:
-        q_e, v_e = (np.abs(x) for x in self._errors(context))
-        t = context.get_time() - self._start_time
-        derivatives.get_mutable_vector().SetFromVector(
-            np.concatenate([q_e, v_e, t * q_e, t * v_e])
-        )
+        # [|q_e|; |v_e|; t |q_e|; t |v_e|] in a preallocated buffer (these
+        # derivatives are evaluated at every stage of every step).
+        q_slot, v_slot, errors, weighted = self._slots
+        np.subtract(self._q.Eval(context), self._q_d.Eval(context), out=q_slot)
+        np.subtract(self._v.Eval(context), self._v_d.Eval(context), out=v_slot)
+        np.abs(errors, out=errors)
+        np.multiply(context.get_time() - self._start_time, errors, out=weighted)
+        derivatives.get_mutable_vector().SetFromVector(self._rates)
 
     def GetIntegrals(self, context: Context) -> dict[str, np.ndarray]:
         """{"iae_q", "iae_v", "itae_q", "itae_v"}: each (n,), at `context`'s time."""
