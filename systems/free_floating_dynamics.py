@@ -53,7 +53,12 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
 from systems.free_flying_plant import MakeFreeFlyingPlant
-from systems.reduced_dynamics import ArmJoints, RequireFreeFlyerPlant, _as_vector
+from systems.reduced_dynamics import (
+    ArmJoints,
+    RequireFreeFlyerPlant,
+    TermsMemo,
+    _as_vector,
+)
 from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
 from systems.rpy_reduced_dynamics import (
     PITCH_COS_TOLERANCE,
@@ -75,6 +80,7 @@ class FreeFloatingReducedDynamics(ReducedModel):
 
     def __init__(self, plant: MultibodyPlant):
         base = RequireFreeFlyerPlant(plant, "FreeFloatingReducedDynamics")
+        self._memo = TermsMemo(lambda q, v: self.CalcMassMatrixAndBiasTerm(q, v))
         if base.type_name() != "rpy_floating":
             raise ValueError(
                 f"base joint {base.name()!r} is a {base.type_name()} joint; "
@@ -202,7 +208,7 @@ class FreeFloatingReducedDynamics(ReducedModel):
     def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
         """As CalcMassMatrixAndBiasTerm at the zero base pose (H* and C* v do
         not depend on it), for callers that guarantee float arrays of size n."""
-        return self.CalcMassMatrixAndBiasTerm(q, v)
+        return self._memo(q, v)
 
     def CalcBiasTerm(self, q_m, v_m, *, base_pose=None) -> np.ndarray:
         """C*(q_m, v_m) v_m, (n,)."""

@@ -133,6 +133,28 @@ def ArmJoints(plant: MultibodyPlant, base: Joint) -> tuple[list, list, list]:
     return joint_q, joint_v, names
 
 
+class TermsMemo:
+    """A one-entry memo of a model's (M, C v) at (q, v) (float arrays): the
+    systems of a closed loop evaluate their model at the same (q, v) several
+    times per step (a sampled controller's update and the lumped-disturbance
+    monitor's output at a sample, for one), and the terms are a function of
+    (q, v) only. Returns copies, so that callers may modify them."""
+
+    def __init__(self, compute):
+        self._compute = compute
+        self._key = None
+        self._value = None
+
+    def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        key = q.tobytes() + v.tobytes()
+        if key != self._key:
+            self._value = self._compute(q, v)
+            self._key = key
+        M, bias = self._value
+        return M.copy(), bias.copy()
+
+
 class ReducedDynamics(ReducedModel):
     """Reduced (zero linear momentum) dynamics M*(q), C*(q, v) v of a free flyer.
 
@@ -168,7 +190,7 @@ class ReducedDynamics(ReducedModel):
         self._context = plant.CreateDefaultContext()
         self._q_full = plant.GetPositions(self._context).copy()
         self._v_full = np.zeros(plant.num_velocities())
-        self._memo_key, self._memo = None, None
+        self._memo = TermsMemo(self._Terms)
         # Index sets as slices where they are contiguous (the usual case), since
         # fancy indexing dominates the cost of these small computations.
         self._rs, self._ts = _as_slice(self._r), _as_slice(self._t)
@@ -310,13 +332,9 @@ class ReducedDynamics(ReducedModel):
     def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
         """As CalcMassMatrixAndBiasTerm, for callers that guarantee q, v are float
         arrays of size n (the systems of this package: their ports are sized)."""
-        # One-entry memo: the systems of a closed loop evaluate the nominal model
-        # at the same (q, v) several times per step (e.g. a sampled controller and
-        # the lumped-disturbance monitor); the terms are a function of (q, v) only.
-        key = q.tobytes() + v.tobytes()
-        if key == self._memo_key:
-            M_star, bias = self._memo
-            return M_star.copy(), bias.copy()
+        return self._memo(q, v)
+
+    def _Terms(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         M = self._set_positions(q)
         M_tr = M[self._TR]
         m = self._translation_mass
@@ -328,8 +346,7 @@ class ReducedDynamics(ReducedModel):
         M_tr_T = M_tr.T
         M_star = M[self._RR] - (M_tr_T @ M_tr) / m
         bias = c[self._rs] - (M_tr_T @ c[self._ts]) / m
-        self._memo_key, self._memo = key, (M_star, bias)
-        return M_star.copy(), bias.copy()
+        return M_star, bias
 
     def CalcBiasTerm(self, q, v) -> np.ndarray:
         """C*(q, v) v, (n,): Coriolis and centrifugal terms of the reduced model."""

@@ -34,7 +34,7 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
 from systems.free_flying_plant import MakeFreeFlyingPlant
-from systems.reduced_dynamics import ReducedDynamics, _as_vector
+from systems.reduced_dynamics import ReducedDynamics, TermsMemo, _as_vector
 from systems.reduced_model import ReducedModel
 
 #: States with |cos(pitch)| below this are refused (the roll-pitch-yaw
@@ -77,6 +77,7 @@ class RpyReducedDynamics(ReducedModel):
 
     def __init__(self, plant: MultibodyPlant):
         self._reduced = ReducedDynamics(plant)
+        self._memo = TermsMemo(self._Terms)
         base = self._reduced.base_joint()
         if base.type_name() != "rpy_floating":
             raise ValueError(
@@ -168,7 +169,7 @@ class RpyReducedDynamics(ReducedModel):
         """As CalcMassMatrixAndBiasTerm for float arrays of size n (the
         systems' sized ports); the attitude singularity is still refused."""
         self._CheckPitch(q[1])
-        return self._Terms(q, v)
+        return self._memo(q, v)
 
     def CalcMassMatrix(self, q) -> np.ndarray:
         """M(q), (n, n), symmetric positive definite."""
