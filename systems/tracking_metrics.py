@@ -86,11 +86,6 @@ class TrackingMetrics(LeafSystem):
     def get_integrals_output_port(self) -> OutputPort:
         return self._integrals
 
-    def _errors(self, context: Context):
-        q_e = self._q.Eval(context) - self._q_d.Eval(context)
-        v_e = self._v.Eval(context) - self._v_d.Eval(context)
-        return q_e, v_e
-
     def DoCalcTimeDerivatives(
         self, context: Context, derivatives: ContinuousState
     ) -> None:
