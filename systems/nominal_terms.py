@@ -8,8 +8,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import CacheEntry, InputPort, LeafSystem, ValueProducer
 
-from systems.event_driven.small_linalg import Solve
 from systems.reduced_model import ReducedModel
+from systems.small_linalg import Solve
 
 
 @dataclasses.dataclass

@@ -11,10 +11,10 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
 from systems.arguments import RequireFinitePositive
 from systems.event_driven.integration import EventDrivenIntegration
-from systems.event_driven.last_value import ArraysKey, LastValue
-from systems.event_driven.small_linalg import Inverse
+from systems.last_value import ArraysKey, LastValue
 from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_model import ReducedModel, RequireReducedModel
+from systems.small_linalg import Inverse
 
 
 @dataclasses.dataclass

@@ -32,6 +32,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Joint
 
 from systems.free_flying_plant import MakeFreeFlyingPlant
+from systems.last_value import ArraysKey, LastValue
 from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
 
 _SUPPORTED_BASE_JOINTS = ("planar", "rpy_floating")
@@ -142,16 +143,11 @@ class TermsMemo:
 
     def __init__(self, compute):
         self._compute = compute
-        self._key = None
-        self._value = None
+        self._last = LastValue(size=1)
 
     def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
-        key = q.tobytes() + v.tobytes()
-        if key != self._key:
-            self._value = self._compute(q, v)
-            self._key = key
-        M, bias = self._value
+        M, bias = self._last.Get(ArraysKey(q, v), lambda: self._compute(q, v))
         return M.copy(), bias.copy()
 
 

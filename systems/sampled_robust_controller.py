@@ -48,20 +48,7 @@ from systems.fixed_time_laws import (
 from systems.nominal_terms import EvalFiniteInput
 from systems.ports import DeclareTrackingInputs
 from systems.reduced_model import ReducedModel, RequireReducedModel
-
-try:  # the gufunc behind np.linalg.solve, without its per-call Python overhead
-    from numpy.linalg import _umath_linalg
-
-    def _Solve(M: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """np.linalg.solve(M, b) for a float (n, n) M and (n,) b (bit for bit the
-        same LAPACK call); a singular or non-finite M is refused."""
-        x = _umath_linalg.solve1(M, b, signature="dd->d")
-        if not math.isfinite(x.sum()):
-            return np.linalg.solve(M, b)  # raises LinAlgError if M is singular
-        return x
-
-except ImportError:  # pragma: no cover (a numpy without the private module)
-    _Solve = np.linalg.solve
+from systems.small_linalg import Solve
 
 
 def _SolveMagnitude(p: FixedTimeObserverParameters, period: float, r: float) -> float:
@@ -222,7 +209,7 @@ class SampledRobustFixedTimeController(LeafSystem):
             self._pd, q - self._q_d.Eval(context), v_e, self._exponents
         )
         tau_c = CalcRobustTorque(M, CalcComputedTorque(M, bias, u, a_d), deltahat)
-        drift = _Solve(M, tau_c - bias) - a_d
+        drift = Solve(M, tau_c - bias) - a_d
         return tau_c, drift
 
     def _Write(self, discrete_state: DiscreteValues, vhat_e, deltahat, tau_c, drift):

@@ -19,7 +19,6 @@ from systems.fixed_time_laws import (
 from systems.free_floating_dynamics import FreeFloatingReducedDynamics
 from systems.reduced_dynamics import ReducedDynamics
 from systems.rpy_reduced_dynamics import RpyReducedDynamics
-from systems.sampled_robust_controller import _Solve
 from systems.tracking_metrics import TrackingMetrics
 
 MODELS = {
@@ -95,16 +94,6 @@ def test_laws_are_the_elementwise_sig_expressions_bit_for_bit():
                 CalcObserverDisturbanceInjection(observer, v_e, sign, period),
                 disturbance,
             )
-
-
-def test_sampled_controller_solve_is_numpy_solve_and_refuses_singular():
-    rng = np.random.default_rng(2)
-    for _ in range(200):
-        A = rng.standard_normal((3, 3))
-        M, b = A @ A.T + 0.1 * np.eye(3), rng.standard_normal(3)
-        np.testing.assert_array_equal(_Solve(M, b), np.linalg.solve(M, b))
-    with pytest.raises(np.linalg.LinAlgError), np.errstate(invalid="ignore"):
-        _Solve(np.zeros((3, 3)), np.ones(3))
 
 
 def test_tracking_metrics_derivatives_are_the_integrands():

@@ -5,8 +5,9 @@ it exactly (the plant's acceleration map is an input), not controllers to deploy
 - observer_modes.py: the observer's modes (27), events and transitions.
 - arrival_modes.py: the fixed-time law's arrival and departure modes.
 - robust_loop.py: `EventDrivenRobustLoop`, the law (30) with both mode logics.
-- last_value.py: `LastValue`, results reused when Drake recomputes a cache
-  entry at unchanged inputs.
-- small_linalg.py: numpy.linalg.inv and solve of small matrices without the
-  wrappers' overhead (the same results).
+
+Shared with the other systems: systems/last_value.py (`LastValue`, results
+reused when Drake recomputes a cache entry at unchanged inputs) and
+systems/small_linalg.py (numpy.linalg.inv and solve of small matrices without
+the wrappers' overhead, the same results).
 """

@@ -54,9 +54,7 @@ from systems.event_driven.integration import (
     EventDrivenIntegration,
     ValidatedIntegration,
 )
-from systems.event_driven.last_value import ArraysKey, LastValue
 from systems.event_driven.observer_modes import ObserverEvent
-from systems.event_driven.small_linalg import Solve
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
@@ -65,10 +63,12 @@ from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
 )
+from systems.last_value import ArraysKey, LastValue
 from systems.nominal_terms import EvalFiniteInput
 from systems.plant_acceleration_model import AffineAcceleration, AffineAccelerationRate
 from systems.ports import DeclareTrackingInputs
 from systems.reduced_model import ReducedModel, RequireReducedModel
+from systems.small_linalg import Solve
 
 
 @dataclasses.dataclass

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from systems.event_driven.arrival_modes import ArrivalModes
-from systems.event_driven.last_value import ArraysKey, LastValue
 from systems.event_driven.observer_modes import ObserverModes
 from systems.event_driven.robust_loop import EventDrivenLoopModes
-from systems.event_driven.small_linalg import Inverse, Solve
+from systems.last_value import ArraysKey, LastValue
+from systems.small_linalg import Inverse, Solve
 
 
 def _Matrices(n: int, count: int = 200):

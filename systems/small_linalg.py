@@ -1,6 +1,6 @@
 """`Inverse` and `Solve`: numpy.linalg.inv and numpy.linalg.solve of the small
-float matrices of the event-driven loop, without the wrappers' per-call
-overhead.
+float matrices of the controllers and the event-driven loop, without the
+wrappers' per-call overhead.
 
 numpy.linalg.inv and solve check and convert their arguments, then call a LAPACK
 gufunc; on a 3 x 3 float64 matrix the checks cost more than the factorization
