@@ -123,29 +123,18 @@ def AddDesiredTrajectory(
     p.set_default_integral_value(amplitude * np.sin(angle))
     w = builder.AddNamedSystem("desired_velocity", Integrator(size))
     w.set_default_integral_value(amplitude * frequency * np.cos(angle))
-    eye = np.eye(size)
-    rate, square = filter_rate * eye, filter_rate**2 * eye
-    # a_d from [p, w, q_s, v_s, a_s]; j_d from [w, v_s, a_d, a_s].
-    inputs = builder.AddNamedSystem(
-        "desired_acceleration_inputs", Multiplexer([size] * 5)
-    )
-    acceleration = builder.AddNamedSystem(
-        "desired_acceleration",
-        MatrixGain(np.hstack([-square, -2 * rate, square, 2 * rate, eye])),
-    )
+    acceleration = _AddFilteredAcceleration(
+        builder, size, filter_rate, p, w,
+        [sine.GetOutputPort(name) for name in ("y0", "y1", "y2")],
+    )  # fmt: skip
+    rate, square = filter_rate * np.eye(size), filter_rate**2 * np.eye(size)
+    # j_d from [w, v_s, a_d, a_s].
     jerk_inputs = builder.AddNamedSystem("desired_jerk_inputs", Multiplexer([size] * 4))
     jerk = builder.AddNamedSystem(
         "desired_jerk",
         MatrixGain(np.hstack([-square, square - np.diag(np.square(frequency)),
                               -2 * rate, 2 * rate])),
     )  # fmt: skip
-    for k, port in enumerate((p.get_output_port(), w.get_output_port(),
-                              sine.GetOutputPort("y0"), sine.GetOutputPort("y1"),
-                              sine.GetOutputPort("y2"))):  # fmt: skip
-        builder.Connect(port, inputs.get_input_port(k))
-    builder.Connect(inputs.get_output_port(), acceleration.get_input_port())
-    builder.Connect(w.get_output_port(), p.get_input_port())
-    builder.Connect(acceleration.get_output_port(), w.get_input_port())
     for k, port in enumerate((w.get_output_port(), sine.GetOutputPort("y1"),
                               acceleration.get_output_port(),
                               sine.GetOutputPort("y2"))):  # fmt: skip
@@ -160,6 +149,33 @@ def AddDesiredTrajectory(
         acceleration.get_output_port(),
         jerk.get_output_port(),
     )
+
+
+def _AddFilteredAcceleration(
+    builder: DiagramBuilder, size: int, filter_rate: float, position, velocity,
+    reference: list,
+):  # fmt: skip
+    """The filter both moving trajectories integrate: a_d = a_s - w^2 (position
+    - q_s) - 2 w (velocity - v_s) (a Multiplexer and a MatrixGain
+    "desired_acceleration"), with `position`' = `velocity` (Integrators) and
+    `velocity`' = a_d; `reference` = the exact [q_s, v_s, a_s] ports. Returns
+    the MatrixGain."""
+    eye = np.eye(size)
+    rate, square = filter_rate * eye, filter_rate**2 * eye
+    inputs = builder.AddNamedSystem(
+        "desired_acceleration_inputs", Multiplexer([size] * 5)
+    )
+    acceleration = builder.AddNamedSystem(
+        "desired_acceleration",
+        MatrixGain(np.hstack([-square, -2 * rate, square, 2 * rate, eye])),
+    )
+    ports = [position.get_output_port(), velocity.get_output_port(), *reference]
+    for k, port in enumerate(ports):
+        builder.Connect(port, inputs.get_input_port(k))
+    builder.Connect(inputs.get_output_port(), acceleration.get_input_port())
+    builder.Connect(velocity.get_output_port(), position.get_input_port())
+    builder.Connect(acceleration.get_output_port(), velocity.get_input_port())
+    return acceleration
 
 
 def MoveProfile(config: DesiredTrajectory) -> PiecewisePolynomial:
@@ -209,26 +225,17 @@ def _AddDesiredMove(
     q.set_default_integral_value(trajectory.value(start_time).ravel())
     v = builder.AddNamedSystem("desired_velocity", Integrator(size))
     v.set_default_integral_value(trajectory.EvalDerivative(start_time, 1).ravel())
+    acceleration = _AddFilteredAcceleration(
+        builder, size, filter_rate, q, v, [q_s, v_s, a_s]
+    )
     eye = np.eye(size)
     rate, square = filter_rate * eye, filter_rate**2 * eye
-    # a_d from [q_d, v_d, q_s, v_s, a_s]; j_d from [v_d, v_s, a_d, a_s, j_s].
-    inputs = builder.AddNamedSystem(
-        "desired_acceleration_inputs", Multiplexer([size] * 5)
-    )
-    acceleration = builder.AddNamedSystem(
-        "desired_acceleration",
-        MatrixGain(np.hstack([-square, -2 * rate, square, 2 * rate, eye])),
-    )
+    # j_d from [v_d, v_s, a_d, a_s, j_s].
     jerk_inputs = builder.AddNamedSystem("desired_jerk_inputs", Multiplexer([size] * 5))
     jerk = builder.AddNamedSystem(
         "desired_jerk",
         MatrixGain(np.hstack([-square, square, -2 * rate, 2 * rate, eye])),
     )
-    for k, port in enumerate((q.get_output_port(), v.get_output_port(), q_s, v_s, a_s)):
-        builder.Connect(port, inputs.get_input_port(k))
-    builder.Connect(inputs.get_output_port(), acceleration.get_input_port())
-    builder.Connect(v.get_output_port(), q.get_input_port())
-    builder.Connect(acceleration.get_output_port(), v.get_input_port())
     for k, port in enumerate((v.get_output_port(), v_s, acceleration.get_output_port(),
                               a_s, j_s)):  # fmt: skip
         builder.Connect(port, jerk_inputs.get_input_port(k))

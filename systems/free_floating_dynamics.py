@@ -61,8 +61,8 @@ from systems.reduced_dynamics import (
 )
 from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
 from systems.rpy_reduced_dynamics import (
-    PITCH_COS_TOLERANCE,
     CalcRpyRateToAngularVelocityMatrix,
+    CheckPitch,
 )
 
 
@@ -231,7 +231,7 @@ class FreeFloatingReducedDynamics(ReducedModel):
         """d/dt [roll, pitch, yaw, x, y, z] = [E(rpy)^-1 w; base origin velocity]
         at zero momentum; refuses |cos(pitch)| < PITCH_COS_TOLERANCE."""
         base_pose = self._check_base_pose(base_pose)
-        _CheckBasePitch(base_pose[1])
+        CheckPitch(base_pose[1], what="base pitch")
         v_b = self.CalcZeroMomentumBaseVelocity(q_m, v_m, base_pose)
         E = CalcRpyRateToAngularVelocityMatrix(base_pose[:3])
         return np.concatenate([np.linalg.solve(E, v_b[:3]), v_b[3:]])
@@ -244,7 +244,7 @@ class FreeFloatingReducedDynamics(ReducedModel):
         |cos(pitch)| < PITCH_COS_TOLERANCE is refused: the plant's rpy base joint
         cannot be integrated there."""
         base_pose = self._check_base_pose(base_pose)
-        _CheckBasePitch(base_pose[1])
+        CheckPitch(base_pose[1], what="base pitch")
         q_m, v_m = self._check("q_m", q_m), self._check("v_m", v_m)
         M = self._set_positions(q_m, base_pose)
         q_full = self._q_full.copy()
@@ -300,15 +300,4 @@ class FreeFloatingReducedDynamics(ReducedModel):
         """(base_pose, q_m, v_m) from `plant_context` (of this plant)."""
         return self.StateFromPlantState(
             self._plant.GetPositionsAndVelocities(plant_context)
-        )
-
-
-def _CheckBasePitch(pitch) -> None:
-    cos_pitch = np.cos(pitch)
-    if abs(cos_pitch) < PITCH_COS_TOLERANCE:
-        raise ValueError(
-            f"base pitch = {float(pitch)!r} rad has |cos(pitch)| = "
-            f"{abs(cos_pitch):.3g} < {PITCH_COS_TOLERANCE}: roll-pitch-yaw "
-            "coordinates are singular at pitch = +-pi/2 (the rpy rates are "
-            "undefined there)"
         )

@@ -42,6 +42,19 @@ from systems.reduced_model import ReducedModel
 PITCH_COS_TOLERANCE = 1e-3
 
 
+def CheckPitch(pitch, *, what: str = "pitch") -> None:
+    """Raises a ValueError naming `what` if |cos(pitch)| < PITCH_COS_TOLERANCE
+    (the roll-pitch-yaw rates are undefined at pitch = +-pi/2)."""
+    cos_pitch = np.cos(pitch)
+    if abs(cos_pitch) < PITCH_COS_TOLERANCE:
+        raise ValueError(
+            f"{what} = {float(pitch)!r} rad has |cos(pitch)| = "
+            f"{abs(cos_pitch):.3g} < {PITCH_COS_TOLERANCE}: roll-pitch-yaw "
+            "coordinates are singular at pitch = +-pi/2 (the rpy rates are "
+            "undefined there)"
+        )
+
+
 def CalcRpyRateToAngularVelocityMatrix(rpy) -> np.ndarray:
     """E(rpy), (3, 3): omega_world = E(rpy) rpy' for Drake's RollPitchYaw."""
     _, pitch, yaw = rpy
@@ -120,19 +133,8 @@ class RpyReducedDynamics(ReducedModel):
 
     def _check_q(self, q) -> np.ndarray:
         q = _as_vector("q", q, self._n, self._meaning)
-        self._CheckPitch(q[1])
+        CheckPitch(q[1])
         return q
-
-    @staticmethod
-    def _CheckPitch(pitch) -> None:
-        cos_pitch = np.cos(pitch)
-        if abs(cos_pitch) < PITCH_COS_TOLERANCE:
-            raise ValueError(
-                f"pitch = {float(pitch)!r} rad has |cos(pitch)| = "
-                f"{abs(cos_pitch):.3g} < {PITCH_COS_TOLERANCE}: roll-pitch-yaw "
-                "coordinates are singular at pitch = +-pi/2 (the rpy rates are "
-                "undefined there)"
-            )
 
     def _check_v(self, v) -> np.ndarray:
         return _as_vector("v", v, self._n, f"the derivative of {self._meaning}")
@@ -168,7 +170,7 @@ class RpyReducedDynamics(ReducedModel):
     def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
         """As CalcMassMatrixAndBiasTerm for float arrays of size n (the
         systems' sized ports); the attitude singularity is still refused."""
-        self._CheckPitch(q[1])
+        CheckPitch(q[1])
         return self._memo(q, v)
 
     def CalcMassMatrix(self, q) -> np.ndarray:
