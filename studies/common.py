@@ -511,3 +511,13 @@ def ReportReplacedFigures(out: Path, study: str, records: dict[str, dict]) -> No
             f"{str(out / 'runs')!r})"
         )
     run_store.WriteAtomically(path, (run_store.Dumps(keys) + "\n").encode())
+
+
+def WriteStudyOutputs(out: Path, study: str, records: dict[str, dict], *writers):
+    """Under the output folder's figures lock, notes which runs `study`'s figures
+    and tables are drawn from (`ReportReplacedFigures`), then calls each
+    writer(out, records)."""
+    with run_store.Locked(out, ".figures.lock"):
+        ReportReplacedFigures(out, study, records)
+        for write in writers:
+            write(out, records)

@@ -10,15 +10,14 @@ in tables/).
 from pathlib import Path
 
 from diagrams.scenario import CONTROLLERS, Scenario
-from studies import run_store
 from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
-    ReportReplacedFigures,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
+    WriteStudyOutputs,
 )
 from studies.figures import (
     CONTROLLER_LABELS,
@@ -93,10 +92,7 @@ def run(
         records[name] = RunAndSave(
             out, name, CaseScenario(scenario, "case1", controller), options=options
         )
-    with run_store.Locked(out, ".figures.lock"):
-        ReportReplacedFigures(out, "comparison", records)
-        WriteFigures(out, records)
-        WriteTables(out, records)
+    WriteStudyOutputs(out, "comparison", records, WriteFigures, WriteTables)
     return records
 
 

@@ -10,15 +10,14 @@ max_i |q_e,i| stays below 1e-3 rad and 1e-4 rad; CSV and Markdown, in tables/).
 from pathlib import Path
 
 from diagrams.scenario import PAPER_CASES, Scenario
-from studies import run_store
 from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
-    ReportReplacedFigures,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
+    WriteStudyOutputs,
 )
 from studies.figures import CASE_STYLES, PlotTorques, PlotTracking, SaveFigure
 from studies.tables import WriteTable
@@ -81,10 +80,7 @@ def run(
         )
         for name, case in RUNS.items()
     }
-    with run_store.Locked(out, ".figures.lock"):
-        ReportReplacedFigures(out, "fixed_time", records)
-        WriteFigures(out, records)
-        WriteSettlingTable(out, records)
+    WriteStudyOutputs(out, "fixed_time", records, WriteFigures, WriteSettlingTable)
     return records
 
 

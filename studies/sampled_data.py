@@ -13,15 +13,14 @@ import dataclasses
 from pathlib import Path
 
 from diagrams.scenario import Scenario
-from studies import run_store
 from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
-    ReportReplacedFigures,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
+    WriteStudyOutputs,
 )
 from studies.figures import PlotTracking, SaveFigure
 from studies.tables import WriteTable
@@ -56,9 +55,7 @@ def run(
         name: RunAndSave(out, name, RunScenario(scenario, rate), options=options)
         for name, rate in RUNS.items()
     }
-    with run_store.Locked(out, ".figures.lock"):
-        ReportReplacedFigures(out, "sampled_data", records)
-        WriteOutputs(out, records)
+    WriteStudyOutputs(out, "sampled_data", records, WriteOutputs)
     return records
 
 

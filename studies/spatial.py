@@ -37,14 +37,13 @@ from diagrams.scenario import (
     Scenario,
 )
 from models import ResolveModelPath
-from studies import run_store
 from studies.common import (
     DEFAULT_OPTIONS,
     LoadRun,
-    ReportReplacedFigures,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
+    WriteStudyOutputs,
 )
 from studies.figures import (
     CONTROLLER_LABELS,
@@ -221,10 +220,7 @@ def run(
         records[name] = RunAndSave(
             out, name, SpatialScenario(scenario, mode, controller), options=options
         )
-    with run_store.Locked(out, ".figures.lock"):
-        ReportReplacedFigures(out, "spatial", records)
-        WriteFigures(out, records)
-        WriteTables(out, records)
+    WriteStudyOutputs(out, "spatial", records, WriteFigures, WriteTables)
     return records
 
 
