@@ -150,6 +150,14 @@ def ControllerTorqueOutput(controller: System) -> OutputPort:
     return controller.GetOutputPort(torques[0])
 
 
+def _AddStateDependentMap(builder, plant, name: str, kind, reduced: ReducedModel):
+    """Adds `kind(model=reduced)` (a systems.reduced_plant_interface system) named
+    `name`, its plant_state input connected to `plant`'s state."""
+    system = builder.AddNamedSystem(name, kind(model=reduced))
+    builder.Connect(plant.get_state_output_port(), system.get_plant_state_input_port())
+    return system
+
+
 def AddReducedStateOutputs(
     builder: DiagramBuilder,
     *,
@@ -165,11 +173,12 @@ def AddReducedStateOutputs(
     n = reduced.num_reduced()
     maps = reduced.LinearPlantMaps()
     if maps is None:
-        system = builder.AddNamedSystem(
-            _Named(name, "reduced_state"), ReducedStateFromPlant(model=reduced)
-        )
-        builder.Connect(
-            plant.get_state_output_port(), system.get_plant_state_input_port()
+        system = _AddStateDependentMap(
+            builder,
+            plant,
+            _Named(name, "reduced_state"),
+            ReducedStateFromPlant,
+            reduced,
         )
         return ReducedStatePorts(
             reduced,
@@ -202,12 +211,10 @@ def AddReducedAccelerationOutput(
     maps = reduced.LinearPlantMaps()
     acceleration = plant.get_generalized_acceleration_output_port()
     if maps is None:
-        system = builder.AddNamedSystem(
-            _Named(name, "reduced_vdot"), ReducedAccelerationFromPlant(model=reduced)
-        )
-        builder.Connect(
-            plant.get_state_output_port(), system.get_plant_state_input_port()
-        )
+        system = _AddStateDependentMap(
+            builder, plant, _Named(name, "reduced_vdot"), ReducedAccelerationFromPlant,
+            reduced,
+        )  # fmt: skip
         builder.Connect(acceleration, system.get_generalized_acceleration_input_port())
         return system.get_vdot_output_port()
     system = builder.AddNamedSystem(
@@ -238,13 +245,10 @@ def AddReducedTorqueInput(
         total = builder.AddNamedSystem(_Named(name, "applied_torque"), Adder(2, n))
     maps = reduced.LinearPlantMaps()
     if maps is None:
-        to_plant = builder.AddNamedSystem(
-            _Named(name, "generalized_force_map"),
-            GeneralizedForceFromReducedTorque(model=reduced),
-        )
-        builder.Connect(
-            plant.get_state_output_port(), to_plant.get_plant_state_input_port()
-        )
+        to_plant = _AddStateDependentMap(
+            builder, plant, _Named(name, "generalized_force_map"),
+            GeneralizedForceFromReducedTorque, reduced,
+        )  # fmt: skip
         torque_in = to_plant.get_tau_input_port()
         force_out = to_plant.get_generalized_force_output_port()
     else:
