@@ -1,11 +1,15 @@
-"""The closed loop of the paper's Section 4: the ACTUAL plant (a Drake
-MultibodyPlant), the chosen controller built on the NOMINAL model, the external
-disturbance, the desired trajectory, a lumped-disturbance monitor and loggers.
+"""The closed loop of a free flyer (the paper's Section 4 by default, any
+reduced model of `systems.reduced_model` in general): the ACTUAL plant (a
+Drake MultibodyPlant), the chosen controller built on the NOMINAL model, the
+external disturbance, the desired trajectory, a lumped-disturbance monitor and
+loggers.
 
 Torques reach the plant through its applied-generalized-force input: the base's
-planar joint is multi-DoF and cannot carry a JointActuator, so one MatrixGain
-maps the reduced torques [tau0, tau1, tau2] (+ the disturbance d) onto the
-plant's generalized velocities (zero on the base translation).
+planar or floating joint is multi-DoF and cannot carry a JointActuator, so the
+reduced torques (+ the disturbance d) are mapped onto the plant's generalized
+forces (zero on the base translation; free-floating, zero on the whole base): one
+MatrixGain where the map is constant, a `GeneralizedForceFromReducedTorque`
+for roll-pitch-yaw coordinates.
 
 `AddClosedLoop` is six named steps over typed configurations:
 
