@@ -9,11 +9,17 @@ from pydrake.systems.primitives import ConstantVectorSource, Gain
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.composition import AddFreeFlyerController, FreeFlyerControllerPorts
 from diagrams.scenario import PAPER_CASES, ExternalDisturbance, Scenario
-from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
+from models import (
+    PLANAR_ACTUAL_SDF,
+    PLANAR_NOMINAL_SDF,
+    SPATIAL_ACTUAL_SDF,
+    SPATIAL_NOMINAL_SDF,
+)
 from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 from systems.free_flying_plant import AddFreeFlyingPlant
 from systems.reduced_dynamics import ReducedDynamics
+from systems.reduced_model_factory import LoadReducedModel, MakeReducedModel
 from systems.sampled_robust_controller import SampledRobustFixedTimeController
 from systems.tracking_controllers import FixedTimePDController, SlidingModeController
 from systems.tracking_metrics import TrackingMetrics
@@ -153,3 +159,60 @@ def test_refuses_a_force_input_already_connected(nominal):
     other = FixedTimePDController(nominal=nominal, parameters=FixedTimePDParameters())
     with pytest.raises(ValueError, match="already connected"):
         AddFreeFlyerController(builder, plant=plant, controller=other)
+
+
+@pytest.mark.parametrize("mode, n", [("free_floating", 7), ("free_flying", 10)])
+def test_sampled_controller_on_a_spatial_robot_in_a_users_diagram(mode, n):
+    """The spatial benchmark in the user's own builder, in either mode: the
+    sampled-data robust controller on the NOMINAL model regulates the ACTUAL
+    plant to a constant configuration (no external disturbance: the model
+    error alone is the lumped disturbance) in fixed time, and the base's
+    momentum stays what the mode says."""
+    nominal = LoadReducedModel(SPATIAL_NOMINAL_SDF, mode=mode, base_joint="rpy")
+    controller = SampledRobustFixedTimeController(
+        nominal=nominal,
+        pd_parameters=FixedTimePDParameters(),
+        observer_parameters=FixedTimeObserverParameters(),
+    )
+    builder = DiagramBuilder()
+    plant = AddFreeFlyingPlant(
+        builder, model_path=SPATIAL_ACTUAL_SDF, base_joint_type="rpy"
+    ).plant
+    reduced = MakeReducedModel(plant, mode=mode)
+    goal = np.resize([0.3, -0.2, 0.5], n)
+    sources = [goal, np.zeros(n), np.zeros(n)]
+    desired = [builder.AddSystem(ConstantVectorSource(x)).get_output_port()
+               for x in sources]  # fmt: skip
+    ports = AddFreeFlyerController(
+        builder, plant=plant, controller=controller, reduced=reduced, desired=desired
+    )
+    simulator = Simulator(builder.Build())
+    ApplySimulatorConfig(Scenario().simulator_config, simulator)
+    context = simulator.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    v0 = np.resize([0.04, 0.02, -0.03], n)
+    plant.SetPositionsAndVelocities(
+        plant_context, reduced.PlantStateFromReducedState(np.zeros(n), v0)
+    )
+    controller.SetInitialEstimate(
+        controller.GetMyMutableContextFromRoot(context), vhat_e=v0,
+        deltahat=np.zeros(n),
+    )  # fmt: skip
+    simulator.AdvanceTo(9.0)
+    x = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(context))
+    q, v = reduced.ReducedStateFromPlantState(x)
+    print(f"{mode}: max |q - goal| = {np.abs(q - goal).max():.2g} rad at 9 s")
+    assert np.abs(q - goal).max() < 1e-6
+    assert np.abs(v).max() < 1e-5
+    momentum = plant.CalcSpatialMomentumInWorldAboutPoint(
+        plant.GetMyContextFromRoot(context),
+        plant.CalcCenterOfMassPositionInWorld(plant.GetMyContextFromRoot(context)),
+    )
+    # Conserved up to the integrator's error (accuracy 1e-5 over 9 s): relative
+    # to the total mass times the initial joint rates (and 1 m, angular).
+    scale = plant.CalcTotalMass(plant.GetMyContextFromRoot(context)) * 0.04
+    assert np.abs(momentum.translational()).max() < 1e-8 * scale
+    if mode == "free_floating":
+        assert np.abs(momentum.rotational()).max() < 1e-8 * scale
+    q_port = ports.q.Eval(ports.q.get_system().GetMyContextFromRoot(context))
+    np.testing.assert_array_equal(q_port, q)
