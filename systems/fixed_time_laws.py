@@ -14,9 +14,10 @@ from systems.arguments import IsNumber, RequirePositiveFields
 _EXPONENT_TOLERANCE = 1e-9
 
 
-def sig(x: np.ndarray, a: float) -> np.ndarray:
-    """sig^a(x) = |x|^a sgn(x), elementwise."""
-    return np.copysign(np.abs(x) ** a, x)
+def sig(x: np.ndarray, a: float, abs_x: np.ndarray | None = None) -> np.ndarray:
+    """sig^a(x) = |x|^a sgn(x), elementwise; `abs_x` may pass |x| when the
+    caller takes several powers of the same x."""
+    return np.copysign((np.abs(x) if abs_x is None else abs_x) ** a, x)
 
 
 def sat(x: np.ndarray) -> np.ndarray:
@@ -123,14 +124,12 @@ def CalcFixedTimePDAcceleration(
     of (18): -(k1 sig^a1(q_e) + k2 sig^a2(v_e) + h1 sig^b1(q_e) + h2 sig^b2(v_e)).
     `exponents` may pass p.Exponents() precomputed."""
     alpha1, alpha2, beta1, beta2 = exponents or p.Exponents()
-    # sig^a(x) = |x|^a sgn(x) (`sig`), with |q_e| and |v_e| taken once.
     abs_q, abs_v = np.abs(q_e), np.abs(v_e)
-    copysign = np.copysign
     return -(
-        p.k1 * copysign(abs_q**alpha1, q_e)
-        + p.k2 * copysign(abs_v**alpha2, v_e)
-        + p.h1 * copysign(abs_q**beta1, q_e)
-        + p.h2 * copysign(abs_v**beta2, v_e)
+        p.k1 * sig(q_e, alpha1, abs_q)
+        + p.k2 * sig(v_e, alpha2, abs_v)
+        + p.h1 * sig(q_e, beta1, abs_q)
+        + p.h2 * sig(v_e, beta2, abs_v)
     )
 
 
@@ -162,7 +161,7 @@ def CalcObserverInjection(
     g = p.gamma
     abs_v = np.abs(v_tilde)
     velocity = (scale * p.mu1) * (
-        np.copysign(abs_v**0.5, v_tilde) + g * np.copysign(abs_v**1.5, v_tilde)
+        sig(v_tilde, 0.5, abs_v) + g * sig(v_tilde, 1.5, abs_v)
     )
     return velocity, CalcObserverDisturbanceInjection(p, v_tilde, sign, scale, abs_v)
 
@@ -182,7 +181,7 @@ def CalcObserverDisturbanceInjection(
         sign = np.sign(v_tilde)
     abs_v = np.abs(v_tilde) if abs_v_tilde is None else abs_v_tilde
     return (scale * p.mu2) * (
-        0.5 * sign + 2 * g * v_tilde + 1.5 * g * g * np.copysign(abs_v**2.0, v_tilde)
+        0.5 * sign + 2 * g * v_tilde + 1.5 * g * g * sig(v_tilde, 2.0, abs_v)
     )
 
 

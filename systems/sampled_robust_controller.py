@@ -157,15 +157,11 @@ class SampledRobustFixedTimeController(LeafSystem):
         )
         ticket = {self.discrete_state_ticket(self._state)}
         self._outputs = {}
-        group = self._state
         for k, name in ((2, "tau_c"), (1, "deltahat"), (0, "vhat_e")):
-            block = slice(k * n, (k + 1) * n)
             self._outputs[name] = self.DeclareVectorOutputPort(
                 name,
                 n,
-                lambda context, out, block=block: out.SetFromVector(
-                    context.get_discrete_state(group).value()[block]
-                ),
+                lambda context, out, k=k: out.SetFromVector(self._Block(context, k)),
                 prerequisites_of_calc=ticket,
             )
 
@@ -226,13 +222,11 @@ class SampledRobustFixedTimeController(LeafSystem):
         return EventStatus.Succeeded()
 
     def _Sample(self, context: Context, discrete_state: DiscreteValues):
-        n = self._n
-        state = context.get_discrete_state(self._state).value()
         v = EvalFiniteInput(self, self._v, context)
         v_e = v - self._v_d.Eval(context)
         vhat_e, deltahat, _ = ImplicitObserverStep(
-            self._observer, self._period, state[:n], state[n : 2 * n],
-            state[3 * n :], v_e,
+            self._observer, self._period, self._Block(context, 0),
+            self._Block(context, 1), self._Block(context, 3), v_e,
         )  # fmt: skip
         tau_c, drift = self._Torque(context, deltahat, v, v_e)
         self._Write(discrete_state, vhat_e, deltahat, tau_c, drift)
