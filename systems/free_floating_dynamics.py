@@ -56,7 +56,6 @@ from systems.free_flying_plant import MakeFreeFlyingPlant
 from systems.reduced_dynamics import (
     ArmJoints,
     RequireFreeFlyerPlant,
-    TermsMemo,
     _as_vector,
 )
 from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
@@ -80,7 +79,6 @@ class FreeFloatingReducedDynamics(ReducedModel):
 
     def __init__(self, plant: MultibodyPlant):
         base = RequireFreeFlyerPlant(plant, "FreeFloatingReducedDynamics")
-        self._memo = TermsMemo(lambda q, v: self.CalcMassMatrixAndBiasTerm(q, v))
         if base.type_name() != "rpy_floating":
             raise ValueError(
                 f"base joint {base.name()!r} is a {base.type_name()} joint; "
@@ -204,11 +202,6 @@ class FreeFloatingReducedDynamics(ReducedModel):
         H = M[self._MM] - M_bm.T @ X[:, : self._n]
         bias = c[self._mv] - M_bm.T @ X[:, self._n]
         return 0.5 * (H + H.T), bias
-
-    def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
-        """As CalcMassMatrixAndBiasTerm at the zero base pose (H* and C* v do
-        not depend on it), for callers that guarantee float arrays of size n."""
-        return self._memo(q, v)
 
     def CalcBiasTerm(self, q_m, v_m, *, base_pose=None) -> np.ndarray:
         """C*(q_m, v_m) v_m, (n,)."""

@@ -32,7 +32,6 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Joint
 
 from systems.free_flying_plant import MakeFreeFlyingPlant
-from systems.last_value import ArraysKey, LastValue
 from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
 
 _SUPPORTED_BASE_JOINTS = ("planar", "rpy_floating")
@@ -134,23 +133,6 @@ def ArmJoints(plant: MultibodyPlant, base: Joint) -> tuple[list, list, list]:
     return joint_q, joint_v, names
 
 
-class TermsMemo:
-    """A one-entry memo of a model's (M, C v) at (q, v) (float arrays): the
-    systems of a closed loop evaluate their model at the same (q, v) several
-    times per step (a sampled controller's update and the lumped-disturbance
-    monitor's output at a sample, for one), and the terms are a function of
-    (q, v) only. Returns copies, so that callers may modify them."""
-
-    def __init__(self, compute):
-        self._compute = compute
-        self._last = LastValue(size=1)
-
-    def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
-        M, bias = self._last.Get(ArraysKey(q, v), lambda: self._compute(q, v))
-        return M.copy(), bias.copy()
-
-
 class ReducedDynamics(ReducedModel):
     """Reduced (zero linear momentum) dynamics M*(q), C*(q, v) v of a free flyer.
 
@@ -186,7 +168,6 @@ class ReducedDynamics(ReducedModel):
         self._context = plant.CreateDefaultContext()
         self._q_full = plant.GetPositions(self._context).copy()
         self._v_full = np.zeros(plant.num_velocities())
-        self._memo = TermsMemo(self._Terms)
         # Index sets as slices where they are contiguous (the usual case), since
         # fancy indexing dominates the cost of these small computations.
         self._rs, self._ts = _as_slice(self._r), _as_slice(self._t)
@@ -290,9 +271,14 @@ class ReducedDynamics(ReducedModel):
 
     def GeneralizedForcesFromTorque(self, x, tau) -> np.ndarray:
         """Reduced torques on the reduced velocities (zero on the translation)."""
-        return self.MakeGeneralizedForceMap() @ _as_vector(
-            "tau", tau, self._n, self._meaning
-        )
+        return self.ScatterTorque(_as_vector("tau", tau, self._n, self._meaning))
+
+    def ScatterTorque(self, tau: np.ndarray) -> np.ndarray:
+        """MakeGeneralizedForceMap() @ tau for a float array of size n, without
+        forming the matrix (the same values: it selects)."""
+        force = np.zeros(self._plant.num_velocities())
+        force[self._r] = tau
+        return force
 
     def _check_q(self, q) -> np.ndarray:
         return _as_vector("q", q, self._n, self._meaning)
@@ -325,12 +311,9 @@ class ReducedDynamics(ReducedModel):
             self._check_q(q), self._check_v(v)
         )
 
-    def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
-        """As CalcMassMatrixAndBiasTerm, for callers that guarantee q, v are float
-        arrays of size n (the systems of this package: their ports are sized)."""
-        return self._memo(q, v)
-
-    def _Terms(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _CalcTermsUnchecked(
+        self, q: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         M = self._set_positions(q)
         M_tr = M[self._TR]
         m = self._translation_mass

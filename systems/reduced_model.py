@@ -30,6 +30,8 @@ import dataclasses
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
+from systems.last_value import ArraysKey, LastValue
+
 #: The reduction modes a Scenario chooses between.
 MODES = ("free_flying", "free_floating")
 
@@ -70,7 +72,18 @@ class ReducedModel(abc.ABC):
     def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
         """As CalcMassMatrixAndBiasTerm, for callers that guarantee float arrays
         of size n (the systems of this package: their ports are sized). Models
-        with a singular configuration still refuse it here."""
+        with a singular configuration still refuse it here. The last result is
+        reused at an equal (q, v) (`TermsMemo`)."""
+        memo = getattr(self, "_terms_memo", None)
+        if memo is None:
+            memo = self._terms_memo = TermsMemo(self._CalcTermsUnchecked)
+        return memo(q, v)
+
+    def _CalcTermsUnchecked(
+        self, q: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(M*, C* v) at float arrays of size n, computed (not memoized); by
+        default the checked evaluation."""
         return self.CalcMassMatrixAndBiasTerm(q, v)
 
     @abc.abstractmethod
@@ -131,6 +144,23 @@ def RequireReducedModel(name: str, value, *, example: str = "") -> ReducedModel:
             "(RpyReducedDynamics for an rpy base)"
         )
     return value
+
+
+class TermsMemo:
+    """A one-entry memo of a model's (M, C v) at (q, v) (float arrays): the
+    systems of a closed loop evaluate their model at the same (q, v) several
+    times per step (a sampled controller's update and the lumped-disturbance
+    monitor's output at a sample, for one), and the terms are a function of
+    (q, v) only. Returns copies, so that callers may modify them."""
+
+    def __init__(self, compute):
+        self._compute = compute
+        self._last = LastValue(size=1)
+
+    def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        M, bias = self._last.Get(ArraysKey(q, v), lambda: self._compute(q, v))
+        return M.copy(), bias.copy()
 
 
 def SelectorMatrix(rows: int, columns: int, indices) -> np.ndarray:

@@ -34,7 +34,7 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
 from systems.free_flying_plant import MakeFreeFlyingPlant
-from systems.reduced_dynamics import ReducedDynamics, TermsMemo, _as_vector
+from systems.reduced_dynamics import ReducedDynamics, _as_vector
 from systems.reduced_model import ReducedModel
 
 #: States with |cos(pitch)| below this are refused (the roll-pitch-yaw
@@ -90,7 +90,6 @@ class RpyReducedDynamics(ReducedModel):
 
     def __init__(self, plant: MultibodyPlant):
         self._reduced = ReducedDynamics(plant)
-        self._memo = TermsMemo(self._Terms)
         base = self._reduced.base_joint()
         if base.type_name() != "rpy_floating":
             raise ValueError(
@@ -167,11 +166,12 @@ class RpyReducedDynamics(ReducedModel):
         y[:3] = E.T @ y[:3]
         return 0.5 * (M + M.T), y
 
-    def CalcMassMatrixAndBiasTermUnchecked(self, q, v) -> tuple[np.ndarray, np.ndarray]:
-        """As CalcMassMatrixAndBiasTerm for float arrays of size n (the
-        systems' sized ports); the attitude singularity is still refused."""
+    def _CalcTermsUnchecked(
+        self, q: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The unchecked evaluation still refuses the attitude singularity."""
         CheckPitch(q[1])
-        return self._memo(q, v)
+        return self._Terms(q, v)
 
     def CalcMassMatrix(self, q) -> np.ndarray:
         """M(q), (n, n), symmetric positive definite."""
@@ -200,7 +200,7 @@ class RpyReducedDynamics(ReducedModel):
     def CalcGeneralizedForces(self, q, tau) -> np.ndarray:
         """The plant's generalized forces (nv,) for torque `tau` in the q
         coordinates (zero force on the base translation)."""
-        return self._reduced.MakeGeneralizedForceMap() @ self.CalcBodyTorque(q, tau)
+        return self._reduced.ScatterTorque(self.CalcBodyTorque(q, tau))
 
     def PlantStateFromState(self, q, v, *, com_position=None) -> np.ndarray:
         """The plant state [q_full; v_full] at (q, v = qdot) with zero linear
