@@ -168,14 +168,6 @@ class DesiredTrajectory:
         sizes = {len(getattr(self, name)) for name in names} - {0}
         return sizes.pop() if sizes else None
 
-    def Lists(self, size: int) -> dict[str, list]:
-        """offset, amplitude, frequency, phase (and goal if a move) with `size`
-        entries each, an empty list read as zeros."""
-        names = ("offset", "amplitude", "frequency", "phase") + (
-            ("goal",) if self.goal else ()
-        )
-        return {name: list(getattr(self, name)) or [0.0] * size for name in names}
-
     def is_move(self) -> bool:
         return bool(self.goal)
 
@@ -183,14 +175,18 @@ class DesiredTrajectory:
         return not self.goal and all(a == 0.0 for a in self.amplitude)
 
     def Resized(self, size: int) -> "DesiredTrajectory":
-        """This trajectory with every list of `size` entries (empty ones as
-        zeros); a ValueError if the given lists have another size."""
+        """This trajectory with offset, amplitude, frequency and phase of `size`
+        entries each (an empty list read as zeros; goal is kept as given); a
+        ValueError if the given lists have another size."""
         if self.size() not in (None, size):
             raise ValueError(
                 f"the desired trajectory has {self.size()} components, the model "
                 f"has {size} reduced coordinates"
             )
-        return dataclasses.replace(self, **self.Lists(size))
+        names = ("offset", "amplitude", "frequency", "phase")
+        return dataclasses.replace(
+            self, **{name: list(getattr(self, name)) or [0.0] * size for name in names}
+        )
 
 
 def _default_simulator_config() -> SimulatorConfig:

@@ -23,11 +23,11 @@ figures spatial_<mode>_{errors,torques}.png/.pdf, spatial_free_floating_base.png
 settling times, final error, peak torque), in figures/ and tables/.
 """
 
+import copy
 import dataclasses
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.scenario import (
     CONTROLLERS,
@@ -124,18 +124,11 @@ def SpatialScenario(base: Scenario, mode: str, controller: str) -> Scenario:
     goal = np.array(attitude + list(BERTH))
     n = len(start)
     q_error, v_error = (np.resize(values, n) for values in PAPER_CASES["case1"])
-    config = base.simulator_config
+    config = copy.copy(base.simulator_config)
+    config.accuracy = min(config.accuracy, SPATIAL_ACCURACY)
     return dataclasses.replace(
         base,
-        simulator_config=SimulatorConfig(
-            integration_scheme=config.integration_scheme,
-            max_step_size=config.max_step_size,
-            accuracy=min(config.accuracy, SPATIAL_ACCURACY),
-            use_error_control=config.use_error_control,
-            start_time=config.start_time,
-            target_realtime_rate=config.target_realtime_rate,
-            publish_every_time_step=config.publish_every_time_step,
-        ),
+        simulator_config=config,
         plant_model=PLANT_MODEL,
         controller_model=CONTROLLER_MODEL,
         base_joint="rpy",
