@@ -3,8 +3,9 @@
 from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSystem
 
 from systems.fixed_time_laws import CalcLumpedDisturbance
-from systems.nominal_terms import DeclareNominalTermsCache
+from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_model import ReducedModel, RequireReducedModel
+from systems.small_linalg import Solve
 
 
 class LumpedDisturbanceMonitor(LeafSystem):
@@ -34,7 +35,7 @@ class LumpedDisturbanceMonitor(LeafSystem):
         self._v = self.DeclareVectorInputPort("v", n)
         self._vdot = self.DeclareVectorInputPort("vdot", n)
         self._tau = self.DeclareVectorInputPort("tau", n)
-        self._nominal_terms = DeclareNominalTermsCache(self, nominal, self._q, self._v)
+        self._nominal = nominal
         self._delta = self.DeclareVectorOutputPort("delta", n, self._CalcDelta)
 
     def get_q_input_port(self) -> InputPort:
@@ -53,6 +54,13 @@ class LumpedDisturbanceMonitor(LeafSystem):
         return self._delta
 
     def _CalcDelta(self, context: Context, output: BasicVector) -> None:
-        terms = self._nominal_terms.Eval(context)
-        predicted = terms.Solve(self._tau.Eval(context) - terms.bias)
+        # delta is the only output and a logger its usual reader (at every
+        # logged sample): one LU solve, no cache entry or factorization to
+        # reuse. The model's own memo shares M*, C* v with a controller that
+        # samples the same (q, v).
+        M, bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(
+            EvalFiniteInput(self, self._q, context),
+            EvalFiniteInput(self, self._v, context),
+        )
+        predicted = Solve(M, self._tau.Eval(context) - bias)
         output.SetFromVector(CalcLumpedDisturbance(self._vdot.Eval(context), predicted))

@@ -8,18 +8,21 @@ steady-state error that oscillates around a threshold then costs an isolated
 event, tens of steps, per crossing.)"""
 
 import numpy as np
+from pydrake.symbolic import MakeVectorVariable, Variable
+from pydrake.symbolic import abs as symbolic_abs
 from pydrake.systems.framework import (
     Context,
-    ContinuousState,
+    Diagram,
+    DiagramBuilder,
     InputPort,
-    LeafSystem,
     OutputPort,
 )
+from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
 
 from systems.arguments import IsFiniteNumber
 
 
-class TrackingMetrics(LeafSystem):
+class TrackingMetrics(Diagram):
     """Integrates, from the start time t0, per coordinate i:
 
         IAE_q,i  = int |q_e,i| dt,      IAE_v,i  = int |v_e,i| dt,
@@ -27,6 +30,11 @@ class TrackingMetrics(LeafSystem):
 
     (t measured from t0), with q_e = q - q_d, v_e = v - v_d; the continuous state is
     [IAE_q; IAE_v; ITAE_q; ITAE_v] (4n).
+
+    The integrands are evaluated at every stage of every integrator step, so
+    they are a Drake `SymbolicVectorSystem` (evaluated in C++, the same IEEE
+    operations as numpy's q - q_d, abs and (t - t0) * |e|) behind a
+    Multiplexer, not a Python LeafSystem.
 
     .. pydrake_system::
 
@@ -42,64 +50,55 @@ class TrackingMetrics(LeafSystem):
 
     def __init__(self, *, size: int, start_time: float = 0.0):
         super().__init__()
-        if not (isinstance(size, int) and size > 0):
+        if not (isinstance(size, int) and not isinstance(size, bool) and size > 0):
             raise ValueError(f"size={size!r} must be a positive integer")
         if not IsFiniteNumber(start_time):
             raise ValueError(f"start_time={start_time!r} must be a finite number")
-        self.set_name("tracking_metrics")
-        self._n = size
-        self._start_time = float(start_time)
-        self._q = self.DeclareVectorInputPort("q", size)
-        self._v = self.DeclareVectorInputPort("v", size)
-        self._q_d = self.DeclareVectorInputPort("q_d", size)
-        self._v_d = self.DeclareVectorInputPort("v_d", size)
-        self.DeclareContinuousState(4 * size)
-        self._rates = np.zeros(4 * size)
         n = size
-        self._slots = (
-            self._rates[:n],
-            self._rates[n : 2 * n],
-            self._rates[: 2 * n],
-            self._rates[2 * n :],
+        self._n = n
+        self._start_time = float(start_time)
+        t = Variable("t")
+        x = MakeVectorVariable(4 * n, "integral")
+        u = MakeVectorVariable(4 * n, "signal")  # [q; v; q_d; v_d]
+        errors = [symbolic_abs(u[i] - u[2 * n + i]) for i in range(2 * n)]
+        elapsed = t - self._start_time
+        integrands = SymbolicVectorSystem(
+            time=t,
+            state=x,
+            input=u,
+            dynamics=errors + [elapsed * e for e in errors],
+            output=x,
         )
-        self._integrals = self.DeclareVectorOutputPort(
-            "integrals",
-            4 * size,
-            lambda context, out: out.SetFromVector(
-                context.get_continuous_state_vector().CopyToVector()
-            ),
-            prerequisites_of_calc={self.xc_ticket()},
-        )
+        builder = DiagramBuilder()
+        signals = builder.AddNamedSystem("signals", Multiplexer([n] * 4))
+        integrals = builder.AddNamedSystem("integrands", integrands)
+        builder.Connect(signals.get_output_port(), integrals.get_input_port())
+        self._inputs = {
+            name: builder.ExportInput(signals.get_input_port(i), name)
+            for i, name in enumerate(("q", "v", "q_d", "v_d"))
+        }
+        builder.ExportOutput(integrals.get_output_port(), "integrals")
+        builder.BuildInto(self)
+        self.set_name("tracking_metrics")
 
     def get_q_input_port(self) -> InputPort:
-        return self._q
+        return self.GetInputPort("q")
 
     def get_v_input_port(self) -> InputPort:
-        return self._v
+        return self.GetInputPort("v")
 
     def get_q_d_input_port(self) -> InputPort:
-        return self._q_d
+        return self.GetInputPort("q_d")
 
     def get_v_d_input_port(self) -> InputPort:
-        return self._v_d
+        return self.GetInputPort("v_d")
 
     def get_integrals_output_port(self) -> OutputPort:
-        return self._integrals
-
-    def DoCalcTimeDerivatives(
-        self, context: Context, derivatives: ContinuousState
-    ) -> None:
-        # [|q_e|; |v_e|; t |q_e|; t |v_e|] in a preallocated buffer (these
-        # derivatives are evaluated at every stage of every step).
-        q_slot, v_slot, errors, weighted = self._slots
-        np.subtract(self._q.Eval(context), self._q_d.Eval(context), out=q_slot)
-        np.subtract(self._v.Eval(context), self._v_d.Eval(context), out=v_slot)
-        np.abs(errors, out=errors)
-        np.multiply(context.get_time() - self._start_time, errors, out=weighted)
-        derivatives.get_mutable_vector().SetFromVector(self._rates)
+        return self.GetOutputPort("integrals")
 
     def GetIntegrals(self, context: Context) -> dict[str, np.ndarray]:
-        """{"iae_q", "iae_v", "itae_q", "itae_v"}: each (n,), at `context`'s time."""
+        """{"iae_q", "iae_v", "itae_q", "itae_v"}: each (n,), at `context`'s time
+        (a context of this diagram)."""
         x = context.get_continuous_state_vector().CopyToVector().reshape(4, self._n)
         return dict(zip(("iae_q", "iae_v", "itae_q", "itae_v"), x, strict=True))
 
