@@ -605,6 +605,13 @@ def run(
         long = _Drake(
             dataclasses.replace(case1, duration=4 * full_horizon), detail=DETAIL
         )
+        # As a sweep or a Monte Carlo study runs it: no figures, so no detail
+        # phase (its steps of at most 1 ms are there for the transient's plots).
+        say("case 1 robust without the figures' detail phase (as sweeps run it)")
+        sweep = _Drake(dataclasses.replace(case1, duration=full_horizon))
+        sweep["metric_deviation_from_detailed"] = MetricError(
+            sweep["metrics"], section4["case1_robust"]["metrics"]
+        )
         say("case 1, sampled-data robust controller at 1 kHz")
         sampled = _Drake(
             dataclasses.replace(SampledScenario(base), duration=full_horizon),
@@ -618,6 +625,7 @@ def run(
             "horizon_cost_ratio_120_over_30": long["wall_seconds"]
             / section4["case1_robust"]["wall_seconds"],
             "case1_sampled_1kHz": sampled,
+            "case1_robust_no_detail": sweep,
         })  # fmt: skip
 
     if wanted("short_horizon"):
@@ -741,18 +749,34 @@ def Print(summary: dict) -> None:
             f"  total {summary['section4_wall_seconds']:.2f} s wall, "
             f"{_Yardsticks(summary['section4_wall_yardsticks'])}"
         )
+        case1 = summary["section4_runs"]["case1_robust"]
         print(
             f"case 1 robust: 30 s in {summary['case1_robust_30s_wall_seconds']:.2f} s "
-            f"({_Yardsticks(summary['case1_robust_30s_wall_yardsticks'])}), "
+            f"({_Yardsticks(summary['case1_robust_30s_wall_yardsticks'])}; "
+            f"simulation {case1['simulation_seconds']:.2f} s, "
+            f"{_Yardsticks(case1['simulation_yardsticks'])}), "
             f"120 s in {summary['case1_robust_120s_wall_seconds']:.2f} s wall "
             f"({_Yardsticks(summary['case1_robust_120s_wall_yardsticks'])}) "
             f"(ratio {summary['horizon_cost_ratio_120_over_30']:.2f}, 4.00 = linear)"
+        )
+        sweep = summary["case1_robust_no_detail"]
+        print(
+            f"case 1 robust without the detail phase (sweeps): 30 s in "
+            f"{sweep['wall_seconds']:.2f} s "
+            f"({_Yardsticks(sweep['wall_yardsticks'])}; simulation "
+            f"{sweep['simulation_seconds']:.2f} s, "
+            f"{_Yardsticks(sweep['simulation_yardsticks'])}), {sweep['steps']} steps, "
+            "metrics within "
+            f"{_Format(sweep['metric_deviation_from_detailed'], '.1e')} of the "
+            "detailed run's"
         )
         sampled = summary["case1_sampled_1kHz"]
         print(
             f"case 1 sampled-data at 1 kHz: {sampled['horizon']:g} s in "
             f"{sampled['wall_seconds']:.2f} s "
-            f"({_Yardsticks(sampled['wall_yardsticks'])}), "
+            f"({_Yardsticks(sampled['wall_yardsticks'])}; simulation "
+            f"{sampled['simulation_seconds']:.2f} s, "
+            f"{_Yardsticks(sampled['simulation_yardsticks'])}), "
             f"{sampled['steps']} steps, {sampled['derivative_evaluations']} "
             "derivative evaluations"
         )
