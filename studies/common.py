@@ -70,6 +70,9 @@ class RunOptions:
     #: Print what a simulation warns about (it is recorded in its metrics
     #: either way).
     warn: bool = True
+    #: Write each run's Meshcat animation, OUT/animations/<run>.html
+    #: (studies.animate).
+    animate: bool = False
 
     def __post_init__(self):
         for name in ("max_wall", "verify"):
@@ -222,6 +225,12 @@ def ParseArguments(description: str, argv=None) -> argparse.Namespace:
         "results in OUT/verify.json",
     )
     parser.add_argument(
+        "--animate",
+        action="store_true",
+        help="write each run's Meshcat animation, a self-contained HTML page, to "
+        "OUT/animations/<run>.html (python -m studies.animate)",
+    )
+    parser.add_argument(
         "--quiet", action="store_true", help="do not report progress on stderr"
     )
     parser.add_argument(
@@ -258,6 +267,7 @@ def RunFromCommandLine(run, description: str, argv=None):
             progress=not arguments.quiet,
             max_wall=arguments.max_wall,
             verify=arguments.verify,
+            animate=arguments.animate,
         )
         return run(scenario=scenario, out=out, options=options)
     except KeyboardInterrupt:
@@ -447,6 +457,7 @@ def RunAndSave(
             print(f"{name}: up to date in {out}", file=sys.stderr, flush=True)
         UpdateMetrics(out, {name: record})
         Verify(out, name, scenario, options)
+        Animate(out, name, record, options)
         return record
     result = Simulate(name, scenario, options=options)
     record = {
@@ -471,7 +482,19 @@ def RunAndSave(
             flush=True,
         )
     Verify(out, name, scenario, options)
+    Animate(out, name, record, options)
     return record
+
+
+def Animate(out: Path, name: str, record: dict, options: RunOptions) -> None:
+    """With options.animate, writes run `name`'s animation (studies.animate);
+    one that cannot be made (Meshcat does not start) is a warning, and the
+    study goes on."""
+    if not options.animate:
+        return
+    from studies import animate  # animate's page maker loads Meshcat
+
+    animate.AnimateRecords(out, {name: record}, progress=options.progress)
 
 
 def Verify(out: Path, name: str, scenario: Scenario, options: RunOptions) -> None:
