@@ -1,0 +1,237 @@
+"""The run engine (studies.run_engine): determinism across workers and chunk
+sizes, failures and dead workers recorded, store and resume, validation."""
+
+import concurrent.futures
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from studies import run_store
+from studies.run_engine import RunTasks, Task
+
+
+def Strip(records):
+    return {
+        key: {k: v for k, v in record.items() if k not in ("wall_seconds", "reused")}
+        for key, record in records.items()
+    }
+
+
+def Calls(folder, name):
+    return len(list(folder.glob(f"{name}.*")))
+
+
+def MixedTasks():
+    tasks = [Task(f"square_{i}", "engine_tasks:Square", {"x": i}) for i in range(7)]
+    tasks.insert(3, Task("fail", "engine_tasks:Fail", {"message": "no good"}))
+    tasks.append(Task("list", "engine_tasks:NotADict", {"x": 1}))
+    return tasks
+
+
+def test_same_records_for_any_workers_and_chunking():
+    tasks = MixedTasks()
+    serial = RunTasks(tasks, workers=1, progress=False)
+    assert list(serial) == [task.key for task in tasks]
+    for i in range(7):
+        assert serial[f"square_{i}"]["status"] == "ok"
+        # Tuples come back as the JSON lists a stored record holds.
+        assert serial[f"square_{i}"]["result"] == {
+            "x": i,
+            "square": i * i,
+            "pair": [i, -i],
+        }
+    for workers, chunk_size in ((2, 1), (2, 3)):
+        parallel = RunTasks(
+            tasks, workers=workers, chunk_size=chunk_size, progress=False
+        )
+        assert list(parallel) == list(serial)
+        assert Strip(parallel) == Strip(serial), (workers, chunk_size)
+    with concurrent.futures.ThreadPoolExecutor(2) as executor:
+        given = RunTasks(tasks, executor=executor, chunk_size=2, progress=False)
+        # The engine leaves a caller's executor running.
+        assert executor.submit(sum, [1, 2]).result() == 3
+    assert Strip(given) == Strip(serial)
+
+
+def test_failures_are_recorded_with_their_reason():
+    records = RunTasks(MixedTasks(), workers=1, progress=False)
+    failed = records["fail"]
+    assert failed["status"] == "failed" and failed["result"] is None
+    assert failed["error"].startswith("ValueError: no good")
+    assert "engine_tasks.py" in failed["error"]
+    assert "raise ValueError(message)" in failed["error"]
+    assert records["list"]["status"] == "failed"
+    assert records["list"]["error"].startswith("TypeError: engine_tasks:NotADict")
+    assert sum(r["status"] == "ok" for r in records.values()) == 7
+
+
+@pytest.mark.parametrize("chunk_size", [1, 2])
+def test_a_dead_worker_fails_only_its_task(chunk_size):
+    tasks = [Task(f"square_{i}", "engine_tasks:Square", {"x": i}) for i in range(5)]
+    tasks.insert(2, Task("die", "engine_tasks:Die", {"code": 3}))
+    records = RunTasks(tasks, workers=2, chunk_size=chunk_size, progress=False)
+    assert list(records) == [task.key for task in tasks]
+    assert records["die"]["status"] == "failed"
+    assert "BrokenProcessPool" in records["die"]["error"]
+    assert "worker process died" in records["die"]["error"]
+    for i in range(5):
+        assert records[f"square_{i}"]["status"] == "ok"
+        assert records[f"square_{i}"]["result"]["square"] == i * i
+
+
+def CountedTasks(folder, values):
+    return [
+        Task(
+            name,
+            "engine_tasks:Counted",
+            {"folder": str(folder), "name": name, "value": value},
+        )
+        for name, value in values.items()
+    ]
+
+
+def test_store_reuses_and_reruns_what_changed(tmp_path, capsys, monkeypatch):
+    calls, store = tmp_path / "calls", tmp_path / "store"
+    calls.mkdir()
+    values = {"a": 1, "b": 2, "c": 3}
+    first = RunTasks(
+        CountedTasks(calls, values), store=store, workers=1, progress=False
+    )
+    assert [Calls(calls, name) for name in values] == [1, 1, 1]
+    assert sorted(path.name for path in store.iterdir()) == [
+        "a.json",
+        "b.json",
+        "c.json",
+    ]
+    assert not any(record["reused"] for record in first.values())
+
+    again = RunTasks(
+        CountedTasks(calls, values), store=store, workers=2, progress=False
+    )
+    assert [Calls(calls, name) for name in values] == [1, 1, 1]
+    assert all(record["reused"] for record in again.values())
+    assert again == {key: {**record, "reused": True} for key, record in first.items()}
+
+    # Other arguments for b, a truncated file for c: both run again, by name.
+    capsys.readouterr()
+    (store / "c.json").write_bytes((store / "c.json").read_bytes()[:20])
+    changed = RunTasks(
+        CountedTasks(calls, {**values, "b": 20}), store=store, workers=1, progress=False
+    )
+    assert [Calls(calls, name) for name in values] == [1, 2, 2]
+    assert changed["b"]["result"] == {"value": 20} and not changed["b"]["reused"]
+    assert changed["a"]["reused"] and not changed["c"]["reused"]
+    err = capsys.readouterr().err
+    assert "b: stored record made from other inputs" in err
+    assert "c: stored record unreadable" in err
+    assert json.loads((store / "c.json").read_text())["record"]["result"] == {
+        "value": 3
+    }
+
+    # Changed simulation code: everything runs again.
+    monkeypatch.setattr(run_store, "_code_hash", "other code")
+    RunTasks(
+        CountedTasks(calls, {**values, "b": 20}), store=store, workers=1, progress=False
+    )
+    assert [Calls(calls, name) for name in values] == [2, 3, 3]
+
+
+def test_failed_records_are_stored_and_rerun_by_default(tmp_path):
+    calls, store = tmp_path / "calls", tmp_path / "store"
+    calls.mkdir()
+    tasks = CountedTasks(calls, {"ok": 1, "bad": None})
+    first = RunTasks(tasks, store=store, workers=1, progress=False)
+    assert first["bad"]["status"] == "failed"
+    assert json.loads((store / "bad.json").read_text())["record"]["status"] == (
+        "failed"
+    )
+    RunTasks(tasks, store=store, workers=1, progress=False)
+    assert (Calls(calls, "ok"), Calls(calls, "bad")) == (1, 2)
+    kept = RunTasks(tasks, store=store, workers=1, progress=False, rerun_failed=False)
+    assert (Calls(calls, "ok"), Calls(calls, "bad")) == (1, 2)
+    assert kept["bad"]["reused"] and kept["bad"]["status"] == "failed"
+
+
+def test_an_interrupted_study_resumes_where_it_stopped(tmp_path):
+    calls, store = tmp_path / "calls", tmp_path / "store"
+    calls.mkdir()
+    tasks = CountedTasks(calls, {"a": 1, "b": 2})
+    tasks.append(Task("stop", "engine_tasks:InterruptOnce", {"folder": str(calls)}))
+    tasks += CountedTasks(calls, {"d": 4})
+    with pytest.raises(KeyboardInterrupt):
+        RunTasks(tasks, store=store, workers=1, progress=False)
+    assert sorted(path.name for path in store.glob("*.json")) == ["a.json", "b.json"]
+    records = RunTasks(tasks, store=store, workers=1, progress=False)
+    assert [records[k]["reused"] for k in ("a", "b", "stop", "d")] == [
+        True,
+        True,
+        False,
+        False,
+    ]
+    assert records["stop"]["result"] == {"interrupted": True}
+    assert [Calls(calls, name) for name in ("a", "b", "d")] == [1, 1, 1]
+
+
+def test_progress_line(capsys):
+    RunTasks(MixedTasks(), workers=1, progress=True, label="sweep")
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[-1].startswith("sweep: 9/9 done, 2 failed, 0 reused, ")
+    assert lines[-1].endswith("about 0 s left")
+    # Not a terminal: at most a line per tenth of the runs and the last one.
+    assert len(lines) <= 10
+
+
+def test_a_drake_diagram_built_in_the_workers():
+    tasks = [
+        Task(
+            f"integrate_{i}",
+            "engine_tasks:IntegrateConstant",
+            {"rate": 0.5 * i, "duration": 2.0},
+        )
+        for i in range(4)
+    ]
+    records = RunTasks(tasks, workers=2, progress=False)
+    for i in range(4):
+        record = records[f"integrate_{i}"]
+        assert record["status"] == "ok", record["error"]
+        assert math.isclose(record["result"]["x"], i * 1.0, rel_tol=1e-9, abs_tol=1e-12)
+        assert record["result"]["pid"] != os.getpid()
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: Task("a b", "m:f", {}), "'a b'"),
+        (lambda: Task("../x", "m:f", {}), "'../x'"),
+        (lambda: Task("", "m:f", {}), "''"),
+        (lambda: Task("a", "module.f", {}), "'module.f'"),
+        (lambda: Task("a", "m:f", {"x": np.int64(1)}), r"arguments\['x'\] = "),
+        (lambda: Task("a", "m:f", {"x": [1, {2}]}), r"arguments\['x'\]\[1\]"),
+        (lambda: Task("a", "m:f", {"x": math.nan}), "not finite"),
+        (lambda: Task("a", "m:f", [1]), r"\[1\]"),
+    ],
+)
+def test_bad_tasks_are_refused(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_bad_calls_are_refused(tmp_path):
+    task = Task("a", "engine_tasks:Square", {"x": 1})
+    with pytest.raises(ValueError, match="'a' is given twice"):
+        RunTasks([task, task], workers=1, progress=False)
+    for workers in (0, 1.5, True, "2"):
+        with pytest.raises(ValueError, match=f"workers={workers!r}"):
+            RunTasks([task], workers=workers, progress=False)
+    with pytest.raises(ValueError, match="chunk_size=0"):
+        RunTasks([task], workers=1, chunk_size=0, progress=False)
+    missing = Task("a", "no_such_module:f", {})
+    record = RunTasks([missing], workers=1, progress=False)["a"]
+    assert record["status"] == "failed"
+    assert record["error"].startswith("ModuleNotFoundError")
+    # With a store, the identity needs the module's source: refused at the call.
+    with pytest.raises(ValueError, match="no_such_module"):
+        RunTasks([missing], store=tmp_path, workers=1, progress=False)
