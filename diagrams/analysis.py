@@ -92,6 +92,10 @@ def AnalyzeRun(
         metrics[f"settling_time_{label}"] = CalcSettlingTime(t, q_e, v_e, threshold)
     metrics["final_abs_q_error"] = np.abs(q_e[-1]).tolist()
     metrics["max_abs_tau"] = np.abs(signals["tau"]).max(axis=0).tolist()
+    if "tau_applied" in signals:  # logged with an actuator model
+        metrics["max_abs_tau_applied"] = (
+            np.abs(signals["tau_applied"]).max(axis=0).tolist()
+        )
     if "observer_condition" in signals:
         metrics["observer_condition_violations"] = ObserverConditionViolations(
             t, signals["observer_condition"]

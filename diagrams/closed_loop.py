@@ -11,13 +11,21 @@ forces (zero on the base translation; free-floating, zero on the whole base): on
 MatrixGain where the map is constant, a `GeneralizedForceFromReducedTorque`
 for roll-pitch-yaw coordinates.
 
+Realism options (`Scenario.actuator`, `.sensor`, `.fault`; the sampled-data
+robust controller only) add two systems, and only when set, so that the ideal
+loop is the same diagram as without them: a `SensorModel` between the plant's
+reduced q, v and the controller's inputs (the monitors and loggers read the
+TRUE q, v), an `ActuatorModel` between tau_c and the plant (logged as
+"tau_applied"; "tau" stays the controller's command).
+
 `AddClosedLoop` is six named steps over typed configurations:
 
 1. `AddPlant`: the plant and its reduced q, v, vdot outputs (+ nominal model);
 2. `AddSources`: the desired trajectory and the external disturbance;
 3. `AddController`: dispatched on the TYPE of `ControllerConfigFromScenario
    (scenario)` (diagrams.controllers, one builder per controller kind);
-4. `AddActuation`: tau_c + d -> the plant's generalized forces;
+4. `AddActuation`: tau_c (through the actuator model, if any) + d -> the
+   plant's generalized forces;
 5. `AddMonitors`: the lumped disturbance (13) and the tracking integrals;
 6. `AddLoggers`: one logger per signal of `LoggedPorts`.
 
@@ -63,11 +71,13 @@ from diagrams.sources import (
     DisturbancePorts,
 )
 from models import ResolveModelPath
+from systems.actuator_model import ActuatorModel
 from systems.arguments import RequireFinitePositive, RequireInstance
 from systems.free_flying_plant import AddFreeFlyingPlant
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
 from systems.reduced_model import ReducedModel, SelectorMatrix
 from systems.reduced_model_factory import LoadReducedModel, MakeReducedModel
+from systems.sensor_model import SensorModel
 from systems.tracking_metrics import TrackingMetrics
 
 
@@ -87,6 +97,9 @@ class ClosedLoop:
     loggers: dict[str, VectorLogSink]
     diagram: Diagram | None = None
     control: object = None
+    #: The realism systems (None where the scenario sets no such option).
+    sensor: SensorModel | None = None
+    actuator: ActuatorModel | None = None
 
     def SetInitialConditions(self, root_context: Context) -> None:
         """Sets the plant to the scenario's reduced (q0, v0) with zero linear
@@ -154,6 +167,15 @@ def _CheckSizes(scenario: Scenario, actual: ReducedModel, nominal: ReducedModel)
     names = nominal.coordinate_names()
     sizes = {"disturbance": len(scenario.disturbance.amplitude),
              "desired": scenario.desired.size()}  # fmt: skip
+    # The realism lists: each empty (option off) or one entry per coordinate.
+    for section, fields in (
+        ("actuator", ("torque_limit", "rate_limit")),
+        ("sensor", ("q_noise_std", "v_noise_std", "q_quantization", "v_quantization")),
+        ("fault", ("effectiveness", "bias", "stuck")),
+    ):
+        for field in fields:
+            size = len(getattr(getattr(scenario, section), field))
+            sizes[f"{section}.{field}"] = size or None
     for name, size in sizes.items():
         if size not in (None, n):
             raise ValueError(
@@ -213,10 +235,49 @@ def AddSources(
     return desired, AddExternalDisturbance(builder, scenario.disturbance, size=n)
 
 
+def AddSensor(
+    builder: DiagramBuilder, scenario: Scenario, plant: PlantPorts
+) -> SensorModel | None:
+    """The sensor model on the plant's reduced q, v (None, and nothing added,
+    when the scenario sets no sensor option)."""
+    if not scenario.sensor.IsSet():
+        return None
+    sensor = builder.AddSystem(
+        SensorModel(
+            size=plant.nominal.num_reduced(),
+            period=scenario.sampling_period,
+            parameters=scenario.sensor,
+        )
+    )
+    builder.Connect(plant.q, sensor.get_q_input_port())
+    builder.Connect(plant.v, sensor.get_v_input_port())
+    return sensor
+
+
+def AddActuatorModel(
+    builder: DiagramBuilder, scenario: Scenario, n: int, tau_c: OutputPort
+) -> ActuatorModel | None:
+    """The actuator model on the controller's torque (None, and nothing
+    added, when the scenario sets no actuator or fault option)."""
+    if not (scenario.actuator.IsSet() or scenario.fault.IsSet()):
+        return None
+    actuator = builder.AddSystem(
+        ActuatorModel(
+            size=n,
+            period=scenario.sampling_period,
+            limits=scenario.actuator,
+            fault=scenario.fault,
+        )
+    )
+    builder.Connect(tau_c, actuator.get_tau_c_input_port())
+    return actuator
+
+
 def AddActuation(
     builder: DiagramBuilder, plant: PlantPorts, tau: OutputPort, d: OutputPort
 ) -> None:
-    """Step 4: tau_c + d -> the plant's applied generalized forces."""
+    """Step 4: tau (the controller's, or the actuator model's applied
+    torque) + d -> the plant's applied generalized forces."""
     torque = AddReducedTorqueInput(
         builder, plant=plant.plant, reduced=plant.actual, external_torque=True
     )
@@ -255,9 +316,15 @@ def LoggedPorts(
     disturbance: DisturbancePorts,
     controller: ControllerPorts,
     monitors: Monitors,
+    actuator: ActuatorModel | None = None,
 ) -> dict[str, OutputPort]:
     """The closed loop's named signals: the reduced state, the desired
-    trajectory, the torque, d, the lumped disturbance, the controller's own."""
+    trajectory, the controller's torque command "tau", d, the lumped
+    disturbance, the controller's own, and, with an actuator model, the torque
+    it applies "tau_applied" (before d is added)."""
+    applied = {}
+    if actuator is not None:
+        applied["tau_applied"] = actuator.get_tau_applied_output_port()
     return {
         "q": plant.q,
         "v": plant.v,
@@ -269,6 +336,7 @@ def LoggedPorts(
         "delta": monitors.lumped_disturbance.GetOutputPort("delta"),
         "base_pose": plant.base_pose,
         **controller.outputs,
+        **applied,
     }
 
 
@@ -291,13 +359,28 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
     scenario = ValidateScenario(RequireInstance("scenario", scenario, Scenario))
     control = ControllerConfigFromScenario(scenario)
     plant = AddPlant(builder, scenario)
-    desired, disturbance = AddSources(builder, scenario, plant.nominal.num_reduced())
-    loop = LoopSignals(plant.actual, plant.nominal, plant.q, plant.v, plant.vdot,
+    n = plant.nominal.num_reduced()
+    desired, disturbance = AddSources(builder, scenario, n)
+    # The controller measures through the sensor model (if any); the monitors
+    # and loggers read the true q, v.
+    sensor = AddSensor(builder, scenario, plant)
+    q, v = (
+        (plant.q, plant.v)
+        if sensor is None
+        else (sensor.get_q_measured_output_port(), sensor.get_v_measured_output_port())
+    )
+    loop = LoopSignals(plant.actual, plant.nominal, q, v, plant.vdot,
                        desired, disturbance)  # fmt: skip
     controller = AddController(control, builder, loop)
-    AddActuation(builder, plant, controller.tau, disturbance.d)
+    actuator = AddActuatorModel(builder, scenario, n, controller.tau)
+    applied = (
+        controller.tau if actuator is None else actuator.get_tau_applied_output_port()
+    )
+    AddActuation(builder, plant, applied, disturbance.d)
+    # The lumped disturbance is the one the observer estimates: relative to the
+    # controller's command, so it includes the actuator's errors.
     monitors = AddMonitors(builder, scenario, plant, desired, controller.tau)
-    ports = LoggedPorts(plant, desired, disturbance, controller, monitors)
+    ports = LoggedPorts(plant, desired, disturbance, controller, monitors, actuator)
     loggers = AddLoggers(builder, ports, scenario.logging_period)
     return ClosedLoop(
         scenario=scenario,
@@ -310,6 +393,8 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
         ports=ports,
         loggers=loggers,
         control=control,
+        sensor=sensor,
+        actuator=actuator,
     )
 
 

@@ -12,6 +12,7 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from systems.actuator_model import ActuatorFaultParameters, ActuatorParameters
 from systems.arguments import (
     IsFiniteNumber,
     RequireFinitePositive,
@@ -28,6 +29,7 @@ from systems.fixed_time_laws import (
 )
 from systems.reduced_model import MODES  # noqa: F401  (re-exported)
 from systems.reduced_model_factory import BASE_JOINTS, CheckModeAndBaseJoint  # noqa: F401
+from systems.sensor_model import DelaySamples, SensorParameters
 
 CONTROLLERS = ("robust", "pd_like", "sliding_mode")
 ROBUST_INTEGRATIONS = ("event_driven", "raw", "sampled_data")
@@ -278,6 +280,19 @@ class Scenario:
     # The desired trajectory q_d(t) (see DesiredTrajectory). Default: q_d = 0,
     # the paper's regulation problem.
     desired: DesiredTrajectory = dataclasses.field(default_factory=DesiredTrajectory)
+    # Actuator limits: torque_limit and rate_limit, per coordinate (see
+    # ActuatorParameters, systems.actuator_model). Default: none (ideal).
+    # Any realism option (actuator, sensor, fault) needs controller "robust"
+    # with robust_integration "sampled_data".
+    actuator: ActuatorParameters = dataclasses.field(default_factory=ActuatorParameters)
+    # Sensor noise, quantization and delay of the measured q, v (see
+    # SensorParameters, systems.sensor_model). Default: none (ideal).
+    sensor: SensorParameters = dataclasses.field(default_factory=SensorParameters)
+    # Actuator faults: stuck, effectiveness, bias from start_time on (see
+    # ActuatorFaultParameters, systems.actuator_model). Default: none.
+    fault: ActuatorFaultParameters = dataclasses.field(
+        default_factory=ActuatorFaultParameters
+    )
     # Period (s) of the signal loggers, a finite number >= 0. 0 logs every
     # integrator step; a positive period also caps the step size. Default 0.
     logging_period: float = 0.0
@@ -310,6 +325,9 @@ class Scenario:
                            ("event_driven", EventDrivenIntegration),
                            ("disturbance", ExternalDisturbance),
                            ("desired", DesiredTrajectory),
+                           ("actuator", ActuatorParameters),
+                           ("sensor", SensorParameters),
+                           ("fault", ActuatorFaultParameters),
                            ("simulator_config", SimulatorConfig)):  # fmt: skip
             RequireInstance(f"Scenario.{name}", getattr(self, name), kind)
         for name in ("plant_model", "controller_model", "base_joint", "mode"):
@@ -346,6 +364,66 @@ class Scenario:
                     f"Scenario.{name}={value!r} must be a finite number {bound}"
                 )
         _CheckSimulatorConfig(self.simulator_config)
+        _CheckRealism(self)
+
+    def IsIdealLoop(self) -> bool:
+        """True when no actuator, sensor or fault option is set (the closed
+        loop then has no system of them, as before they existed)."""
+        return not RealismOptions(self)
+
+
+def RealismOptions(scenario: "Scenario") -> list[str]:
+    """The realism options `scenario` sets, as dotted names (e.g.
+    "actuator.torque_limit", "sensor.delay"); empty for the ideal loop."""
+    options = []
+    for section in ("actuator", "sensor", "fault"):
+        config = getattr(scenario, section)
+        for field in dataclasses.fields(config):
+            if field.name in ("seed", "start_time"):
+                continue  # no option by itself
+            value = getattr(config, field.name)
+            if (value != 0.0) if field.name == "delay" else bool(value):
+                options.append(f"{section}.{field.name}")
+    return options
+
+
+def IsIdealLoop(scenario: "Scenario") -> bool:
+    """`scenario.IsIdealLoop()`."""
+    return scenario.IsIdealLoop()
+
+
+def RealismSummary(scenario: "Scenario") -> dict:
+    """Which realism options are on (JSON-able): {"ideal": bool, "options":
+    [dotted names], "actuator": bool, "sensor": bool, "fault": bool}."""
+    options = RealismOptions(scenario)
+    summary = {"ideal": not options, "options": options}
+    for section in ("actuator", "sensor", "fault"):
+        summary[section] = any(o.startswith(f"{section}.") for o in options)
+    return summary
+
+
+def _CheckRealism(scenario: "Scenario") -> None:
+    """The realism options need the sampled-data robust controller (a flight
+    computer samples; the other integrations are continuous-time); the delay
+    is a whole number of sampling periods."""
+    options = RealismOptions(scenario)
+    if not options:
+        return
+    if scenario.controller != "robust" or scenario.robust_integration != "sampled_data":
+        loop = (
+            f"controller {scenario.controller!r}"
+            if scenario.controller != "robust"
+            else f"robust_integration {scenario.robust_integration!r}"
+        )
+        raise ValueError(
+            f"Scenario {', '.join(options)} (actuator, sensor and fault options act "
+            f"at the sampling instants) cannot be used with {loop}; use controller "
+            "'robust' with robust_integration 'sampled_data'"
+        )
+    try:
+        DelaySamples(scenario.sensor.delay, scenario.sampling_period)
+    except ValueError as error:
+        raise ValueError(f"Scenario.sensor.{error}") from None
 
 
 def _CheckSimulatorConfig(config: SimulatorConfig) -> None:
