@@ -255,8 +255,10 @@ def SummarizeSweep(records: dict[str, dict]) -> dict[str, dict]:
         entry = {"radii": [r["radius"] for r in results]}
         for notion in ("settling", "arrival"):
             values = [_Inf(r["worst"][notion]["value"]) for r in results]
-            k = int(np.argmax(values))
             finite = [v for v in values if math.isfinite(v)]
+            # Where the finite supremum lies (a law that never arrives has
+            # only infinite values: then the first radius).
+            k = int(np.argmax([v if math.isfinite(v) else -1.0 for v in values]))
             entry[notion] = {
                 # Over the radii whose worst is finite (an infinite arrival of a
                 # law that does arrive elsewhere is a failure of the criterion).
@@ -268,7 +270,7 @@ def SummarizeSweep(records: dict[str, dict]) -> dict[str, dict]:
                 ],
                 "worst": values,
                 "worst_angle": [r["worst"][notion]["angle"] for r in results],
-                "supremum": values[k],
+                "supremum": max(values),
                 "at_radius": results[k]["radius"],
                 "at_angle": results[k]["worst"][notion]["angle"],
             }
