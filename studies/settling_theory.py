@@ -150,9 +150,15 @@ _OBSERVER = FixedTimeObserverParameters()
 
 class _ScaledErrorSystem(LeafSystem):
     """The law's two states divided by `scale`, so that Drake's absolute error
-    estimate is relative to the size of the error."""
+    estimate is relative to the size of the error (no ports: the run reads the
+    continuous state).
 
-    def __init__(self, law: ScalarLaw, scale: np.ndarray):
+    .. pydrake_system::
+
+        name: _ScaledErrorSystem
+    """
+
+    def __init__(self, *, law: ScalarLaw, scale: np.ndarray):
         super().__init__()
         self._law, self._scale = law, scale
         self.DeclareContinuousState(2)
@@ -191,7 +197,7 @@ def SimulateScalarError(
         scale = np.array([scaled**r1, scaled**r2])
         # The segment's time scale is size^-degree (homogeneity): the largest
         # step is a tenth of it, so that no feature of the motion is stepped over.
-        system = _ScaledErrorSystem(law, scale)
+        system = _ScaledErrorSystem(law=law, scale=scale)
         simulator = Simulator(system)
         ApplySimulatorConfig(
             SimulatorConfig(
