@@ -25,6 +25,7 @@ from diagrams.scenario import (
     ScenarioError,
 )
 from studies import run_store
+from studies.run_engine import FormatSeconds
 from studies.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics, Warn
 from systems.arguments import IsFinitePositive
 
@@ -354,7 +355,7 @@ class ProgressReporter:
             left = elapsed * (self._duration - t) / t if t > 0 else math.inf
             print(
                 f"  {self._name}: t = {t:6.2f} / {self._duration:g} s, "
-                f"{elapsed:.1f} s wall, about {_Seconds(left)} left",
+                f"{elapsed:.1f} s wall, about {FormatSeconds(left)} left",
                 file=sys.stderr,
                 flush=True,
             )
@@ -368,18 +369,6 @@ class ProgressReporter:
                 f"{elapsed:.1f} s wall (--max-wall {self._max_wall:g})",
             )
         return EventStatus.Succeeded()
-
-
-def _Seconds(seconds: float) -> str:
-    if not math.isfinite(seconds):
-        return "? s"
-    if seconds < 120:
-        return f"{seconds:.0f} s"
-    if seconds < 7200:
-        return f"{seconds / 60:.0f} min"
-    if seconds < 172800:
-        return f"{seconds / 3600:.1f} h"
-    return f"{seconds / 86400:.0f} days"
 
 
 def Simulate(

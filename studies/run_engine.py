@@ -268,7 +268,8 @@ class _Reports:
 # Progress.
 
 
-def _Seconds(seconds: float) -> str:
+def FormatSeconds(seconds: float) -> str:
+    """A duration for progress lines: '42 s', '7 min', '1.5 h', '3 days', '? s'."""
     if not math.isfinite(seconds):
         return "? s"
     if seconds < 120:
@@ -315,8 +316,8 @@ class _Progress:
             remaining = math.inf
         return (
             f"{self._label}: {self.done}/{self._total} done, {self.failed} failed, "
-            f"{self.reused} reused, {_Seconds(elapsed)} elapsed, "
-            f"about {_Seconds(remaining)} left"
+            f"{self.reused} reused, {FormatSeconds(elapsed)} elapsed, "
+            f"about {FormatSeconds(remaining)} left"
         )
 
     def _Report(self, *, final: bool) -> None:

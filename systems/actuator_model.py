@@ -32,7 +32,11 @@ from pydrake.systems.framework import (
     OutputPort,
 )
 
-from systems.arguments import IsFiniteNumber, RequireFinitePositive
+from systems.arguments import (
+    IsFiniteNumber,
+    RequireFinitePositive,
+    RequirePerCoordinate,
+)
 
 # Sampling instants are computed by Drake as offset + k period; a fault whose
 # start time is on the grid starts at that instant despite the rounding.
@@ -155,15 +159,10 @@ class ActuatorModel(LeafSystem):
         limits = dataclasses.replace(limits)
         fault = dataclasses.replace(fault)
         n = self._n = size
-        for name, values in (("torque_limit", limits.torque_limit),
-                             ("rate_limit", limits.rate_limit),
-                             ("effectiveness", fault.effectiveness),
-                             ("bias", fault.bias), ("stuck", fault.stuck)):  # fmt: skip
-            if len(values) not in (0, n):
-                raise ValueError(
-                    f"{name}={list(values)!r} has {len(values)} entries; expected "
-                    f"{n} (one per reduced coordinate) or none"
-                )
+        RequirePerCoordinate(
+            n, torque_limit=limits.torque_limit, rate_limit=limits.rate_limit,
+            effectiveness=fault.effectiveness, bias=fault.bias, stuck=fault.stuck,
+        )  # fmt: skip
         self.set_name("actuator_model")
         self._period = float(period)
         self._limits, self._fault = limits, fault

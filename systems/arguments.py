@@ -44,6 +44,17 @@ def RequirePositiveFields(owner: str, **values) -> None:
         RequireFinitePositive(f"{owner}.{name}", value)
 
 
+def RequirePerCoordinate(n: int, **lists) -> None:
+    """Each keyword's list is empty (the option is off) or has one entry per
+    reduced coordinate (n); a ValueError names the list, its size and n."""
+    for name, values in lists.items():
+        if len(values) not in (0, n):
+            raise ValueError(
+                f"{name}={list(values)!r} has {len(values)} entries; expected "
+                f"{n} (one per reduced coordinate) or none"
+            )
+
+
 def RequireInstance(name: str, value, kind: type, *, example: str = ""):
     """Returns `value` if it is a `kind`; else raises a TypeError naming the
     argument, the expected type and what was given."""

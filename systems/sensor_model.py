@@ -29,7 +29,11 @@ from pydrake.systems.framework import (
     OutputPort,
 )
 
-from systems.arguments import IsFiniteNumber, RequireFinitePositive
+from systems.arguments import (
+    IsFiniteNumber,
+    RequireFinitePositive,
+    RequirePerCoordinate,
+)
 from systems.last_value import LastValue
 
 # Sampling instants are computed by Drake as offset + k period; the index of
@@ -148,13 +152,10 @@ class SensorModel(LeafSystem):
         RequireFinitePositive("period", period, what="a finite number of seconds > 0")
         p = self._parameters = dataclasses.replace(parameters)
         n = self._n = size
-        for name in ("q_noise_std", "v_noise_std", "q_quantization", "v_quantization"):
-            values = getattr(p, name)
-            if len(values) not in (0, n):
-                raise ValueError(
-                    f"{name}={list(values)!r} has {len(values)} entries; expected "
-                    f"{n} (one per reduced coordinate) or none"
-                )
+        RequirePerCoordinate(
+            n, q_noise_std=p.q_noise_std, v_noise_std=p.v_noise_std,
+            q_quantization=p.q_quantization, v_quantization=p.v_quantization,
+        )  # fmt: skip
         self.set_name("sensor_model")
         self._period = float(period)
         self._delay = DelaySamples(p.delay, self._period)

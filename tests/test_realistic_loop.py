@@ -378,3 +378,21 @@ def test_actuator_alone_rate_limits_saturates_and_sticks_from_the_start():
     # ending at t_j, one step of 1 N m per sample from rest, capped at 4.5.
     np.testing.assert_array_equal(applied[:, 0], [1.0, 1.0, 2.0, 3.0, 4.0, 4.5, 4.5])
     np.testing.assert_array_equal(applied[:, 1], 0.0)
+
+
+def test_the_systems_refuse_a_list_that_is_not_one_per_coordinate():
+    """Built outside a Scenario, the actuator and sensor models check their
+    lists themselves: empty or one entry per reduced coordinate."""
+    with pytest.raises(
+        ValueError, match=r"bias=\[0\.1, 0\.2\] has 2 entries; expected 3"
+    ):
+        ActuatorModel(
+            size=3,
+            period=T,
+            limits=ActuatorParameters(),
+            fault=ActuatorFaultParameters(bias=[0.1, 0.2]),
+        )
+    with pytest.raises(ValueError, match=r"v_quantization=\[0\.1\] has 1 entries"):
+        SensorModel(size=3, period=T, parameters=SensorParameters(v_quantization=[0.1]))
+    # Empty lists and full ones are accepted.
+    SensorModel(size=3, period=T, parameters=SensorParameters(q_noise_std=[0.0] * 3))
