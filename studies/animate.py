@@ -20,7 +20,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import traceback
 from pathlib import Path
 
 from diagrams.scenario import LoadScenario
@@ -31,6 +30,7 @@ from diagrams.visualization import (
     RunHtml,
 )
 from studies import run_store
+from studies.common import CommandLineErrors
 from studies.run_store import PrepareOutputFolder, Warn, WriteAtomically
 
 #: Where an animation goes, under the output folder.
@@ -270,7 +270,7 @@ def main(argv=None):
         "--debug", action="store_true", help="show the full traceback of an error"
     )
     arguments = parser.parse_args(argv)
-    try:
+    with CommandLineErrors(debug=arguments.debug):
         params = AnimationParams(frame_rate=arguments.frame_rate, port=arguments.port)
         return run(
             run_files=arguments.run_files,
@@ -279,12 +279,6 @@ def main(argv=None):
             still=arguments.still,
             progress=not arguments.quiet,
         )
-    except Exception as error:
-        if arguments.debug:
-            traceback.print_exc()
-        else:
-            print(f"error: {error}", file=sys.stderr)
-        raise SystemExit(1) from None
 
 
 if __name__ == "__main__":

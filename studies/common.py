@@ -2,6 +2,7 @@
 the metrics index. Storage guarantees are in studies.run_store."""
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -256,7 +257,11 @@ def RunFromCommandLine(run, description: str, argv=None):
     (exit status 1; 3 for a run stopped by --max-wall) unless --debug asks for
     the traceback."""
     arguments = ParseArguments(description, argv)
-    try:
+    with CommandLineErrors(
+        debug=arguments.debug,
+        interrupted="interrupted; the runs that ended are kept",
+        status=lambda error: 3 if isinstance(error, RunStoppedError) else 1,
+    ):
         scenario = LoadStudyScenario(
             arguments.config,
             arguments.duration,
@@ -271,15 +276,27 @@ def RunFromCommandLine(run, description: str, argv=None):
             animate=arguments.animate,
         )
         return run(scenario=scenario, out=out, options=options)
+
+
+@contextlib.contextmanager
+def CommandLineErrors(*, debug: bool, interrupted: str | None = None, status=None):
+    """A study script's error handling: an exception is one line on stderr
+    ("error: ...", or its traceback with `debug`) and exit status
+    `status(error)` (default 1); with `interrupted`, Ctrl-C prints that message
+    and exits with status 130 (without it, Ctrl-C propagates)."""
+    try:
+        yield
     except KeyboardInterrupt:
-        print("interrupted; the runs that ended are kept", file=sys.stderr)
+        if interrupted is None:
+            raise
+        print(interrupted, file=sys.stderr)
         raise SystemExit(130) from None
     except Exception as error:
-        if arguments.debug:
+        if debug:
             traceback.print_exc()
         else:
             print(f"error: {error}", file=sys.stderr)
-        raise SystemExit(3 if isinstance(error, RunStoppedError) else 1) from None
+        raise SystemExit(1 if status is None else status(error)) from None
 
 
 def LoadStudyScenario(

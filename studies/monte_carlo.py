@@ -33,7 +33,6 @@ import io
 import json
 import math
 import re
-import sys
 import time
 import traceback
 import warnings
@@ -1242,41 +1241,53 @@ def main(argv=None):
                         ("--max-wall", arguments.max_wall)):  # fmt: skip
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"{flag} {value} must be a finite number > 0")
+    from studies.common import CommandLineErrors  # loads Drake: the command only
+
     client = None
-    try:
-        config = LoadConfig(arguments.config)
-        duration = (config.Horizon(quick=arguments.quick)
-                    if arguments.duration is None else arguments.duration)  # fmt: skip
-        if arguments.only_run is not None:
-            folder = PrepareOutputFolder(arguments.out / "monte_carlo")
-            row = RunOne(arguments.seed, arguments.only_run, config=config,
-                         loop=arguments.loop, duration=duration,
-                         models=(folder / "models").resolve(),
-                         max_wall=arguments.max_wall)  # fmt: skip
-            print(json.dumps(row, indent=1, default=str))
-            return row
-        executor = None
-        if arguments.scheduler is not None:
-            client, executor = MakeExecutor(arguments.scheduler)
-        result = run(runs=arguments.runs, seed=arguments.seed, out=arguments.out,
-                     config=config, loop=arguments.loop, quick=arguments.quick,
-                     duration=duration, workers=arguments.workers, executor=executor,
-                     max_wall=arguments.max_wall,
-                     progress=not arguments.quiet)  # fmt: skip
-        print(SummaryMarkdown(result["summary"]))
-        return result
-    except KeyboardInterrupt:
-        print("interrupted; the runs that ended are kept", file=sys.stderr)
-        raise SystemExit(130) from None
-    except Exception as error:
-        if arguments.debug:
-            traceback.print_exc()
-        else:
-            print(f"error: {error}", file=sys.stderr)
-        raise SystemExit(1) from None
-    finally:
-        if client is not None:
-            client.close()
+    with CommandLineErrors(
+        debug=arguments.debug, interrupted="interrupted; the runs that ended are kept"
+    ):
+        try:
+            config = LoadConfig(arguments.config)
+            duration = (
+                config.Horizon(quick=arguments.quick)
+                if arguments.duration is None
+                else arguments.duration
+            )
+            if arguments.only_run is not None:
+                folder = PrepareOutputFolder(arguments.out / "monte_carlo")
+                row = RunOne(
+                    arguments.seed,
+                    arguments.only_run,
+                    config=config,
+                    loop=arguments.loop,
+                    duration=duration,
+                    models=(folder / "models").resolve(),
+                    max_wall=arguments.max_wall,
+                )
+                print(json.dumps(row, indent=1, default=str))
+                return row
+            executor = None
+            if arguments.scheduler is not None:
+                client, executor = MakeExecutor(arguments.scheduler)
+            result = run(
+                runs=arguments.runs,
+                seed=arguments.seed,
+                out=arguments.out,
+                config=config,
+                loop=arguments.loop,
+                quick=arguments.quick,
+                duration=duration,
+                workers=arguments.workers,
+                executor=executor,
+                max_wall=arguments.max_wall,
+                progress=not arguments.quiet,
+            )
+            print(SummaryMarkdown(result["summary"]))
+            return result
+        finally:
+            if client is not None:
+                client.close()
 
 
 if __name__ == "__main__":
