@@ -632,24 +632,19 @@ def _Points(results, start_is_paper: bool, name: str):
 
 
 def PlotClosedLoop(records: dict[str, dict], *, out: Path) -> list[Path]:
-    """PNG figures under `out`: settling_closed_loop_times.png (T to 1e-4 rad and
-    the exact arrival against the initial-error norm, log x, both observer
-    starts; unsettled runs at the horizon as x) and
-    settling_closed_loop_observer.png (t_obs and T on the same axes)."""
-    import io
-
+    """Figures under `out` (PNG and PDF, as every study's):
+    settling_closed_loop_times (T to 1e-4 rad and the exact arrival against the
+    initial-error norm, log x, both observer starts; unsettled runs at the
+    horizon as x) and settling_closed_loop_observer (t_obs and T on the same
+    axes)."""
+    # Imported here: the workers import this module for ClosedLoopRun only.
     import matplotlib.pyplot as plt
+
+    from studies.figures import SaveFigure
 
     results, _ = _Results(records)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     paths = []
-
-    def Save(figure, stem):
-        buffer = io.BytesIO()
-        figure.savefig(buffer, format="png", dpi=130)
-        plt.close(figure)
-        paths.append(WriteAtomically(out / f"{stem}.png", buffer.getvalue()))
 
     figure, axes = plt.subplots(figsize=(7.5, 4.5))
     for paper, color, label in ((True, "C0", "Section 4 observer start"),
@@ -670,7 +665,7 @@ def PlotClosedLoop(records: dict[str, dict], *, out: Path) -> list[Path]:
     axes.set_title("Closed loop (30), planar benchmark: settling time vs initial error")
     axes.grid(True, which="both", alpha=0.3)
     axes.legend(fontsize=7)
-    Save(figure, "settling_closed_loop_times")
+    paths += SaveFigure(figure, out, "settling_closed_loop_times")
 
     figure, axes = plt.subplots(figsize=(7.5, 4.5))
     for paper, marker, label in ((True, "o", "Section 4 start"),
@@ -688,7 +683,7 @@ def PlotClosedLoop(records: dict[str, dict], *, out: Path) -> list[Path]:
     axes.set_title("Observer convergence t_obs and the loop's settling time T")
     axes.grid(True, which="both", alpha=0.3)
     axes.legend(fontsize=7)
-    Save(figure, "settling_closed_loop_observer")
+    paths += SaveFigure(figure, out, "settling_closed_loop_observer")
     return paths
 
 
