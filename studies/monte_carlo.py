@@ -290,17 +290,22 @@ class StudyConfig:
         return float(self.document["horizon"]["quick" if quick else "full"])
 
 
+def _RequireKnownKeys(where: str, given: dict, keys) -> None:
+    """A ConfigError naming `where` and the keys of `given` not in `keys`."""
+    unknown = set(given) - set(keys)
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown key(s) {', '.join(sorted(map(str, unknown)))}; "
+            f"expected {', '.join(keys)}"
+        )
+
+
 def ParseConfig(document, *, source: str = "monte_carlo.yaml") -> StudyConfig:
     """Validates a parsed distributions file; a ConfigError names the file, the
     key and the value."""
     if not isinstance(document, dict):
         raise ConfigError(f"{source}: the document is not a mapping")
-    unknown = set(document) - set(_TOP)
-    if unknown:
-        raise ConfigError(
-            f"{source}: unknown key(s) {', '.join(sorted(map(str, unknown)))}; the "
-            f"keys are {', '.join(_TOP)}"
-        )
+    _RequireKnownKeys(source, document, _TOP)
     for key in _TOP:
         if key not in document:
             raise ConfigError(f"{source}: {key} is missing")
@@ -325,12 +330,7 @@ def ParseConfig(document, *, source: str = "monte_carlo.yaml") -> StudyConfig:
         given = document[section]
         if not isinstance(given, dict):
             raise ConfigError(f"{source}: {section}: {given!r} is not a mapping")
-        extra = set(given) - set(keys)
-        if extra:
-            raise ConfigError(
-                f"{source}: {section}: unknown key(s) "
-                f"{', '.join(sorted(map(str, extra)))}; expected {', '.join(keys)}"
-            )
+        _RequireKnownKeys(f"{source}: {section}", given, keys)
         parsed = {}
         for key, kind in keys.items():
             where = f"{source}: {section}.{key}"
