@@ -626,14 +626,18 @@ def ObserverConvergenceTime(
     return None if k == len(t) - 1 else float(t[k + 1])
 
 
-def _Metrics(result, config: StudyConfig) -> dict:
+def _Metrics(result, config: StudyConfig, diverged: str | None = None) -> dict:
+    """The row's metrics of `result`; `diverged` is DivergenceMonitor's reason
+    for stopping the run (None: it ran to its end or hit the wall limit)."""
     m = result.metrics
     signals = result.signals
     q_e = signals["q"] - signals["q_d"]
     finite = bool(np.isfinite(signals["q"]).all() and np.isfinite(signals["v"]).all())
     final = float(np.max(np.abs(q_e[-1]))) if finite else None
     bound = config.sections["metrics"]["divergence_bound"]
-    if not result.complete:
+    if diverged is not None:
+        status, reason = "diverged", diverged
+    elif not result.complete:
         status, reason = "failed", f"wall limit: {result.stopped}"
     elif not finite:
         status, reason = "diverged", "non-finite state"
@@ -685,19 +689,55 @@ def _Metrics(result, config: StudyConfig) -> dict:
     return row
 
 
-def _Simulate(scenario, max_wall: float):
+class DivergenceMonitor:
+    """The Simulator monitor of one run: stops it at the first step where
+    max_i |q_e,i| exceeds `bound` (rad) or q is not finite (`reason` then says
+    where), and at the wall limit (studies.common.ProgressReporter). A diverging
+    run would otherwise go on to its horizon at many times a settling run's cost
+    (up to 25 times in a 200-run study), saying nothing more."""
+
+    def __init__(self, closed_loop, *, bound: float, duration: float, max_wall):
+        from studies.common import ProgressReporter
+
+        self._bound = bound
+        self._progress = ProgressReporter(
+            "run", duration, enabled=False, max_wall=max_wall
+        )
+        self._q, self._q_d = closed_loop.ports["q"], closed_loop.ports["q_d"]
+        self.reason = None
+
+    def _Eval(self, port, context) -> np.ndarray:
+        return port.Eval(port.get_system().GetMyContextFromRoot(context))
+
+    def __call__(self, context):
+        from pydrake.systems.framework import EventStatus
+
+        q_e = self._Eval(self._q, context) - self._Eval(self._q_d, context)
+        size = float(np.max(np.abs(q_e)))
+        if not size <= self._bound:  # NaN included
+            self.reason = (
+                f"max |q_e| = {size:.3g} rad > {self._bound:g} at "
+                f"t = {context.get_time():.4g} s (stopped there)"
+            )
+            return EventStatus.ReachedTermination(None, self.reason)
+        return self._progress(context)
+
+
+def _Simulate(scenario, config: StudyConfig, max_wall: float):
+    """(result, warnings, divergence reason or None) of one run."""
     from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-    from studies.common import ProgressReporter
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = SimulateClosedLoop(
-            MakeClosedLoop(scenario),
-            monitor=ProgressReporter(
-                "run", scenario.duration, enabled=False, max_wall=max_wall
-            ),
+        loop = MakeClosedLoop(scenario)
+        monitor = DivergenceMonitor(
+            loop,
+            bound=config.sections["metrics"]["divergence_bound"],
+            duration=scenario.duration,
+            max_wall=max_wall,
         )
-    return result, [str(w.message) for w in caught]
+        result = SimulateClosedLoop(loop, monitor=monitor)
+    return result, [str(w.message) for w in caught], monitor.reason
 
 
 def RunOne(
@@ -726,8 +766,8 @@ def RunOne(
         scenario = RunScenario(config, inputs, loop=loop, duration=duration,
                                models=models)  # fmt: skip
         row["plant_model"] = Path(scenario.plant_model).name
-        result, messages = _Simulate(scenario, max_wall)
-        row |= _Metrics(result, config)
+        result, messages, diverged = _Simulate(scenario, config, max_wall)
+        row |= _Metrics(result, config, diverged)
         # Whether a limit was active: the command went beyond it at some time.
         row["saturation_reached"] = bool(row["saturated"]) and any(
             row[f"max_abs_tau_{i}"] > row[f"torque_limit_{i}"] for i in range(N)

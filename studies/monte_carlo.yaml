@@ -94,6 +94,6 @@ metrics:
   # estimate chatters around delta (by ~0.03 N m at 1 kHz), the event-driven
   # one does not (the average then changes little).
   observer_window: 0.1
-  # A run whose max_i |q_e,i| exceeds this (rad) at the end, or whose state is
-  # not finite, is "diverged".
+  # A run whose max_i |q_e,i| exceeds this (rad) at any step, or whose state is
+  # not finite, is "diverged" and stopped there.
   divergence_bound: 3.14

@@ -184,8 +184,17 @@ class ActuatorModel(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             self._period, self._period, self._Sample
         )
+        # The applied torque changes only where tau_c or the stage's state do
+        # (at the samples): declared so, Drake keeps it over a step's
+        # derivative evaluations instead of recomputing it at each.
         self._tau_applied = self.DeclareVectorOutputPort(
-            "tau_applied", n, self._CalcApplied
+            "tau_applied",
+            n,
+            self._CalcApplied,
+            prerequisites_of_calc={
+                self.discrete_state_ticket(self._state),
+                self.input_port_ticket(self._tau_c.get_index()),
+            },
         )
 
     def period(self) -> float:

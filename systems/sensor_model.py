@@ -6,10 +6,13 @@ Per signal x (q or v), in this order:
 1. delay of k whole sampling periods: a discrete FIFO updated at the sampling
    instants; at t_j the measurement is x(t_j-k) (x(t_0) until k samples have
    been taken);
-2. Gaussian noise: + std_i z_j,i, z_j standard normal drawn from
-   `np.random.default_rng([seed, j])` (q's from its first n numbers, v's from
-   the next n), so the noise at sample j is a pure function of the seed and of
-   j: a run is reproducible from its scenario alone, whatever else runs;
+2. Gaussian noise: + std_i z_j,i, z_j standard normal: row j mod B of a block
+   of B = NOISE_BLOCK samples drawn at once from
+   `np.random.default_rng([seed, j // B, j < 0])` (q's from its first n
+   numbers, v's from the next n), so the noise at sample j is a pure function
+   of the seed and of j: a run is reproducible from its scenario alone,
+   whatever else runs (one generator per block rather than per sample: making
+   a generator costs about 25 us, a tenth of a 1 kHz sample's work);
 3. quantization: rounded to the nearest multiple of the quantum.
 
 Between the instants the noise is held (the index is that of the last instant);
@@ -121,11 +124,23 @@ class SensorParameters:
         )
 
 
+#: Samples of noise drawn per generator (one second at 1 kHz).
+NOISE_BLOCK = 1000
+
+
+def SensorNoiseBlock(seed: int, block: int, negative: bool, size: int) -> np.ndarray:
+    """The (NOISE_BLOCK, 2 size) standard normal numbers of block `block` of
+    the sample indices of one sign: row r belongs to index
+    +-(block NOISE_BLOCK + r)."""
+    entropy = [int(seed), int(block), int(negative)]
+    return np.random.default_rng(entropy).standard_normal((NOISE_BLOCK, 2 * size))
+
+
 def SensorNoise(seed: int, index: int, size: int) -> np.ndarray:
     """The standard normal numbers z_j (2 size: q's, then v's) of sample
     `index`, a pure function of (seed, index)."""
-    entropy = [int(seed), abs(int(index)), int(index < 0)]
-    return np.random.default_rng(entropy).standard_normal(2 * size)
+    block, row = divmod(abs(int(index)), NOISE_BLOCK)
+    return SensorNoiseBlock(seed, block, index < 0, size)[row]
 
 
 class SensorModel(LeafSystem):
@@ -222,9 +237,12 @@ class SensorModel(LeafSystem):
         x = np.array(self._Delayed(context), float)  # a copy, never the state
         if self._has_noise:
             j = self.SampleIndex(context.get_time())
+            block, row = divmod(abs(j), NOISE_BLOCK)
+            key = (block, j < 0)
             z = self._noise.Get(
-                j, lambda: SensorNoise(self._parameters.seed, j, self._n)
-            )
+                key,
+                lambda: SensorNoiseBlock(self._parameters.seed, *key, self._n),
+            )[row]
             x += self._std * z
         n = self._n
         for k, quantum in enumerate(self._quanta):

@@ -211,6 +211,33 @@ def test_failing_runs_are_recorded_and_the_others_kept(config, tmp_path):
     assert row["status"] == "failed" and row["reason"].startswith("wall limit")
 
 
+def test_a_diverging_run_is_stopped_at_the_bound_and_recorded(config, tmp_path):
+    # With a bound below the run's initial error growth the first step past it
+    # ends the run: diverged, with where; not fatal, not run to its horizon.
+    document = copy.deepcopy(config.document)
+    bound = 0.05
+    document["metrics"]["divergence_bound"] = bound
+    document["initial"]["q0"] = [0.04, 0.0, 0.0]
+    document["initial"]["v0"] = [0.5, 0.0, 0.0]  # rad/s: past 0.05 in ~0.02 s
+    tight = mc.ParseConfig(document)
+    duration = 2.0
+    row = mc.RunOne(4, 0, config=tight, duration=duration, models=tmp_path,
+                    keep_arrays=True)  # fmt: skip
+    assert row["status"] == "diverged" and row["settled"] is False
+    assert "stopped there" in row["reason"] and f"> {bound:g}" in row["reason"]
+    arrays = row["arrays"]
+    q_e = np.max(np.abs(arrays["q"] - arrays["q_d"]), axis=1)
+    # Stopped at the first logged sample past the bound, well before the end.
+    assert q_e[-1] > bound and np.all(q_e[:-1] <= bound)
+    assert row["simulated_seconds"] < 0.2 * duration
+    assert row["final_error"] == pytest.approx(q_e[-1], rel=1e-12)
+    # The same run with the default bound (3.14 rad) goes on to its horizon.
+    row = mc.RunOne(4, 0, config=mc.ParseConfig(
+        copy.deepcopy(document) | {"metrics": config.document["metrics"]}),
+        duration=0.2, models=tmp_path)  # fmt: skip
+    assert row["status"] == "ok" and row["simulated_seconds"] == pytest.approx(0.2)
+
+
 def test_observer_convergence_time_against_closed_forms():
     t = np.linspace(0.0, 10.0, 10001)
     deltahat = np.column_stack([np.exp(-t), 0.5 * np.exp(-2 * t)])
