@@ -37,6 +37,7 @@ Prints a table with the ratios and writes benchmark.json into the output folder.
 """
 
 import argparse
+import contextlib
 import cProfile
 import dataclasses
 import json
@@ -70,7 +71,14 @@ from systems.reduced_model_factory import LoadReducedModel
 
 METRICS = ("iae_q", "iae_v", "itae_q", "itae_v")
 #: The benchmark's sections, each of which `--only` may run alone.
-SECTIONS = ("yardstick", "section4", "short_horizon", "cost_against_n", "profile")
+SECTIONS = (
+    "yardstick",
+    "section4",
+    "short_horizon",
+    "cost_against_n",
+    "profile",
+    "floor",
+)
 
 
 def _Config(scheme: str, accuracy: float) -> SimulatorConfig:
@@ -514,6 +522,56 @@ def SampledScenario(base: Scenario) -> Scenario:
     return CaseScenario(LoadNamedScenario("sampled_1kHz", base=base), "case1", "robust")
 
 
+@contextlib.contextmanager
+def WithoutTheSampledArithmetic():
+    """Within: the sampled-data controller's update keeps its discrete state
+    (the initial torque is held, the estimate does not move) and the
+    lumped-disturbance monitor outputs zeros. The diagram, its ports, events,
+    loggers, plant and Python callbacks stay; only the project's per-sample
+    arithmetic (the observer step, the law, the nominal model, the monitor's
+    solve) is gone. A measuring device of the section "floor", never used to
+    compute a result; the methods are restored on exit."""
+    from pydrake.systems.framework import EventStatus
+
+    from systems.lumped_disturbance import LumpedDisturbanceMonitor
+    from systems.sampled_robust_controller import SampledRobustFixedTimeController
+
+    sample = SampledRobustFixedTimeController._Sample
+    delta = LumpedDisturbanceMonitor._CalcDelta
+
+    def KeepTheState(self, context, discrete_state):
+        return EventStatus.Succeeded()
+
+    def Zeros(self, context, output):
+        output.SetFromVector(np.zeros(output.size()))
+
+    SampledRobustFixedTimeController._Sample = KeepTheState
+    LumpedDisturbanceMonitor._CalcDelta = Zeros
+    try:
+        yield
+    finally:
+        SampledRobustFixedTimeController._Sample = sample
+        LumpedDisturbanceMonitor._CalcDelta = delta
+
+
+def FloorSection(base: Scenario, horizon: float) -> dict:
+    """Case 1 sampled at 1 kHz for `horizon` s as the studies run it, then the
+    same diagram WithoutTheSampledArithmetic: the second is the cost of the
+    diagram's per-sample framework work alone (Drake's steps, the plant, the
+    loggers, the calls into the Python systems), below which no change to the
+    project's arithmetic can bring the run."""
+    scenario = dataclasses.replace(SampledScenario(base), duration=horizon)
+    full = _Drake(scenario, detail=DETAIL)
+    with WithoutTheSampledArithmetic():
+        floor = _Drake(scenario, detail=DETAIL)
+    return {
+        "horizon": horizon,
+        "sampled_1kHz": full,
+        "framework_floor": floor,
+        "floor_share": floor["simulation_seconds"] / full["simulation_seconds"],
+    }
+
+
 def InYardsticks(summary, unit: float | None):
     """Adds, next to every wall time in `summary` (keys "wall_seconds",
     "simulation_seconds" and "*_wall_seconds"), the
@@ -673,6 +731,10 @@ def run(
         for name, scenario in ProfileScenarios(base, horizon).items():
             say(f"profile: {name}, {horizon:g} s under cProfile")
             summary["profile"][name] = ProfileRun(scenario)
+    if wanted("floor"):
+        say(f"floor: case 1 sampled at 1 kHz, {full_horizon:g} s, with and "
+            "without the per-sample arithmetic")  # fmt: skip
+        summary["floor"] = FloorSection(base, full_horizon)
     if ruler is not None:
         # Measured again after the sections: how much the machine's load moved
         # during the run (the unit stays the first measurement).
@@ -805,6 +867,21 @@ def Print(summary: dict) -> None:
         PrintCostAgainstN(summary["cost_against_n"])
     if "profile" in summary:
         PrintProfile(summary["profile"])
+    if "floor" in summary:
+        PrintFloor(summary["floor"])
+
+
+def PrintFloor(floor: dict) -> None:
+    full, bare = floor["sampled_1kHz"], floor["framework_floor"]
+    print(
+        f"floor: case 1 sampled at 1 kHz, {floor['horizon']:g} s: simulation "
+        f"{full['simulation_seconds']:.2f} s "
+        f"({_Yardsticks(full['simulation_yardsticks'])}) as run; "
+        f"{bare['simulation_seconds']:.2f} s "
+        f"({_Yardsticks(bare['simulation_yardsticks'])}) with the per-sample "
+        f"arithmetic removed ({floor['floor_share']:.0%} of the run: Drake's "
+        "steps, the plant, the loggers and the Python callbacks)"
+    )
 
 
 def _PerSecondYardsticks(row: dict) -> str:

@@ -2,6 +2,7 @@
 study that fails part-way, and the paper's claims that hold in this reproduction,
 checked on full-length runs."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -464,3 +465,35 @@ def test_spatial_study_smoke(tmp_path):
     assert (tmp_path / "figures" / "spatial_free_floating_base.png").exists()
     table = (tmp_path / "tables" / "spatial_free_floating.md").read_text()
     assert all(c in table for c in ("robust", "pd_like", "sliding_mode"))
+
+
+def test_benchmark_floor_removes_only_the_arithmetic_and_restores_it(tmp_path, capsys):
+    """The floor's device holds the sampled controller's torque and zeroes the
+    monitor, in the same diagram, and leaves the systems as they were."""
+    from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
+    from studies import benchmark
+
+    scenario = dataclasses.replace(benchmark.SampledScenario(Scenario()), duration=0.05)
+    before = SimulateClosedLoop(MakeClosedLoop(scenario))
+    with benchmark.WithoutTheSampledArithmetic():
+        bare = SimulateClosedLoop(MakeClosedLoop(scenario))
+    after = SimulateClosedLoop(MakeClosedLoop(scenario))
+    tau = before.signals["tau"]
+    assert not np.all(tau == tau[0])  # the real controller moves its torque
+    assert np.all(bare.signals["tau"] == bare.signals["tau"][0])
+    np.testing.assert_array_equal(bare.signals["tau"][0], tau[0])
+    assert np.all(bare.signals["delta"] == 0.0)
+    assert np.any(before.signals["delta"] != 0.0)
+    np.testing.assert_array_equal(bare.t[-1], before.t[-1])
+    for name in ("tau", "delta", "q"):
+        np.testing.assert_array_equal(after.signals[name], before.signals[name])
+
+    summary = benchmark.run(out=tmp_path, yardstick_steps=100, full_horizon=0.2,
+                            only="floor", progress=False)  # fmt: skip
+    assert "floor: case 1 sampled at 1 kHz" in capsys.readouterr().out
+    floor = summary["floor"]
+    assert floor["sampled_1kHz"]["horizon"] == floor["framework_floor"]["horizon"]
+    assert floor["floor_share"] == pytest.approx(
+        floor["framework_floor"]["simulation_seconds"]
+        / floor["sampled_1kHz"]["simulation_seconds"]
+    )
