@@ -28,7 +28,7 @@ from diagrams.scenario import (
     ValidateScenario,
 )
 from systems.actuator_model import ActuatorModel
-from systems.sensor_model import SensorModel
+from systems.sensor_model import NOISE_BLOCK, SensorModel, SensorNoise
 
 T = 1e-3
 
@@ -105,6 +105,17 @@ def test_noise_has_the_given_std_and_depends_on_the_seed_only():
     np.testing.assert_array_equal(backwards, Measured(7))
     noisy = np.flatnonzero(std > 0)
     assert not np.any(Measured(8)[:, noisy] == Measured(7)[:, noisy])
+
+
+def test_noise_blocks_give_every_sample_its_own_numbers():
+    # Drawn a block at a time, the noise is still one pure function of
+    # (seed, index): no two samples share numbers, across blocks and signs.
+    indices = [0, 1, NOISE_BLOCK - 1, NOISE_BLOCK, NOISE_BLOCK + 1, 5 * NOISE_BLOCK,
+               -1, -NOISE_BLOCK]  # fmt: skip
+    draws = np.array([SensorNoise(3, j, 3) for j in indices])
+    assert len({row.tobytes() for row in draws}) == len(indices)
+    np.testing.assert_array_equal(draws[3], SensorNoise(3, NOISE_BLOCK, 3))
+    assert not np.any(draws[1] == SensorNoise(4, 1, 3))
 
 
 def test_noise_is_held_between_sampling_instants():
