@@ -107,8 +107,9 @@ def ImplicitObserverStep(
 class SampledRobustFixedTimeController(LeafSystem):
     """The robust controller (30) sampled every `period` seconds: the torque is
     held between samples, the observer steps implicitly (module docstring). The
-    discrete state is [vhat_e; deltahat; tau_c; drift] (4n); outputs depend on it
-    only.
+    discrete state is four groups of n, vhat_e, deltahat, tau_c and drift; each
+    output is one of the first three (a state output port: copied by Drake, no
+    Python call per sample).
 
     .. pydrake_system::
 
@@ -150,20 +151,16 @@ class SampledRobustFixedTimeController(LeafSystem):
         self._q, self._v, self._q_d, self._v_d, self._a_d = DeclareTrackingInputs(
             self, n
         )
-        self._state = self.DeclareDiscreteState(4 * n)
+        # The blocks k = 0..3: vhat_e, deltahat, tau_c, drift.
+        self._groups = [self.DeclareDiscreteState(n) for _ in range(4)]
         self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(
             self._period, self._period, self._Sample
         )
-        ticket = {self.discrete_state_ticket(self._state)}
-        self._outputs = {}
-        for k, name in ((2, "tau_c"), (1, "deltahat"), (0, "vhat_e")):
-            self._outputs[name] = self.DeclareVectorOutputPort(
-                name,
-                n,
-                lambda context, out, k=k: out.SetFromVector(self._Block(context, k)),
-                prerequisites_of_calc=ticket,
-            )
+        self._outputs = {
+            name: self.DeclareStateOutputPort(name, self._groups[k])
+            for k, name in ((2, "tau_c"), (1, "deltahat"), (0, "vhat_e"))
+        }
 
     def period(self) -> float:
         return self._period
@@ -181,16 +178,15 @@ class SampledRobustFixedTimeController(LeafSystem):
         return self._v
 
     def _Block(self, context: Context, k: int) -> np.ndarray:
-        n = self._n
-        return context.get_discrete_state(self._state).value()[k * n : (k + 1) * n]
+        return context.get_discrete_state(self._groups[k]).value()
 
     def SetInitialEstimate(self, context: Context, *, vhat_e, deltahat) -> None:
         """Sets the observer part of the discrete state; the torque follows at
         the initialization event."""
         n = self._n
-        values = context.get_discrete_state(self._state).value().copy()
-        values[: 2 * n] = ObserverEstimateVector(n, vhat_e=vhat_e, deltahat=deltahat)
-        context.SetDiscreteState(int(self._state), values)
+        values = ObserverEstimateVector(n, vhat_e=vhat_e, deltahat=deltahat)
+        context.SetDiscreteState(int(self._groups[0]), values[:n])
+        context.SetDiscreteState(int(self._groups[1]), values[n:])
 
     def _Torque(self, context: Context, deltahat: np.ndarray, v=None, v_e=None):
         """(tau_c, drift) at the current measurement and estimate (`v`, `v_e`:
@@ -209,12 +205,9 @@ class SampledRobustFixedTimeController(LeafSystem):
         return tau_c, drift
 
     def _Write(self, discrete_state: DiscreteValues, vhat_e, deltahat, tau_c, drift):
-        n = self._n
-        values = discrete_state.get_mutable_vector(int(self._state)).get_mutable_value()
-        values[:n] = vhat_e
-        values[n : 2 * n] = deltahat
-        values[2 * n : 3 * n] = tau_c
-        values[3 * n :] = drift
+        for group, value in zip(self._groups, (vhat_e, deltahat, tau_c, drift),
+                                strict=True):  # fmt: skip
+            discrete_state.get_mutable_vector(int(group)).SetFromVector(value)
 
     def _Initialize(self, context: Context, discrete_state: DiscreteValues):
         vhat_e, deltahat = self._Block(context, 0), self._Block(context, 1)
