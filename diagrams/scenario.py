@@ -17,6 +17,7 @@ from systems.arguments import (
     IsFiniteNumber,
     RequireFinitePositive,
     RequireInstance,
+    RequireNumberList,
 )
 from systems.event_driven.integration import (
     LOOSEST_SUPPORTED_ACCURACY,
@@ -62,10 +63,7 @@ def _check_lists(owner: str, **lists) -> None:
 
 def _check_finite_list(owner: str, **lists) -> None:
     for name, values in lists.items():
-        if not (
-            isinstance(values, list | tuple) and all(IsFiniteNumber(x) for x in values)
-        ):
-            raise ValueError(f"{owner}.{name}={values!r} must be a list of numbers")
+        RequireNumberList(f"{owner}.{name}", values)
 
 
 @dataclasses.dataclass

@@ -35,20 +35,13 @@ from pydrake.systems.framework import (
 from systems.arguments import (
     IsFiniteNumber,
     RequireFinitePositive,
+    RequireNumberList,
     RequirePerCoordinate,
 )
 
 # Sampling instants are computed by Drake as offset + k period; a fault whose
 # start time is on the grid starts at that instant despite the rounding.
 _TIME_TOLERANCE = 1e-6
-
-
-def _RequireNumbers(owner: str, name: str, values, *, check, what: str) -> None:
-    if not (
-        isinstance(values, list | tuple)
-        and all(IsFiniteNumber(x) and check(x) for x in values)
-    ):
-        raise ValueError(f"{owner}.{name}={values!r} must be a list of {what}")
 
 
 @dataclasses.dataclass
@@ -66,9 +59,8 @@ class ActuatorParameters:
 
     def __post_init__(self):
         for name in ("torque_limit", "rate_limit"):
-            _RequireNumbers(
-                "ActuatorParameters",
-                name,
+            RequireNumberList(
+                f"ActuatorParameters.{name}",
                 getattr(self, name),
                 check=lambda x: x > 0,
                 what="finite numbers > 0 (empty: unlimited)",
@@ -103,13 +95,12 @@ class ActuatorFaultParameters:
                 f"{owner}.start_time={self.start_time!r} must be a finite number of "
                 "seconds"
             )
-        _RequireNumbers(
-            owner, "effectiveness", self.effectiveness,
+        RequireNumberList(
+            f"{owner}.effectiveness", self.effectiveness,
             check=lambda x: 0.0 <= x <= 1.0, what="numbers in [0, 1] (empty: 1)",
         )  # fmt: skip
-        _RequireNumbers(
-            owner, "bias", self.bias, check=lambda x: True,
-            what="finite numbers (N m; empty: 0)",
+        RequireNumberList(
+            f"{owner}.bias", self.bias, what="finite numbers (N m; empty: 0)",
         )  # fmt: skip
         if not (
             isinstance(self.stuck, list | tuple)

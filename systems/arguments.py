@@ -44,6 +44,18 @@ def RequirePositiveFields(owner: str, **values) -> None:
         RequireFinitePositive(f"{owner}.{name}", value)
 
 
+def RequireNumberList(name: str, values, *, what: str = "numbers", check=None):
+    """Returns `values` if it is a list (or tuple) of finite numbers, each
+    satisfying `check` (if given); else raises a ValueError
+    "{name}={values!r} must be a list of {what}"."""
+    if not (
+        isinstance(values, list | tuple)
+        and all(IsFiniteNumber(x) and (check is None or check(x)) for x in values)
+    ):
+        raise ValueError(f"{name}={values!r} must be a list of {what}")
+    return values
+
+
 def RequirePerCoordinate(n: int, **lists) -> None:
     """Each keyword's list is empty (the option is off) or has one entry per
     reduced coordinate (n); a ValueError names the list, its size and n."""

@@ -35,6 +35,7 @@ from pydrake.systems.framework import (
 from systems.arguments import (
     IsFiniteNumber,
     RequireFinitePositive,
+    RequireNumberList,
     RequirePerCoordinate,
 )
 from systems.last_value import LastValue
@@ -42,14 +43,6 @@ from systems.last_value import LastValue
 # Sampling instants are computed by Drake as offset + k period; the index of
 # an instant is found despite the rounding.
 _INDEX_TOLERANCE = 1e-6
-
-
-def _RequireNumbers(name: str, values, *, check, what: str) -> None:
-    if not (
-        isinstance(values, list | tuple)
-        and all(IsFiniteNumber(x) and check(x) for x in values)
-    ):
-        raise ValueError(f"SensorParameters.{name}={values!r} must be a list of {what}")
 
 
 def DelaySamples(delay: float, period: float) -> int:
@@ -92,13 +85,15 @@ class SensorParameters:
 
     def __post_init__(self):
         for name in ("q_noise_std", "v_noise_std"):
-            _RequireNumbers(
-                name, getattr(self, name), check=lambda x: x >= 0.0,
+            RequireNumberList(
+                f"SensorParameters.{name}", getattr(self, name),
+                check=lambda x: x >= 0.0,
                 what="finite numbers >= 0 (empty: no noise)",
             )  # fmt: skip
         for name in ("q_quantization", "v_quantization"):
-            _RequireNumbers(
-                name, getattr(self, name), check=lambda x: x > 0.0,
+            RequireNumberList(
+                f"SensorParameters.{name}", getattr(self, name),
+                check=lambda x: x > 0.0,
                 what="finite numbers > 0 (empty: no quantization)",
             )  # fmt: skip
         if not (IsFiniteNumber(self.delay) and self.delay >= 0.0):
@@ -136,11 +131,18 @@ def SensorNoiseBlock(seed: int, block: int, negative: bool, size: int) -> np.nda
     return np.random.default_rng(entropy).standard_normal((NOISE_BLOCK, 2 * size))
 
 
+def NoiseBlockAndRow(index: int) -> tuple[tuple[int, bool], int]:
+    """((block, negative), row): where sample `index`'s noise lies among the
+    SensorNoiseBlock draws."""
+    block, row = divmod(abs(int(index)), NOISE_BLOCK)
+    return (block, index < 0), row
+
+
 def SensorNoise(seed: int, index: int, size: int) -> np.ndarray:
     """The standard normal numbers z_j (2 size: q's, then v's) of sample
     `index`, a pure function of (seed, index)."""
-    block, row = divmod(abs(int(index)), NOISE_BLOCK)
-    return SensorNoiseBlock(seed, block, index < 0, size)[row]
+    key, row = NoiseBlockAndRow(index)
+    return SensorNoiseBlock(seed, *key, size)[row]
 
 
 class SensorModel(LeafSystem):
@@ -237,8 +239,7 @@ class SensorModel(LeafSystem):
         x = np.array(self._Delayed(context), float)  # a copy, never the state
         if self._has_noise:
             j = self.SampleIndex(context.get_time())
-            block, row = divmod(abs(j), NOISE_BLOCK)
-            key = (block, j < 0)
+            key, row = NoiseBlockAndRow(j)
             z = self._noise.Get(
                 key,
                 lambda: SensorNoiseBlock(self._parameters.seed, *key, self._n),
