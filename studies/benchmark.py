@@ -554,7 +554,166 @@ def WithoutTheSampledArithmetic():
         LumpedDisturbanceMonitor._CalcDelta = delta
 
 
-def FloorSection(base: Scenario, horizon: float) -> dict:
+class ArithmeticReplay:
+    """The results of the event-driven loop's arithmetic, recorded in one run
+    and looked up in a second run of the same scenario (`ReplayingTheExactArithmetic`).
+    `hits` and `misses` count the lookups of the replaying run."""
+
+    def __init__(self):
+        self.results = {}
+        self.replaying = False
+        self.hits = 0
+        self.misses = 0
+
+    def Get(self, key: bytes, compute):
+        if self.replaying:
+            value = self.results.get(key)
+            if value is not None:
+                self.hits += 1
+                return value
+            self.misses += 1
+        value = self.results[key] = compute()
+        return value
+
+
+@contextlib.contextmanager
+def ReplayingTheExactArithmetic(replay: ArithmeticReplay):
+    """Within: the event-driven robust loop's solution (the law, the sliding
+    solve and the torque), its free observer rates, the plant acceleration
+    model's affine map and the lumped-disturbance monitor's value are taken
+    from `replay` where it holds them for the same arguments (compared as
+    bytes), else computed and recorded. A run recorded, then run again in a
+    fresh diagram, follows the same trajectory bit for bit, and the second run
+    costs what the diagram costs without that arithmetic: Drake's steps, the
+    plant, the loggers, the calls into the Python systems, their input
+    evaluations and the lookups' keys. A measuring device of the section
+    "floor", never used to compute a result; the methods are restored on
+    exit."""
+    from systems.event_driven import observer_modes
+    from systems.event_driven.robust_loop import EventDrivenRobustLoop
+    from systems.last_value import ArraysKey
+    from systems.lumped_disturbance import LumpedDisturbanceMonitor
+    from systems.nominal_terms import EvalFiniteInput
+    from systems.plant_acceleration_model import PlantAccelerationModel
+
+    solve = EventDrivenRobustLoop._Solve
+    rates = observer_modes.CalcFreeObserverRates
+    affine = PlantAccelerationModel._AffineUnchecked
+    delta = LumpedDisturbanceMonitor._CalcDelta
+
+    def Solve(self, q, v, q_d, v_d, a_d, deltahat, model, modes):
+        # The bytes _Solve reads (the key of its own LastValue).
+        key = ArraysKey(q, v, q_d, v_d, a_d, deltahat, model.offset, model.gain,
+                        modes.observer.sliding, modes.arrival.arrived)  # fmt: skip
+        return replay.Get(
+            b"solve" + key,
+            lambda: solve(self, q, v, q_d, v_d, a_d, deltahat, model, modes),
+        )
+
+    def Rates(p, vtilde, sign, drift):
+        return replay.Get(
+            b"rates" + ArraysKey(vtilde, sign, drift),
+            lambda: rates(p, vtilde, sign, drift),
+        )
+
+    def Affine(self, q, v, d):
+        return replay.Get(b"affine" + ArraysKey(q, v, d), lambda: affine(self, q, v, d))
+
+    def Delta(self, context, output):
+        q = EvalFiniteInput(self, self._q, context)
+        v = EvalFiniteInput(self, self._v, context)
+        tau, vdot = self._tau.Eval(context), self._vdot.Eval(context)
+
+        def Compute():
+            buffer = _Buffer(len(q))
+            delta(self, context, buffer)
+            return buffer.value
+
+        output.SetFromVector(replay.Get(b"delta" + ArraysKey(q, v, tau, vdot), Compute))
+
+    EventDrivenRobustLoop._Solve = Solve
+    observer_modes.CalcFreeObserverRates = Rates
+    PlantAccelerationModel._AffineUnchecked = Affine
+    LumpedDisturbanceMonitor._CalcDelta = Delta
+    try:
+        yield replay
+    finally:
+        EventDrivenRobustLoop._Solve = solve
+        observer_modes.CalcFreeObserverRates = rates
+        PlantAccelerationModel._AffineUnchecked = affine
+        LumpedDisturbanceMonitor._CalcDelta = delta
+
+
+class _Buffer:
+    """An output stand-in that keeps what SetFromVector writes."""
+
+    def __init__(self, size: int):
+        self.value = np.empty(size)
+
+    def SetFromVector(self, value) -> None:
+        self.value[:] = value
+
+
+def Section4Scenarios(base: Scenario, horizon: float) -> dict[str, Scenario]:
+    """The paper's Section 4 runs on `base`, `horizon` s each: case 1 with the
+    three controllers (studies.comparison), cases 2-4 robust (studies.fixed_time)."""
+    return {
+        name: dataclasses.replace(
+            CaseScenario(base, case, controller), duration=horizon
+        )  # fmt: skip
+        for name, (case, controller) in {
+            **{n: ("case1", c) for n, c in comparison.RUNS.items()},
+            **{n: (c, "robust") for n, c in fixed_time.RUNS.items()},
+        }.items()
+    }
+
+
+def ReplayedRun(scenario: Scenario, *, detail=None) -> dict:
+    """`scenario` as run, then recorded and replayed in fresh diagrams
+    (`ReplayingTheExactArithmetic`): the replayed run's cost is the diagram's
+    framework work and callbacks alone, below which no change to the loop's
+    arithmetic can bring the run."""
+    full = _Drake(scenario, detail=detail)
+    replay = ArithmeticReplay()
+    with ReplayingTheExactArithmetic(replay):
+        _Drake(scenario, detail=detail)  # records
+        replay.replaying = True
+        floor = _Drake(scenario, detail=detail)
+    return {
+        "as_run": full,
+        "framework_floor": floor,
+        "floor_share": floor["simulation_seconds"] / full["simulation_seconds"],
+        "lookups": {"hits": replay.hits, "misses": replay.misses},
+        "same_metrics": floor["metrics"] == full["metrics"],
+        "same_steps": floor["steps"] == full["steps"],
+    }
+
+
+def ExactFloor(base: Scenario, horizon: float) -> dict:
+    """`ReplayedRun` of case 1 robust as a sweep runs it (event-driven, no
+    detail phase) and of Section 4's six runs as the studies run them (with
+    DETAIL), `horizon` s each, with Section 4's totals."""
+    case1 = dataclasses.replace(CaseScenario(base, "case1", "robust"),
+                                duration=horizon)  # fmt: skip
+    section4 = {
+        name: ReplayedRun(scenario, detail=DETAIL)
+        for name, scenario in Section4Scenarios(base, horizon).items()
+    }
+    totals = {
+        kind: sum(run[kind]["simulation_seconds"] for run in section4.values())
+        for kind in ("as_run", "framework_floor")
+    }
+    return {
+        "horizon": horizon,
+        "case1_robust_no_detail": ReplayedRun(case1),
+        "section4_runs": section4,
+        "section4_simulation_seconds": totals["as_run"],
+        "section4_floor_simulation_seconds": totals["framework_floor"],
+        "section4_floor_share": totals["framework_floor"] / totals["as_run"],
+    }
+
+
+def SampledFloor(base: Scenario, horizon: float) -> dict:
     """Case 1 sampled at 1 kHz for `horizon` s as the studies run it, then the
     same diagram WithoutTheSampledArithmetic: the second is the cost of the
     diagram's per-sample framework work alone (Drake's steps, the plant, the
@@ -565,16 +724,25 @@ def FloorSection(base: Scenario, horizon: float) -> dict:
     with WithoutTheSampledArithmetic():
         floor = _Drake(scenario, detail=DETAIL)
     return {
-        "horizon": horizon,
         "sampled_1kHz": full,
         "framework_floor": floor,
         "floor_share": floor["simulation_seconds"] / full["simulation_seconds"],
     }
 
 
+def FloorSection(base: Scenario, horizon: float, *, say=print) -> dict:
+    """The section "floor": `SampledFloor` and `ExactFloor`, `horizon` s runs."""
+    say(f"floor: case 1 sampled at 1 kHz, {horizon:g} s, with and without the "
+        "per-sample arithmetic")  # fmt: skip
+    sampled = SampledFloor(base, horizon)
+    say(f"floor: case 1 exact and Section 4, {horizon:g} s each, as run and "
+        "with the loop's arithmetic replayed")  # fmt: skip
+    return {"horizon": horizon, "sampled": sampled, "exact": ExactFloor(base, horizon)}
+
+
 def InYardsticks(summary, unit: float | None):
     """Adds, next to every wall time in `summary` (keys "wall_seconds",
-    "simulation_seconds" and "*_wall_seconds"), the
+    "*simulation*seconds" and "*wall*seconds"), the
     same time in yardsticks (key with "yardsticks" for "seconds"; None without a
     yardstick). The yardstick's own record is left alone."""
     if isinstance(summary, dict):
@@ -585,7 +753,7 @@ def InYardsticks(summary, unit: float | None):
             if (
                 isinstance(key, str)
                 and key.endswith("seconds")
-                and ("wall" in key or key.startswith("simulation"))
+                and ("wall" in key or "simulation" in key)
             ):
                 if isinstance(value, int | float):
                     summary[key.removesuffix("seconds") + "yardsticks"] = (
@@ -651,15 +819,10 @@ def run(
 
     if wanted("section4"):
         say("default configuration on the paper's Section 4 (six runs)")
-        section4 = {}
-        for name, (case, controller) in {
-            **{n: ("case1", c) for n, c in comparison.RUNS.items()},
-            **{n: (c, "robust") for n, c in fixed_time.RUNS.items()},
-        }.items():
-            scenario = dataclasses.replace(
-                CaseScenario(base, case, controller), duration=full_horizon
-            )
-            section4[name] = _Drake(scenario, detail=DETAIL)
+        section4 = {
+            name: _Drake(scenario, detail=DETAIL)
+            for name, scenario in Section4Scenarios(base, full_horizon).items()
+        }
         long = _Drake(
             dataclasses.replace(case1, duration=4 * full_horizon), detail=DETAIL
         )
@@ -732,9 +895,7 @@ def run(
             say(f"profile: {name}, {horizon:g} s under cProfile")
             summary["profile"][name] = ProfileRun(scenario)
     if wanted("floor"):
-        say(f"floor: case 1 sampled at 1 kHz, {full_horizon:g} s, with and "
-            "without the per-sample arithmetic")  # fmt: skip
-        summary["floor"] = FloorSection(base, full_horizon)
+        summary["floor"] = FloorSection(base, full_horizon, say=say)
     if ruler is not None:
         # Measured again after the sections: how much the machine's load moved
         # during the run (the unit stays the first measurement).
@@ -872,15 +1033,36 @@ def Print(summary: dict) -> None:
 
 
 def PrintFloor(floor: dict) -> None:
-    full, bare = floor["sampled_1kHz"], floor["framework_floor"]
+    sampled = floor["sampled"]
+    full, bare = sampled["sampled_1kHz"], sampled["framework_floor"]
     print(
         f"floor: case 1 sampled at 1 kHz, {floor['horizon']:g} s: simulation "
         f"{full['simulation_seconds']:.2f} s "
         f"({_Yardsticks(full['simulation_yardsticks'])}) as run; "
         f"{bare['simulation_seconds']:.2f} s "
         f"({_Yardsticks(bare['simulation_yardsticks'])}) with the per-sample "
-        f"arithmetic removed ({floor['floor_share']:.0%} of the run: Drake's "
+        f"arithmetic removed ({sampled['floor_share']:.0%} of the run: Drake's "
         "steps, the plant, the loggers and the Python callbacks)"
+    )
+    exact = floor["exact"]
+    case1 = exact["case1_robust_no_detail"]
+    print(
+        f"floor: case 1 exact (no detail phase), {floor['horizon']:g} s: "
+        f"simulation {case1['as_run']['simulation_seconds']:.2f} s "
+        f"({_Yardsticks(case1['as_run']['simulation_yardsticks'])}) as run; "
+        f"{case1['framework_floor']['simulation_seconds']:.2f} s "
+        f"({_Yardsticks(case1['framework_floor']['simulation_yardsticks'])}) "
+        f"with the loop's arithmetic replayed ({case1['floor_share']:.0%}; "
+        f"{case1['lookups']['hits']:,} lookups, {case1['lookups']['misses']} "
+        f"missed, same metrics: {case1['same_metrics']})"
+    )
+    print(
+        f"floor: Section 4, six runs: simulation "
+        f"{exact['section4_simulation_seconds']:.2f} s "
+        f"({_Yardsticks(exact['section4_simulation_yardsticks'])}) as run; "
+        f"{exact['section4_floor_simulation_seconds']:.2f} s "
+        f"({_Yardsticks(exact['section4_floor_simulation_yardsticks'])}) "
+        f"replayed ({exact['section4_floor_share']:.0%})"
     )
 
 

@@ -490,10 +490,52 @@ def test_benchmark_floor_removes_only_the_arithmetic_and_restores_it(tmp_path, c
 
     summary = benchmark.run(out=tmp_path, yardstick_steps=100, full_horizon=0.2,
                             only="floor", progress=False)  # fmt: skip
-    assert "floor: case 1 sampled at 1 kHz" in capsys.readouterr().out
-    floor = summary["floor"]
-    assert floor["sampled_1kHz"]["horizon"] == floor["framework_floor"]["horizon"]
-    assert floor["floor_share"] == pytest.approx(
-        floor["framework_floor"]["simulation_seconds"]
-        / floor["sampled_1kHz"]["simulation_seconds"]
+    printed = capsys.readouterr().out
+    assert "floor: case 1 sampled at 1 kHz" in printed
+    assert "floor: Section 4, six runs" in printed
+    sampled = summary["floor"]["sampled"]
+    assert sampled["sampled_1kHz"]["horizon"] == sampled["framework_floor"]["horizon"]
+    assert sampled["floor_share"] == pytest.approx(
+        sampled["framework_floor"]["simulation_seconds"]
+        / sampled["sampled_1kHz"]["simulation_seconds"]
     )
+    exact = summary["floor"]["exact"]
+    assert set(exact["section4_runs"]) == {
+        *comparison.RUNS, *fixed_time.RUNS
+    }  # fmt: skip
+    for run in [exact["case1_robust_no_detail"], *exact["section4_runs"].values()]:
+        assert run["same_metrics"] and run["same_steps"]
+        assert run["lookups"]["misses"] == 0 and run["lookups"]["hits"] > 0
+    assert exact["section4_floor_share"] == pytest.approx(
+        exact["section4_floor_simulation_seconds"]
+        / exact["section4_simulation_seconds"]
+    )
+
+
+def test_replaying_the_exact_arithmetic_follows_the_same_trajectory():
+    """The exact floor's device: a recorded run replayed in a fresh diagram
+    looks every result up (no miss), gives every logged signal bit for bit,
+    and the systems compute again once it exits."""
+    from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
+    from studies import benchmark
+    from systems.event_driven.robust_loop import EventDrivenRobustLoop
+    from systems.plant_acceleration_model import PlantAccelerationModel
+
+    scenario = dataclasses.replace(
+        common.CaseScenario(Scenario(), "case1", "robust"), duration=0.3
+    )
+    before = SimulateClosedLoop(MakeClosedLoop(scenario))
+    methods = (EventDrivenRobustLoop._Solve, PlantAccelerationModel._AffineUnchecked)
+    replay = benchmark.ArithmeticReplay()
+    with benchmark.ReplayingTheExactArithmetic(replay):
+        SimulateClosedLoop(MakeClosedLoop(scenario))
+        recorded = len(replay.results)
+        replay.replaying = True
+        replayed = SimulateClosedLoop(MakeClosedLoop(scenario))
+    assert (EventDrivenRobustLoop._Solve, PlantAccelerationModel._AffineUnchecked) \
+        == methods  # fmt: skip
+    assert replay.misses == 0 and replay.hits > recorded > 100
+    assert len(replay.results) == recorded
+    np.testing.assert_array_equal(replayed.t, before.t)
+    for name, signal in before.signals.items():
+        np.testing.assert_array_equal(replayed.signals[name], signal, err_msg=name)

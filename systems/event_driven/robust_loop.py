@@ -398,8 +398,13 @@ class EventDrivenRobustLoop(LeafSystem):
         rate = self._model_rate.Eval(context)
         h = rate.time_step
         j_d = self._j_d.Eval(context)
-        # The free coordinates' deltahat' (the sliding ones are solved for).
-        deltahat_rate = self._FreeRates(context, solution, modes.observer.sign, x)[1]
+        # The free coordinates' deltahat' (the sliding ones are solved for, and
+        # with every coordinate sliding _Solve does not read the state).
+        if modes.observer.sliding.all():
+            deltahat_rate = np.zeros(self._n)
+        else:
+            sign = modes.observer.sign
+            deltahat_rate = self._FreeRates(context, solution, sign, x)[1]
         deltas = []
         for s, model in ((-1.0, rate.minus), (1.0, rate.plus)):
             step = s * h
@@ -459,8 +464,11 @@ class EventDrivenRobustLoop(LeafSystem):
     def DoCalcTimeDerivatives(
         self, context: Context, derivatives: ContinuousState
     ) -> None:
-        solution = self._solution.Eval(context)
         sliding = self.GetModes(context).observer.sliding
+        if sliding.all():  # the usual case once the observer has converged
+            derivatives.get_mutable_vector().SetFromVector(np.zeros(2 * self._n))
+            return
+        solution = self._solution.Eval(context)
         vhat_rate, deltahat_rate = self._FreeRates(context, solution)
         # Sliding coordinates are held on the sliding set by the outputs; their
         # state is refreshed when they leave it.
