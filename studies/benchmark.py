@@ -555,43 +555,46 @@ def WithoutTheSampledArithmetic():
 
 
 class ArithmeticReplay:
-    """The results of the event-driven loop's arithmetic, recorded in one run
-    and looked up in a second run of the same scenario (`ReplayingTheExactArithmetic`).
-    `hits` and `misses` count the lookups of the replaying run."""
+    """The results of the event-driven loop's arithmetic, recorded in the order
+    one run computes them and handed back in that order in a second run of the
+    same scenario (`ReplayingTheExactArithmetic`). The second run makes the same
+    calls in the same order, so it needs no key: `replayed` counts what it took,
+    and `Complete()` says whether it took exactly what was recorded (with its
+    same metrics, the check that it followed the same trajectory)."""
 
     def __init__(self):
-        self.results = {}
+        self.results = []
         self.replaying = False
-        self.hits = 0
-        self.misses = 0
+        self.replayed = 0
 
-    def Get(self, key: bytes, compute):
-        if self.replaying:
-            value = self.results.get(key)
-            if value is not None:
-                self.hits += 1
-                return value
-            self.misses += 1
-        value = self.results[key] = compute()
+    def Get(self, compute):
+        if not self.replaying:
+            value = compute()
+            self.results.append(value)
+            return value
+        value = self.results[self.replayed]
+        self.replayed += 1
         return value
+
+    def Complete(self) -> bool:
+        return self.replaying and self.replayed == len(self.results)
 
 
 @contextlib.contextmanager
 def ReplayingTheExactArithmetic(replay: ArithmeticReplay):
     """Within: the event-driven robust loop's solution (the law, the sliding
     solve and the torque), its free observer rates, the plant acceleration
-    model's affine map and the lumped-disturbance monitor's value are taken
-    from `replay` where it holds them for the same arguments (compared as
-    bytes), else computed and recorded. A run recorded, then run again in a
-    fresh diagram, follows the same trajectory bit for bit, and the second run
-    costs what the diagram costs without that arithmetic: Drake's steps, the
-    plant, the loggers, the calls into the Python systems, their input
-    evaluations and the lookups' keys. A measuring device of the section
-    "floor", never used to compute a result; the methods are restored on
-    exit."""
+    model's affine map and the lumped-disturbance monitor's value come from
+    `replay`: computed and recorded in a first run, handed back in the same
+    order in a second run of the same scenario in a fresh diagram. The second
+    run follows the same trajectory bit for bit, and costs what the diagram
+    costs without that arithmetic: Drake's steps, the plant, the loggers, the
+    calls into the Python systems and their input evaluations, the witness
+    functions' and the rate's few vector operations. A measuring device of the
+    section "floor", never used to compute a result; the methods are restored
+    on exit."""
     from systems.event_driven import observer_modes
     from systems.event_driven.robust_loop import EventDrivenRobustLoop
-    from systems.last_value import ArraysKey
     from systems.lumped_disturbance import LumpedDisturbanceMonitor
     from systems.nominal_terms import EvalFiniteInput
     from systems.plant_acceleration_model import PlantAccelerationModel
@@ -601,35 +604,27 @@ def ReplayingTheExactArithmetic(replay: ArithmeticReplay):
     affine = PlantAccelerationModel._AffineUnchecked
     delta = LumpedDisturbanceMonitor._CalcDelta
 
-    def Solve(self, q, v, q_d, v_d, a_d, deltahat, model, modes):
-        # The bytes _Solve reads (the key of its own LastValue).
-        key = ArraysKey(q, v, q_d, v_d, a_d, deltahat, model.offset, model.gain,
-                        modes.observer.sliding, modes.arrival.arrived)  # fmt: skip
-        return replay.Get(
-            b"solve" + key,
-            lambda: solve(self, q, v, q_d, v_d, a_d, deltahat, model, modes),
-        )
+    def Solve(self, *arguments):
+        return replay.Get(lambda: solve(self, *arguments))
 
-    def Rates(p, vtilde, sign, drift):
-        return replay.Get(
-            b"rates" + ArraysKey(vtilde, sign, drift),
-            lambda: rates(p, vtilde, sign, drift),
-        )
+    def Rates(*arguments):
+        return replay.Get(lambda: rates(*arguments))
 
-    def Affine(self, q, v, d):
-        return replay.Get(b"affine" + ArraysKey(q, v, d), lambda: affine(self, q, v, d))
+    def Affine(self, *arguments):
+        return replay.Get(lambda: affine(self, *arguments))
 
     def Delta(self, context, output):
-        q = EvalFiniteInput(self, self._q, context)
-        v = EvalFiniteInput(self, self._v, context)
-        tau, vdot = self._tau.Eval(context), self._vdot.Eval(context)
+        # The inputs are read as the monitor reads them.
+        n = EvalFiniteInput(self, self._q, context).size
+        EvalFiniteInput(self, self._v, context)
+        self._tau.Eval(context), self._vdot.Eval(context)
 
         def Compute():
-            buffer = _Buffer(len(q))
+            buffer = _Buffer(n)
             delta(self, context, buffer)
             return buffer.value
 
-        output.SetFromVector(replay.Get(b"delta" + ArraysKey(q, v, tau, vdot), Compute))
+        output.SetFromVector(replay.Get(Compute))
 
     EventDrivenRobustLoop._Solve = Solve
     observer_modes.CalcFreeObserverRates = Rates
@@ -683,7 +678,8 @@ def ReplayedRun(scenario: Scenario, *, detail=None) -> dict:
         "as_run": full,
         "framework_floor": floor,
         "floor_share": floor["simulation_seconds"] / full["simulation_seconds"],
-        "lookups": {"hits": replay.hits, "misses": replay.misses},
+        "replayed_results": replay.replayed,
+        "replay_complete": replay.Complete(),
         "same_metrics": floor["metrics"] == full["metrics"],
         "same_steps": floor["steps"] == full["steps"],
     }
@@ -1053,8 +1049,8 @@ def PrintFloor(floor: dict) -> None:
         f"{case1['framework_floor']['simulation_seconds']:.2f} s "
         f"({_Yardsticks(case1['framework_floor']['simulation_yardsticks'])}) "
         f"with the loop's arithmetic replayed ({case1['floor_share']:.0%}; "
-        f"{case1['lookups']['hits']:,} lookups, {case1['lookups']['misses']} "
-        f"missed, same metrics: {case1['same_metrics']})"
+        f"{case1['replayed_results']:,} results replayed, all of them: "
+        f"{case1['replay_complete']}, same metrics: {case1['same_metrics']})"
     )
     print(
         f"floor: Section 4, six runs: simulation "

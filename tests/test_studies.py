@@ -504,8 +504,8 @@ def test_benchmark_floor_removes_only_the_arithmetic_and_restores_it(tmp_path, c
         *comparison.RUNS, *fixed_time.RUNS
     }  # fmt: skip
     for run in [exact["case1_robust_no_detail"], *exact["section4_runs"].values()]:
-        assert run["same_metrics"] and run["same_steps"]
-        assert run["lookups"]["misses"] == 0 and run["lookups"]["hits"] > 0
+        assert run["same_metrics"] and run["same_steps"] and run["replay_complete"]
+        assert run["replayed_results"] > 0
     assert exact["section4_floor_share"] == pytest.approx(
         exact["section4_floor_simulation_seconds"]
         / exact["section4_simulation_seconds"]
@@ -514,8 +514,8 @@ def test_benchmark_floor_removes_only_the_arithmetic_and_restores_it(tmp_path, c
 
 def test_replaying_the_exact_arithmetic_follows_the_same_trajectory():
     """The exact floor's device: a recorded run replayed in a fresh diagram
-    looks every result up (no miss), gives every logged signal bit for bit,
-    and the systems compute again once it exits."""
+    takes every recorded result, in order, gives every logged signal bit for
+    bit, and the systems compute again once it exits."""
     from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
     from studies import benchmark
     from systems.event_driven.robust_loop import EventDrivenRobustLoop
@@ -534,8 +534,7 @@ def test_replaying_the_exact_arithmetic_follows_the_same_trajectory():
         replayed = SimulateClosedLoop(MakeClosedLoop(scenario))
     assert (EventDrivenRobustLoop._Solve, PlantAccelerationModel._AffineUnchecked) \
         == methods  # fmt: skip
-    assert replay.misses == 0 and replay.hits > recorded > 100
-    assert len(replay.results) == recorded
+    assert recorded > 100 and replay.Complete()
     np.testing.assert_array_equal(replayed.t, before.t)
     for name, signal in before.signals.items():
         np.testing.assert_array_equal(replayed.signals[name], signal, err_msg=name)
