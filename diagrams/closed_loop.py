@@ -73,6 +73,7 @@ from diagrams.sources import (
 from models import ResolveModelPath
 from systems.actuator_model import ActuatorModel
 from systems.arguments import RequireFinitePositive, RequireInstance
+from systems.event_driven.isolation import WitnessIsolationStepLimit
 from systems.free_flying_plant import AddFreeFlyingPlant
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
 from systems.reduced_model import ReducedModel, SelectorMatrix
@@ -460,8 +461,10 @@ def SimulateClosedLoop(
     # Witness functions are isolated in time to a tolerance set by the accuracy.
     context.SetAccuracy(scenario.simulator_config.accuracy)
     closed_loop.SetInitialConditions(context)
-    if monitor is not None:
-        simulator.set_monitor(monitor)
+    # Witness isolations bisect (systems/event_driven/isolation.py); the
+    # caller's monitor runs after it.
+    step_limit = WitnessIsolationStepLimit(simulator, monitor=monitor)
+    simulator.set_monitor(step_limit)
     start = time.perf_counter()
     simulator.Initialize()
     end = scenario.simulator_config.start_time + duration
@@ -475,7 +478,7 @@ def SimulateClosedLoop(
     for target, phase_step in phases:
         if target <= context.get_time():
             continue
-        simulator.get_mutable_integrator().set_maximum_step_size(phase_step)
+        step_limit.SetMaximumStepSize(phase_step)
         status = simulator.AdvanceTo(target)
         if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
             stopped = status.message()
@@ -497,6 +500,7 @@ def SimulateClosedLoop(
         ),
         "largest_step_size": integrator.get_largest_step_size_taken(),
         "smallest_adapted_step_size": integrator.get_smallest_adapted_step_size_taken(),
+        "isolation_limited_steps": step_limit.num_limited_steps(),
     }
     t, signals = ReadLogs(closed_loop, context)
     integrals = ReadTrackingIntegrals(closed_loop, context)

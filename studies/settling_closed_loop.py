@@ -47,6 +47,7 @@ from studies.common import DEFAULT_OUT, DETAIL
 from studies.run_engine import RunTasks, Task
 from studies.run_store import Dumps, Jsonable, WriteAtomically
 from systems.event_driven.arrival_modes import ArrivalBands
+from systems.event_driven.isolation import WitnessIsolationStepLimit
 
 #: The models of the sweep: "planar" is Section 4's benchmark (Scenario()); the
 #: spatial ones are studies.spatial's capture move in each mode.
@@ -196,6 +197,8 @@ def _Simulate(closed_loop, *, deltahat0, vhat_offset, duration: float):
             vhat_e=x[:n] + vhat_offset,
             deltahat=np.zeros(n) if deltahat0 is None else np.asarray(deltahat0),
         )
+    step_limit = WitnessIsolationStepLimit(simulator)  # as SimulateClosedLoop
+    simulator.set_monitor(step_limit)
     start = time.perf_counter()
     simulator.Initialize()
     end = config.start_time + duration
@@ -205,7 +208,7 @@ def _Simulate(closed_loop, *, deltahat0, vhat_offset, duration: float):
     for target, step in phases:
         if target <= context.get_time():
             continue
-        simulator.get_mutable_integrator().set_maximum_step_size(step)
+        step_limit.SetMaximumStepSize(step)
         status = simulator.AdvanceTo(target)
         if not status.succeeded():
             raise RuntimeError(f"simulation stopped early: {status.FormatMessage()}")

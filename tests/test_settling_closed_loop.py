@@ -26,10 +26,11 @@ def test_case1_settling_time_matches_the_readme(case1):
     assert case1["arrival_bands"][0] < 1e-4
     assert case1["arrival_time_lower"] < case1["arrival_time"]
     assert case1["settling_time_1e-4"] < case1["arrival_time"] < 8.0
-    # README: the observer's third coordinate slides from 35.9 ms; two leave
+    # README: the observer's third coordinate slides from 34.85 ms; two leave
     # sliding briefly at 0.116 s (the observer's condition fails), so it has
-    # converged for good only after that exit.
-    assert case1["observer_first_entry"] == pytest.approx(0.0359, abs=5e-4)
+    # converged for good only after that exit. The logs resolve the entry (the
+    # step after an isolated event is short, systems/event_driven/isolation.py).
+    assert case1["observer_first_entry"] == pytest.approx(0.03485, abs=2e-5)
     assert 0.116 < case1["observer_time"] < 0.125
     assert case1["observer_time_threshold"] <= case1["observer_time"] + 1e-12
     assert case1["settling_minus_observer"] == pytest.approx(
