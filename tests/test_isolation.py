@@ -5,6 +5,7 @@ isolation alone decides how many steps the zero costs."""
 
 import math
 
+import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import (
@@ -160,3 +161,34 @@ def test_the_logged_mode_switches_of_the_closed_loop_are_converged():
     for (_, t), (_, t_tight) in zip(*switches, strict=True):
         assert abs(t - t_tight) < 5e-6
     assert runs[0].integrator["isolation_limited_steps"] > 0
+
+
+def test_a_crossing_no_witness_can_see_is_handled_at_the_next_step():
+    """RK5 at the loosest supported accuracy on case 3: after q2's exit at
+    0.083 s a coarse step carries vtilde_2 across before its crossing witness
+    is ever positive (`ObserverModeLogic.MissedCrossings`). Handled at the next
+    step start, q2 slides again within 25 ms (RK3 at 1e-9: 0.106 s), and the
+    run follows the reference; left alone, q2 stayed free with its sign on the
+    wrong side until 3.5 s and the errors grew to 13.9 rad."""
+    import dataclasses
+
+    from pydrake.systems.analysis import SimulatorConfig
+
+    from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
+    from diagrams.scenario import Scenario
+    from studies.common import DETAIL, CaseScenario
+
+    scenario = dataclasses.replace(
+        CaseScenario(Scenario(), "case3", "robust"),
+        duration=0.2,
+        simulator_config=SimulatorConfig(
+            integration_scheme="runge_kutta5", accuracy=1e-3, max_step_size=0.1
+        ),
+    )
+    with pytest.warns(UserWarning, match="violates the observer's condition"):
+        result = SimulateClosedLoop(MakeClosedLoop(scenario), detail=DETAIL)
+    sliding = result.signals["observer_sliding"]  # (samples, n)
+    after = result.t >= 0.11
+    assert np.all(sliding[after] == 1.0)
+    q_e = result.signals["q"] - result.signals["q_d"]
+    assert np.abs(q_e).max() < 0.21

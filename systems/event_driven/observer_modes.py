@@ -34,6 +34,7 @@ import enum
 
 import numpy as np
 from pydrake.systems.framework import (
+    EventStatus,
     UnrestrictedUpdateEvent,
     WitnessFunctionDirection,
 )
@@ -325,6 +326,7 @@ class ObserverModeLogic:
             ),
             ObserverEvent.EXIT: on_exit,
         }
+        self._end_of_free = end_of_free
         # Every witness is positive while its mode lasts.
         falls = WitnessFunctionDirection.kPositiveThenNonPositive
         self._witnesses = {}
@@ -340,6 +342,36 @@ class ObserverModeLogic:
                         )
                     ),
                 )
+
+        system.DeclarePerStepUnrestrictedUpdateEvent(self._OnMissedCrossings)
+
+    def MissedCrossings(self, context) -> list[int]:
+        """The free coordinates whose `CrossingWitness` is already negative at
+        `context`: vtilde_i is on the other side of the held sign with
+        deltatilde_i not pointing back. A free mode starts with its witness
+        positive, or zero on the sliding set (an exit, or a contact that leaves
+        at once); a coarse step can carry vtilde_i across before the witness
+        is ever positive, and Drake's witness, which fires only on a fall from
+        positive, never sees that crossing: the coordinate would stay free, its
+        sign held on the wrong side, deltahat_i drifting at mu2 / 2 (RK5 at
+        1e-3 on case 3). Checked at every step start, so that such a crossing
+        is handled one step late, as a crossing."""
+        modes = self._modes(context)
+        free = np.flatnonzero(~modes.sliding)
+        if free.size == 0:
+            return []
+        vtilde, deltatilde = self._errors(context)
+        return [
+            int(i)
+            for i in free
+            if CrossingWitness(modes, vtilde, deltatilde, int(i)) < 0.0
+        ]
+
+    def _OnMissedCrossings(self, context, state):
+        missed = self.MissedCrossings(context)
+        for i in missed:
+            self._end_of_free(CrossingTransition, context, state, i)
+        return EventStatus.Succeeded() if missed else EventStatus.DidNothing()
 
     def CrossingGuard(self, context, i: int) -> float:
         vtilde, deltatilde = self._errors(context)
