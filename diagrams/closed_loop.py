@@ -440,8 +440,10 @@ def SimulateClosedLoop(
 ) -> SimulationResult:
     """Simulates `closed_loop` from its scenario's initial conditions for
     `duration` (default the scenario's) with the scenario's SimulatorConfig.
-    `monitor(context)` is called after every step (e.g. to report progress).
-    A monitor may stop the simulation (by returning
+    The Simulator's monitor is a `WitnessIsolationStepLimit` (witness zeros are
+    searched by bisection; systems/event_driven/isolation.py), and
+    `monitor(context)` is called after it at every step (e.g. to report
+    progress). A monitor may stop the simulation (by returning
     `EventStatus.ReachedTermination`): the result then holds what was computed,
     with `complete` False and the monitor's message in `stopped`.
     `detail` = (seconds, max_step_size) caps the step size over the first
