@@ -461,7 +461,7 @@ def WriteConvergenceFigure(folder: Path, summary: dict) -> None:
         f"{content['reference']['accuracy']:g}"
         for which, content in summary["sets"].items()
     )
-    figure.suptitle(f"Convergence of the metrics (references: {references})")
+    figure.suptitle(f"Convergence of the metrics\n(references: {references})")
     figure.tight_layout()
     SaveFigure(figure, folder / "figures", "convergence")
 
