@@ -477,16 +477,26 @@ def SimulateClosedLoop(
         phases.insert(0, (min(end, scenario.simulator_config.start_time + seconds),
                           min(detail_step, max_step_size)))  # fmt: skip
     stopped = None
-    for target, phase_step in phases:
-        if target <= context.get_time():
-            continue
-        step_limit.SetMaximumStepSize(phase_step)
-        status = simulator.AdvanceTo(target)
-        if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
-            stopped = status.message()
-            break
-        if not status.succeeded():
-            raise RuntimeError(f"simulation stopped early: {status.FormatMessage()}")
+    try:
+        for target, phase_step in phases:
+            if target <= context.get_time():
+                continue
+            step_limit.SetMaximumStepSize(phase_step)
+            status = simulator.AdvanceTo(target)
+            if (
+                status.reason()
+                == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+            ):
+                stopped = status.message()
+                break
+            if not status.succeeded():
+                raise RuntimeError(
+                    f"simulation stopped early: {status.FormatMessage()}"
+                )
+    finally:
+        # The monitor holds the integrator, the Simulator holds the monitor
+        # (in C++, out of Python's collector's sight): break the cycle.
+        simulator.clear_monitor()
     wall = time.perf_counter() - start
     integrator = simulator.get_integrator()
     stats = {

@@ -567,12 +567,24 @@ class ArithmeticReplay:
         self.replaying = False
         self.replayed = 0
 
-    def Get(self, compute):
+    def Get(self, kind: str, compute):
+        """compute() (recording), or the next recorded result, which must be of
+        the same `kind` (replaying; a RuntimeError names the mismatch)."""
         if not self.replaying:
             value = compute()
-            self.results.append(value)
+            self.results.append((kind, value))
             return value
-        value = self.results[self.replayed]
+        if self.replayed >= len(self.results):
+            raise RuntimeError(
+                f"the replay asked for result {self.replayed} ({kind}), but the "
+                f"recording holds {len(self.results)}: the runs differ"
+            )
+        recorded_kind, value = self.results[self.replayed]
+        if recorded_kind != kind:
+            raise RuntimeError(
+                f"the replay asked for result {self.replayed} as {kind}, but it "
+                f"was recorded as {recorded_kind}: the runs differ"
+            )
         self.replayed += 1
         return value
 
@@ -605,13 +617,13 @@ def ReplayingTheExactArithmetic(replay: ArithmeticReplay):
     delta = LumpedDisturbanceMonitor._CalcDelta
 
     def Solve(self, *arguments):
-        return replay.Get(lambda: solve(self, *arguments))
+        return replay.Get("solve", lambda: solve(self, *arguments))
 
     def Rates(*arguments):
-        return replay.Get(lambda: rates(*arguments))
+        return replay.Get("rates", lambda: rates(*arguments))
 
     def Affine(self, *arguments):
-        return replay.Get(lambda: affine(self, *arguments))
+        return replay.Get("affine", lambda: affine(self, *arguments))
 
     def Delta(self, context, output):
         # The inputs are read as the monitor reads them.
@@ -624,7 +636,7 @@ def ReplayingTheExactArithmetic(replay: ArithmeticReplay):
             delta(self, context, buffer)
             return buffer.value
 
-        output.SetFromVector(replay.Get(Compute))
+        output.SetFromVector(replay.Get("delta", Compute))
 
     EventDrivenRobustLoop._Solve = Solve
     observer_modes.CalcFreeObserverRates = Rates

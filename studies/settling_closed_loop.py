@@ -205,13 +205,18 @@ def _Simulate(closed_loop, *, deltahat0, vhat_offset, duration: float):
     phases = ((min(end, config.start_time + DETAIL[0]),
                min(DETAIL[1], config.max_step_size)),
               (end, config.max_step_size))  # fmt: skip
-    for target, step in phases:
-        if target <= context.get_time():
-            continue
-        step_limit.SetMaximumStepSize(step)
-        status = simulator.AdvanceTo(target)
-        if not status.succeeded():
-            raise RuntimeError(f"simulation stopped early: {status.FormatMessage()}")
+    try:
+        for target, step in phases:
+            if target <= context.get_time():
+                continue
+            step_limit.SetMaximumStepSize(step)
+            status = simulator.AdvanceTo(target)
+            if not status.succeeded():
+                raise RuntimeError(
+                    f"simulation stopped early: {status.FormatMessage()}"
+                )
+    finally:
+        simulator.clear_monitor()  # as SimulateClosedLoop: no reference cycle
     wall = time.perf_counter() - start
     integrator = simulator.get_integrator()
     stats = {

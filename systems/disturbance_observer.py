@@ -24,6 +24,7 @@ from systems.event_driven.observer_modes import (
     CalcFreeObserverRates,
     CanSlide,
     ExitTransition,
+    HandledAtThisStepStart,
     InitialObserverModes,
     ObserverEvent,
     ObserverModeLogic,
@@ -269,12 +270,14 @@ class FixedTimeDisturbanceObserver(LeafSystem):
 
     def _OnEndOfFree(self, transition, context: Context, state: State, i: int):
         """A crossing or an approach of free coordinate i: slides if it can."""
+        modes = state.get_abstract_state(int(self._modes)).get_value()
+        if HandledAtThisStepStart(self.GetModes(context), modes, i):
+            return EventStatus.Succeeded()
         vtilde, deltatilde, delta_rate = self._errors(context)
         can_slide = CanSlide(
             self._parameters, self._settings, vtilde, deltatilde, delta_rate, i,
             accuracy=ContextAccuracy(context),
         )  # fmt: skip
-        modes = state.get_abstract_state(int(self._modes)).get_value()
         return self._Apply(
             context,
             state,

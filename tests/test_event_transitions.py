@@ -32,7 +32,9 @@ from systems.event_driven.observer_modes import (
     ActiveObserverEvents,
     ApproachTransition,
     CrossingTransition,
+    CrossingWitness,
     ExitTransition,
+    HandledAtThisStepStart,
     ObserverEvent,
     ObserverModes,
 )
@@ -68,6 +70,23 @@ def test_crossing_flips_the_held_sign_only_when_deltatilde_points_away():
                   can_slide=True)  # fmt: skip
     assert slide.modes.sliding.tolist() == [False, True]
     assert slide.reset_to_sliding_set
+
+
+def test_a_missed_crossing_is_ended_once_at_a_step_start():
+    """A free coordinate already across (its crossing witness negative) is
+    handled as a crossing by the per-step check; its witness event at the same
+    step start then sees its mode changed in the event's state and leaves it."""
+    modes = _observer_modes()
+    vtilde, deltatilde = np.array([-1e-9, 0.0]), np.array([-0.1, 0.0])
+    assert CrossingWitness(modes, vtilde, deltatilde, 0) < 0.0
+    crossed = _free(CrossingTransition, modes, 0, vtilde, deltatilde,
+                    can_slide=False).modes  # fmt: skip
+    assert HandledAtThisStepStart(modes, crossed, 0)
+    assert not HandledAtThisStepStart(modes, crossed, 1)
+    assert not HandledAtThisStepStart(modes, modes.Copy(), 0)
+    entered = _free(CrossingTransition, modes, 0, [0.0, 0.0], [0.0, 0.0],
+                    can_slide=True).modes  # fmt: skip
+    assert HandledAtThisStepStart(modes, entered, 0)
 
 
 def test_approach_flips_when_vtilde_is_already_on_the_other_side():

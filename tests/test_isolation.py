@@ -163,7 +163,7 @@ def test_the_logged_mode_switches_of_the_closed_loop_are_converged():
     assert runs[0].integrator["isolation_limited_steps"] > 0
 
 
-def test_a_crossing_no_witness_can_see_is_handled_at_the_next_step():
+def test_a_crossing_no_witness_can_see_is_handled_at_the_next_step(monkeypatch):
     """RK5 at the loosest supported accuracy on case 3: after q2's exit at
     0.083 s a coarse step carries vtilde_2 across before its crossing witness
     is ever positive (`ObserverModeLogic.MissedCrossings`). Handled at the next
@@ -177,7 +177,17 @@ def test_a_crossing_no_witness_can_see_is_handled_at_the_next_step():
     from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
     from diagrams.scenario import Scenario
     from studies.common import DETAIL, CaseScenario
+    from systems.event_driven.observer_modes import ObserverModeLogic
 
+    caught = []
+    missed_crossings = ObserverModeLogic.MissedCrossings
+
+    def Recorded(self, context):
+        missed = missed_crossings(self, context)
+        caught.extend((context.get_time(), i) for i in missed)
+        return missed
+
+    monkeypatch.setattr(ObserverModeLogic, "MissedCrossings", Recorded)
     scenario = dataclasses.replace(
         CaseScenario(Scenario(), "case3", "robust"),
         duration=0.2,
@@ -192,3 +202,5 @@ def test_a_crossing_no_witness_can_see_is_handled_at_the_next_step():
     assert np.all(sliding[after] == 1.0)
     q_e = result.signals["q"] - result.signals["q_d"]
     assert np.abs(q_e).max() < 0.21
+    # The catch fired on q2, just after its exit at 0.083 s.
+    assert any(i == 2 and 0.083 < t < 0.084 for t, i in caught)

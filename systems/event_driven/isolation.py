@@ -19,10 +19,10 @@ halves that interval, and the sequence is a bisection. (When the search has
 isolated the zero, its event is handled at the next step's start and the limit
 costs one short step after it.) Drake isolates the zero to the same window, 0.01
 times the context's accuracy in seconds; the same witness functions and events
-act, and the solution is the same. Only the integrator's steps before a zero
-change, which moves results by their integration error (measured in the
-README). The limit only ever shortens a step. It does nothing in fixed-step
-mode, where the maximum step is the step.
+act on the same solution. Only the integrator's steps before a zero change, so
+results move by their integration error (measured in the README). The limit
+only ever shortens a step. It does nothing in fixed-step mode, where the maximum
+step is the step.
 """
 
 from pydrake.systems.analysis import Simulator
@@ -37,7 +37,8 @@ class WitnessIsolationStepLimit:
     `monitor(context)`, if given, is called after it at every step, and its
     EventStatus is returned (e.g. to stop the simulation). Set the largest step
     through `SetMaximumStepSize`, not on the integrator, so that a lifted limit
-    restores it."""
+    restores it. Build it after the integrator is chosen (ApplySimulatorConfig
+    or reset_integrator): it holds the integrator it found."""
 
     def __init__(self, simulator: Simulator, *, monitor=None):
         if not isinstance(simulator, Simulator):
@@ -63,7 +64,8 @@ class WitnessIsolationStepLimit:
         self._limited = False
 
     def num_limited_steps(self) -> int:
-        """How many steps were limited so far."""
+        """How many times a step limit was set so far (a limit set after the
+        last step of a simulation never acts)."""
         return self._limits
 
     def __call__(self, context: Context) -> EventStatus:

@@ -102,6 +102,20 @@ def InitialObserverModes(
     return modes
 
 
+def HandledAtThisStepStart(
+    context_modes: ObserverModes, state_modes: ObserverModes, i: int
+) -> bool:
+    """Whether free coordinate i's mode in an event's state (`state_modes`)
+    already differs from the context's: an earlier handler at this step start
+    (`ObserverModeLogic.MissedCrossings`, which Drake runs before the witnessed
+    events) has ended it, so a witness event of the same coordinate must not
+    end it again."""
+    return bool(
+        state_modes.sliding[i] != context_modes.sliding[i]
+        or state_modes.sign[i] != context_modes.sign[i]
+    )
+
+
 def CrossingWitness(
     modes: ObserverModes, vtilde: np.ndarray, deltatilde: np.ndarray, i: int
 ) -> float:

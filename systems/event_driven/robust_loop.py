@@ -584,6 +584,10 @@ class EventDrivenRobustLoop(LeafSystem):
     def _OnEndOfFree(self, transition, context: Context, state: State, i: int):
         """A crossing or an approach of free observer coordinate i."""
         modes = self._StateModes(state)
+        if observer_modes.HandledAtThisStepStart(
+            self.GetModes(context).observer, modes.observer, i
+        ):
+            return EventStatus.Succeeded()
         vtilde, deltatilde = self._ObserverErrors(context)
         accuracy = ContextAccuracy(context)
         on_set = observer_modes.OnSlidingSet(
