@@ -431,6 +431,54 @@ class SimulationResult:
         return self.signals[name]
 
 
+def AdvanceInPhases(
+    simulator: Simulator,
+    *,
+    end: float,
+    max_step_size: float,
+    detail: tuple[float, float] | None = None,
+    monitor=None,
+) -> tuple[str | None, WitnessIsolationStepLimit]:
+    """Initializes `simulator` (its context set up) and advances it to `end`,
+    with a `WitnessIsolationStepLimit` as its monitor (witness zeros are
+    searched by bisection; systems/event_driven/isolation.py) and `monitor`
+    after it. `detail` = (seconds, step) caps the step at min(step,
+    max_step_size) over the first seconds from the context's time, then at
+    max_step_size. Returns the message of a monitor that stopped the simulation
+    (None if it reached `end`) and the step limit; a failed step raises."""
+    context = simulator.get_mutable_context()
+    step_limit = WitnessIsolationStepLimit(simulator, monitor=monitor)
+    simulator.set_monitor(step_limit)
+    phases = [(end, max_step_size)]
+    if detail is not None:
+        seconds, detail_step = detail
+        phases.insert(0, (min(end, context.get_time() + seconds),
+                          min(detail_step, max_step_size)))  # fmt: skip
+    stopped = None
+    try:
+        simulator.Initialize()
+        for target, phase_step in phases:
+            if target <= context.get_time():
+                continue
+            step_limit.SetMaximumStepSize(phase_step)
+            status = simulator.AdvanceTo(target)
+            if (
+                status.reason()
+                == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+            ):
+                stopped = status.message()
+                break
+            if not status.succeeded():
+                raise RuntimeError(
+                    f"simulation stopped early: {status.FormatMessage()}"
+                )
+    finally:
+        # The monitor holds the integrator, the Simulator holds the monitor
+        # (in C++, out of Python's collector's sight): break the cycle.
+        simulator.clear_monitor()
+    return stopped, step_limit
+
+
 def SimulateClosedLoop(
     closed_loop: ClosedLoop,
     *,
@@ -463,40 +511,14 @@ def SimulateClosedLoop(
     # Witness functions are isolated in time to a tolerance set by the accuracy.
     context.SetAccuracy(scenario.simulator_config.accuracy)
     closed_loop.SetInitialConditions(context)
-    # Witness isolations bisect (systems/event_driven/isolation.py); the
-    # caller's monitor runs after it.
-    step_limit = WitnessIsolationStepLimit(simulator, monitor=monitor)
-    simulator.set_monitor(step_limit)
     start = time.perf_counter()
-    simulator.Initialize()
-    end = scenario.simulator_config.start_time + duration
-    max_step_size = scenario.simulator_config.max_step_size
-    phases = [(end, max_step_size)]
-    if detail is not None:
-        seconds, detail_step = detail
-        phases.insert(0, (min(end, scenario.simulator_config.start_time + seconds),
-                          min(detail_step, max_step_size)))  # fmt: skip
-    stopped = None
-    try:
-        for target, phase_step in phases:
-            if target <= context.get_time():
-                continue
-            step_limit.SetMaximumStepSize(phase_step)
-            status = simulator.AdvanceTo(target)
-            if (
-                status.reason()
-                == SimulatorStatus.ReturnReason.kReachedTerminationCondition
-            ):
-                stopped = status.message()
-                break
-            if not status.succeeded():
-                raise RuntimeError(
-                    f"simulation stopped early: {status.FormatMessage()}"
-                )
-    finally:
-        # The monitor holds the integrator, the Simulator holds the monitor
-        # (in C++, out of Python's collector's sight): break the cycle.
-        simulator.clear_monitor()
+    stopped, step_limit = AdvanceInPhases(
+        simulator,
+        end=scenario.simulator_config.start_time + duration,
+        max_step_size=scenario.simulator_config.max_step_size,
+        detail=detail,
+        monitor=monitor,
+    )
     wall = time.perf_counter() - start
     integrator = simulator.get_integrator()
     stats = {

@@ -667,7 +667,7 @@ def Section4Scenarios(base: Scenario, horizon: float) -> dict[str, Scenario]:
     return {
         name: dataclasses.replace(
             CaseScenario(base, case, controller), duration=horizon
-        )  # fmt: skip
+        )
         for name, (case, controller) in {
             **{n: ("case1", c) for n, c in comparison.RUNS.items()},
             **{n: (c, "robust") for n, c in fixed_time.RUNS.items()},

@@ -41,13 +41,12 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from diagrams.analysis import AnalyzeRun, ReadLogs, ReadTrackingIntegrals
-from diagrams.closed_loop import MakeClosedLoop
+from diagrams.closed_loop import AdvanceInPhases, MakeClosedLoop
 from diagrams.scenario import Scenario
 from studies.common import DEFAULT_OUT, DETAIL
 from studies.run_engine import RunTasks, Task
 from studies.run_store import Dumps, Jsonable, WriteAtomically
 from systems.event_driven.arrival_modes import ArrivalBands
-from systems.event_driven.isolation import WitnessIsolationStepLimit
 
 #: The models of the sweep: "planar" is Section 4's benchmark (Scenario()); the
 #: spatial ones are studies.spatial's capture move in each mode.
@@ -197,26 +196,9 @@ def _Simulate(closed_loop, *, deltahat0, vhat_offset, duration: float):
             vhat_e=x[:n] + vhat_offset,
             deltahat=np.zeros(n) if deltahat0 is None else np.asarray(deltahat0),
         )
-    step_limit = WitnessIsolationStepLimit(simulator)  # as SimulateClosedLoop
-    simulator.set_monitor(step_limit)
     start = time.perf_counter()
-    simulator.Initialize()
-    end = config.start_time + duration
-    phases = ((min(end, config.start_time + DETAIL[0]),
-               min(DETAIL[1], config.max_step_size)),
-              (end, config.max_step_size))  # fmt: skip
-    try:
-        for target, step in phases:
-            if target <= context.get_time():
-                continue
-            step_limit.SetMaximumStepSize(step)
-            status = simulator.AdvanceTo(target)
-            if not status.succeeded():
-                raise RuntimeError(
-                    f"simulation stopped early: {status.FormatMessage()}"
-                )
-    finally:
-        simulator.clear_monitor()  # as SimulateClosedLoop: no reference cycle
+    AdvanceInPhases(simulator, end=config.start_time + duration,
+                    max_step_size=config.max_step_size, detail=DETAIL)  # fmt: skip
     wall = time.perf_counter() - start
     integrator = simulator.get_integrator()
     stats = {

@@ -24,7 +24,6 @@ from systems.event_driven.observer_modes import (
     CalcFreeObserverRates,
     CanSlide,
     ExitTransition,
-    HandledAtThisStepStart,
     InitialObserverModes,
     ObserverEvent,
     ObserverModeLogic,
@@ -234,6 +233,9 @@ class FixedTimeDisturbanceObserver(LeafSystem):
             parameters=self._parameters,
             settings=self._settings,
             modes=self.GetModes,
+            state_modes=lambda state: state.get_abstract_state(
+                int(self._modes)
+            ).get_value(),
             errors=lambda context: self._errors(context)[:2],
             delta_rate=self._delta_rate.Eval,
             end_of_free=self._OnEndOfFree,
@@ -270,14 +272,12 @@ class FixedTimeDisturbanceObserver(LeafSystem):
 
     def _OnEndOfFree(self, transition, context: Context, state: State, i: int):
         """A crossing or an approach of free coordinate i: slides if it can."""
-        modes = state.get_abstract_state(int(self._modes)).get_value()
-        if HandledAtThisStepStart(self.GetModes(context), modes, i):
-            return EventStatus.Succeeded()
         vtilde, deltatilde, delta_rate = self._errors(context)
         can_slide = CanSlide(
             self._parameters, self._settings, vtilde, deltatilde, delta_rate, i,
             accuracy=ContextAccuracy(context),
         )  # fmt: skip
+        modes = state.get_abstract_state(int(self._modes)).get_value()
         return self._Apply(
             context,
             state,

@@ -518,22 +518,29 @@ def test_replaying_the_exact_arithmetic_follows_the_same_trajectory():
     bit, and the systems compute again once it exits."""
     from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
     from studies import benchmark
+    from systems.event_driven import observer_modes
     from systems.event_driven.robust_loop import EventDrivenRobustLoop
+    from systems.lumped_disturbance import LumpedDisturbanceMonitor
     from systems.plant_acceleration_model import PlantAccelerationModel
 
     scenario = dataclasses.replace(
         common.CaseScenario(Scenario(), "case1", "robust"), duration=0.3
     )
     before = SimulateClosedLoop(MakeClosedLoop(scenario))
-    methods = (EventDrivenRobustLoop._Solve, PlantAccelerationModel._AffineUnchecked)
+
+    def Methods():
+        return (EventDrivenRobustLoop._Solve, PlantAccelerationModel._AffineUnchecked,
+                observer_modes.CalcFreeObserverRates,
+                LumpedDisturbanceMonitor._CalcDelta)  # fmt: skip
+
+    methods = Methods()
     replay = benchmark.ArithmeticReplay()
     with benchmark.ReplayingTheExactArithmetic(replay):
         SimulateClosedLoop(MakeClosedLoop(scenario))
         recorded = len(replay.results)
         replay.replaying = True
         replayed = SimulateClosedLoop(MakeClosedLoop(scenario))
-    assert (EventDrivenRobustLoop._Solve, PlantAccelerationModel._AffineUnchecked) \
-        == methods  # fmt: skip
+    assert Methods() == methods
     assert recorded > 100 and replay.Complete()
     np.testing.assert_array_equal(replayed.t, before.t)
     for name, signal in before.signals.items():

@@ -301,11 +301,13 @@ class ObserverModeLogic:
 
     The host supplies callables of its context: `modes` (the ObserverModes in
     force), `errors` ((vtilde, deltatilde) of the observer state) and
-    `delta_rate` (d delta / dt, for the exit guard); and the two ways it applies
-    a transition to its state when coordinate i's witness triggers:
+    `delta_rate` (d delta / dt, for the exit guard); `state_modes`, the
+    ObserverModes of an event's state; and the two ways it applies a transition
+    to its state when coordinate i's witness triggers:
     end_of_free(transition, context, state, i) with `transition` the
     event's (CROSSING: `CrossingTransition`, APPROACH: `ApproachTransition`),
-    and on_exit(context, state, i) (EXIT: `ExitTransition`)."""
+    and on_exit(context, state, i) (EXIT: `ExitTransition`). A per-step event
+    handles the crossings no witness can see (`MissedCrossings`)."""
 
     def __init__(
         self,
@@ -315,6 +317,7 @@ class ObserverModeLogic:
         parameters: FixedTimeObserverParameters,
         settings: EventDrivenIntegration,
         modes,
+        state_modes,
         errors,
         delta_rate,
         end_of_free,
@@ -324,6 +327,7 @@ class ObserverModeLogic:
         self._parameters = parameters
         self._settings = settings
         self._modes = modes
+        self._state_modes = state_modes
         self._errors = errors
         self._delta_rate = delta_rate
         guards = {
@@ -332,10 +336,10 @@ class ObserverModeLogic:
             ObserverEvent.EXIT: self.ExitGuard,
         }
         handlers = {
-            ObserverEvent.CROSSING: lambda context, state, i: end_of_free(
+            ObserverEvent.CROSSING: lambda context, state, i: self._OnEndOfFree(
                 CrossingTransition, context, state, i
             ),
-            ObserverEvent.APPROACH: lambda context, state, i: end_of_free(
+            ObserverEvent.APPROACH: lambda context, state, i: self._OnEndOfFree(
                 ApproachTransition, context, state, i
             ),
             ObserverEvent.EXIT: on_exit,
@@ -380,6 +384,13 @@ class ObserverModeLogic:
             for i in free
             if CrossingWitness(modes, vtilde, deltatilde, int(i)) < 0.0
         ]
+
+    def _OnEndOfFree(self, transition, context, state, i: int):
+        # A witness event of a coordinate that the per-step check (run by Drake
+        # before the witnessed events) already ended at this step start.
+        if HandledAtThisStepStart(self._modes(context), self._state_modes(state), i):
+            return EventStatus.Succeeded()
+        return self._end_of_free(transition, context, state, i)
 
     def _OnMissedCrossings(self, context, state):
         missed = self.MissedCrossings(context)

@@ -492,6 +492,9 @@ class EventDrivenRobustLoop(LeafSystem):
             parameters=self._observer,
             settings=self._settings,
             modes=lambda context: self.GetModes(context).observer,
+            state_modes=lambda state: (
+                state.get_abstract_state(int(self._modes)).get_value().observer
+            ),
             errors=self._ObserverErrors,
             delta_rate=self._rate.Eval,
             end_of_free=self._OnEndOfFree,
@@ -584,10 +587,6 @@ class EventDrivenRobustLoop(LeafSystem):
     def _OnEndOfFree(self, transition, context: Context, state: State, i: int):
         """A crossing or an approach of free observer coordinate i."""
         modes = self._StateModes(state)
-        if observer_modes.HandledAtThisStepStart(
-            self.GetModes(context).observer, modes.observer, i
-        ):
-            return EventStatus.Succeeded()
         vtilde, deltatilde = self._ObserverErrors(context)
         accuracy = ContextAccuracy(context)
         on_set = observer_modes.OnSlidingSet(
