@@ -189,7 +189,9 @@ def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def ParseArguments(description: str, argv=None) -> argparse.Namespace:
+def ParseArguments(
+    description: str, argv=None, *, workers: bool = False
+) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         description=description,
         epilog="The scenario is --config FILE, then --scenario NAME, then each "
@@ -232,6 +234,14 @@ def ParseArguments(description: str, argv=None) -> argparse.Namespace:
         help="write each run's Meshcat animation, a self-contained HTML page, to "
         "OUT/animations/<run>.html (python -m studies.animate)",
     )
+    if workers:
+        parser.add_argument(
+            "--workers",
+            type=int,
+            default=None,
+            metavar="N",
+            help="simulate the runs on N processes (default: one per core)",
+        )
     parser.add_argument(
         "--quiet", action="store_true", help="do not report progress on stderr"
     )
@@ -247,16 +257,19 @@ def ParseArguments(description: str, argv=None) -> argparse.Namespace:
                         ("--verify", arguments.verify)):  # fmt: skip
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"{flag} {value} must be a finite number > 0")
+    if workers and arguments.workers is not None and arguments.workers < 1:
+        parser.error(f"--workers {arguments.workers} must be an integer >= 1")
     return arguments
 
 
-def RunFromCommandLine(run, description: str, argv=None):
+def RunFromCommandLine(run, description: str, argv=None, *, workers: bool = False):
     """A study's main(): parses --out, --config, --scenario, --set, --duration,
-    --max-wall, --quiet, --debug and calls `run(scenario=..., out=...,
-    options=...)`; returns what `run` returns. An error is one line on stderr
-    (exit status 1; 3 for a run stopped by --max-wall) unless --debug asks for
-    the traceback."""
-    arguments = ParseArguments(description, argv)
+    --max-wall, --quiet, --debug (and, with `workers`, --workers N, passed on as
+    `run(workers=...)`) and calls `run(scenario=..., out=..., options=...)`;
+    returns what `run` returns. An error is one line on stderr (exit status 1; 3
+    for a run stopped by --max-wall) unless --debug asks for the traceback."""
+    arguments = ParseArguments(description, argv, workers=workers)
+    extra = {"workers": arguments.workers} if workers else {}
     with CommandLineErrors(
         debug=arguments.debug,
         interrupted="interrupted; the runs that ended are kept",
@@ -275,7 +288,7 @@ def RunFromCommandLine(run, description: str, argv=None):
             verify=arguments.verify,
             animate=arguments.animate,
         )
-        return run(scenario=scenario, out=out, options=options)
+        return run(scenario=scenario, out=out, options=options, **extra)
 
 
 @contextlib.contextmanager

@@ -81,17 +81,24 @@ def WriteTables(out: Path, records: dict[str, dict]) -> None:
         WriteTable(out / "tables", stem, header, rows)
 
 
+def Runs(scenario: Scenario) -> dict[str, Scenario]:
+    """The study's runs: name -> the scenario each simulates."""
+    return {
+        name: CaseScenario(scenario, "case1", controller)
+        for name, controller in RUNS.items()
+    }
+
+
 def run(
     *, scenario: Scenario, out: Path, options: RunOptions = DEFAULT_OPTIONS
 ) -> dict[str, dict]:
     """Simulates the three controllers from `scenario` (their controller and
     initial state set per run) and writes everything into `out`. Each run is
     saved as soon as it ends."""
-    records = {}
-    for name, controller in RUNS.items():
-        records[name] = RunAndSave(
-            out, name, CaseScenario(scenario, "case1", controller), options=options
-        )
+    records = {
+        name: RunAndSave(out, name, run_scenario, options=options)
+        for name, run_scenario in Runs(scenario).items()
+    }
     WriteStudyOutputs(out, "comparison", records, WriteFigures, WriteTables)
     return records
 

@@ -69,16 +69,19 @@ def WriteSettlingTable(out: Path, records: dict[str, dict]) -> None:
     WriteTable(out / "tables", "settling_times", header, rows)
 
 
+def Runs(scenario: Scenario) -> dict[str, Scenario]:
+    """The study's runs: name -> the scenario each simulates."""
+    return {name: CaseScenario(scenario, case, "robust") for name, case in RUNS.items()}
+
+
 def run(
     *, scenario: Scenario, out: Path, options: RunOptions = DEFAULT_OPTIONS
 ) -> dict[str, dict]:
     """Simulates the robust controller from the four cases of `scenario`'s
     settings and writes everything into `out`; each run is saved when it ends."""
     records = {
-        name: RunAndSave(
-            out, name, CaseScenario(scenario, case, "robust"), options=options
-        )
-        for name, case in RUNS.items()
+        name: RunAndSave(out, name, run_scenario, options=options)
+        for name, run_scenario in Runs(scenario).items()
     }
     WriteStudyOutputs(out, "fixed_time", records, WriteFigures, WriteSettlingTable)
     return records

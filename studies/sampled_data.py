@@ -48,12 +48,17 @@ def RunScenario(base: Scenario, rate: int | None) -> Scenario:
     )
 
 
+def Runs(scenario: Scenario) -> dict[str, Scenario]:
+    """The study's runs: name -> the scenario each simulates."""
+    return {name: RunScenario(scenario, rate) for name, rate in RUNS.items()}
+
+
 def run(
     *, scenario: Scenario, out: Path, options: RunOptions = DEFAULT_OPTIONS
 ) -> dict[str, dict]:
     records = {
-        name: RunAndSave(out, name, RunScenario(scenario, rate), options=options)
-        for name, rate in RUNS.items()
+        name: RunAndSave(out, name, run_scenario, options=options)
+        for name, run_scenario in Runs(scenario).items()
     }
     WriteStudyOutputs(out, "sampled_data", records, WriteOutputs)
     return records

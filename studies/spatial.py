@@ -202,17 +202,24 @@ def WriteTables(out: Path, records: dict[str, dict]) -> None:
                    TableRows(records, mode))  # fmt: skip
 
 
+def Runs(scenario: Scenario) -> dict[str, Scenario]:
+    """The study's runs: name -> the scenario each simulates."""
+    return {
+        name: SpatialScenario(scenario, mode, controller)
+        for name, (mode, controller) in RUNS.items()
+    }
+
+
 def run(
     *, scenario: Scenario, out: Path, options: RunOptions = DEFAULT_OPTIONS
 ) -> dict[str, dict]:
     """Simulates the three controllers in both modes (`SpatialScenario` of
     `scenario`) and writes everything into `out`; each run is saved as soon as
     it ends."""
-    records = {}
-    for name, (mode, controller) in RUNS.items():
-        records[name] = RunAndSave(
-            out, name, SpatialScenario(scenario, mode, controller), options=options
-        )
+    records = {
+        name: RunAndSave(out, name, run_scenario, options=options)
+        for name, run_scenario in Runs(scenario).items()
+    }
     WriteStudyOutputs(out, "spatial", records, WriteFigures, WriteTables)
     return records
 

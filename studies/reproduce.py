@@ -1,0 +1,210 @@
+"""The paper, reproduced: Section 4 of Yao (2022) (the comparison, Figures 4-7
+and Tables II and III; the fixed-time tests, Figures 8-10 and the settling
+times), the sampled-data robust controller, and beyond the paper the spatial
+benchmark (a 7-joint arm on a satellite, free-flying and free-floating).
+
+The studies' runs are simulated first, in parallel on every core (each run
+saved as it ends, so a rerun reuses what an interrupted one finished); then each
+study writes its figures and tables from them. Ends with a summary (also
+written as OUT/summary.md and OUT/summary.json): the headline numbers per run
+and where the main figures and tables are. The long studies are their own
+commands: python -m studies.convergence, studies.settling_time,
+studies.monte_carlo, studies.benchmark.
+"""
+
+import math
+import sys
+import time
+from pathlib import Path
+
+from diagrams.scenario import DumpScenario, LoadScenario, Scenario
+from studies import comparison, fixed_time, run_store, sampled_data, spatial
+from studies.common import (
+    DEFAULT_OPTIONS,
+    RunAndSave,
+    RunFromCommandLine,
+    RunOptions,
+)
+from studies.run_engine import FormatSeconds, RunTasks, Task
+
+__all__ = ["STUDIES", "PaperRuns", "SimulateRun", "Summary", "run", "main"]
+
+#: The studies of the main job, in the order they write their outputs.
+STUDIES = {
+    "comparison": comparison,
+    "fixed_time": fixed_time,
+    "sampled_data": sampled_data,
+    "spatial": spatial,
+}
+
+#: The main figures and tables, relative to the output folder.
+MAIN_FIGURES = (
+    "figures/fig4_position_tracking.png",
+    "figures/fig7_lumped_disturbance.png",
+    "figures/fig8_position_tracking_cases.png",
+    "figures/sampled_data_position.png",
+    "figures/spatial_free_flying_errors.png",
+    "figures/spatial_free_floating_errors.png",
+)
+MAIN_TABLES = (
+    "tables/table2_iae.md",
+    "tables/table3_itae.md",
+    "tables/settling_times.md",
+    "tables/sampled_data.md",
+    "tables/spatial_free_flying.md",
+    "tables/spatial_free_floating.md",
+)
+
+
+def PaperRuns(scenario: Scenario) -> dict[str, Scenario]:
+    """Every run of the main job's studies (a run two studies share, such as
+    case1_robust, once), the slowest first so that the workers finish together."""
+    runs = {}
+    for study in reversed(STUDIES.values()):
+        for name, run_scenario in study.Runs(scenario).items():
+            if name in runs and DumpScenario(runs[name]) != DumpScenario(run_scenario):
+                raise ValueError(f"two studies simulate run {name!r} differently")
+            runs[name] = run_scenario
+    return runs
+
+
+def SimulateRun(*, out: str, name: str, scenario: str, max_wall=None) -> dict:
+    """A run engine task: simulates run `name` of the scenario YAML `scenario`
+    into the output folder `out` (or finds it there), as the studies do."""
+    options = RunOptions(progress=False, max_wall=max_wall)
+    record = RunAndSave(Path(out), name, LoadScenario(data=scenario), options=options)
+    return {
+        "steps": record["integrator"]["steps"],
+        "wall_seconds": record["wall_seconds"],
+    }
+
+
+def _Headline(name: str, record: dict) -> list:
+    return [
+        name,
+        max(record["final_abs_q_error"]),
+        record["settling_time_1e-3"],
+        record["settling_time_1e-4"],
+        max(record["max_abs_tau"]),
+    ]
+
+
+def _Number(value) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    return f"{value:.4g}"
+
+
+SUMMARY_HEADER = [
+    "run",
+    "final max abs(q_e) (rad)",
+    "settling 1e-3 rad (s)",
+    "settling 1e-4 rad (s)",
+    "peak abs(tau) (N m)",
+]
+
+
+def Summary(out: Path, records: dict[str, dict], walls: dict[str, float]) -> str:
+    """The main job's summary as Markdown: one row per run, then the figures
+    and tables and how long each part took."""
+    lines = [
+        "# Section 4 of Yao (2022), the sampled-data and spatial studies",
+        "",
+        "| " + " | ".join(SUMMARY_HEADER) + " |",
+        "|" + "---|" * len(SUMMARY_HEADER),
+    ]
+    for name, record in records.items():
+        row = _Headline(name, record)
+        lines.append("| " + " | ".join([row[0], *map(_Number, row[1:])]) + " |")
+    lines += ["", "Main figures:"]
+    lines += [f"- {out / path}" for path in MAIN_FIGURES if (out / path).exists()]
+    lines += ["", "Tables:"]
+    lines += [f"- {out / path}" for path in MAIN_TABLES if (out / path).exists()]
+    lines += ["", "Wall time: " + ", ".join(
+        f"{part} {FormatSeconds(seconds)}" for part, seconds in walls.items()
+    )]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def run(
+    *,
+    scenario: Scenario,
+    out: Path,
+    options: RunOptions = DEFAULT_OPTIONS,
+    workers: int | None = None,
+) -> dict[str, dict]:
+    """Simulates every run of the four studies on `workers` processes (default:
+    every core), then writes each study's figures and tables and the summary;
+    returns the records by run name. Runs that fail are named in the error
+    raised at the end; the studies whose runs all ended are written first."""
+    start = time.perf_counter()
+    runs = PaperRuns(scenario)
+    tasks = [
+        Task(
+            key=name,
+            function="studies.reproduce:SimulateRun",
+            arguments={
+                "out": str(out),
+                "name": name,
+                "scenario": DumpScenario(run_scenario),
+                "max_wall": options.max_wall,
+            },
+        )
+        for name, run_scenario in runs.items()
+    ]
+    results = RunTasks(
+        tasks, workers=workers, progress=options.progress, label="paper runs"
+    )
+    walls = {"simulation": time.perf_counter() - start}
+    failed = {k: r["error"] for k, r in results.items() if r["status"] == "failed"}
+    # The studies find their runs in `out` (simulated above) and only draw; the
+    # brute-force check and the animations, if asked for, happen here.
+    study_options = RunOptions(
+        progress=options.progress and (options.verify is not None or options.animate),
+        verify=options.verify,
+        animate=options.animate,
+        warn=options.warn,
+    )
+    records = {}
+    drawing = time.perf_counter()
+    for label, study in STUDIES.items():
+        if failed.keys() & study.Runs(scenario).keys():
+            continue
+        records |= study.run(scenario=scenario, out=out, options=study_options)
+        if options.progress:
+            print(f"{label}: figures and tables written", file=sys.stderr, flush=True)
+    walls["figures and tables"] = time.perf_counter() - drawing
+    walls["total"] = time.perf_counter() - start
+    summary = Summary(out, records, walls)
+    run_store.WriteAtomically(out / "summary.md", summary.encode())
+    run_store.WriteAtomically(
+        out / "summary.json",
+        (
+            run_store.Dumps(
+                {
+                    "header": SUMMARY_HEADER,
+                    "rows": [_Headline(n, r) for n, r in records.items()],
+                    "wall_seconds": walls,
+                }
+            )
+            + "\n"
+        ).encode(),
+    )
+    print(summary, end="", flush=True)
+    if failed:
+        raise RuntimeError(
+            f"{len(failed)} run(s) failed, their studies' figures were not "
+            "written: "
+            + "; ".join(
+                f"{name}: {error.splitlines()[0]}" for name, error in failed.items()
+            )
+        )
+    return records
+
+
+def main():
+    RunFromCommandLine(run, __doc__, workers=True)
+
+
+if __name__ == "__main__":
+    main()
