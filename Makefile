@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= output
 
-.PHONY: setup reproduce test lint benchmark readme-figures clean
+.PHONY: setup reproduce test lint benchmark docs clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,11 +29,11 @@ test: lint
 benchmark: setup
 	$(BIN)/python -m studies.benchmark --out $(OUT)/benchmark
 
-# Copies the PNG figures of the last `make reproduce` to docs/figures, which the
-# README shows.
-readme-figures:
-	mkdir -p docs/figures
-	cp $(OUT)/figures/*.png $(OUT)/convergence/figures/convergence.png docs/figures/
+# Rewrites the generated tables of README.md and docs/*.md from the studies'
+# outputs in $(OUT) and copies their figures to docs/figures (what is missing is
+# kept and reported).
+docs: setup
+	$(BIN)/python -m studies.docs --out $(OUT)
 
 clean:
 	rm -rf $(VENV) $(OUT)

@@ -1,0 +1,264 @@
+"""studies.docs: the generated regions of the pages are rewritten from the
+studies' output files, regions whose source is missing are kept, and malformed
+pages are refused before anything is written."""
+
+import re
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import pytest  # noqa: E402
+
+from studies import docs  # noqa: E402
+from studies.figures import SaveFigure  # noqa: E402
+from studies.tables import WriteTable  # noqa: E402
+
+START = "<!-- generated: {} (python -m studies.docs) -->"
+END = "<!-- end generated -->"
+
+
+def Page(*regions: tuple[str, str], before="# A page\n\nIntro.\n") -> str:
+    text = before
+    for name, body in regions:
+        text += f"\n{START.format(name)}\n{body}\n{END}\n\nAfter {name}.\n"
+    return text
+
+
+@pytest.fixture
+def out(tmp_path):
+    """An output folder holding a real table, written as the comparison study
+    writes its Table II."""
+    folder = tmp_path / "out"
+    WriteTable(
+        folder / "tables",
+        "table2_iae",
+        ["controller", "IAE q_e0", "IAE v_e0"],
+        [["robust", 0.4351868078, 0.2043430712], ["pd_like", 0.434251, None]],
+    )
+    return folder
+
+
+def Cells(line: str) -> list[str]:
+    """The cells of a Markdown table row."""
+    return [cell.strip() for cell in line.strip().strip("|").split("|")]
+
+
+def Region(text: str, name: str) -> str:
+    start = text.index(START.format(name)) + len(START.format(name))
+    return text[start : text.index(END, start)]
+
+
+def test_a_region_is_replaced_by_the_table_the_study_wrote(out, tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text(Page(("table2_iae", "| an old | hand-typed table |")))
+    report = docs.run(out=out, docs=[page], figures=None)
+    text = page.read_text()
+    table = (out / "tables" / "table2_iae.md").read_text().strip()
+    region = Region(text, "table2_iae")
+    assert table in region
+    assert "0.435187" in region and "n/a" in region  # the table's own formatting
+    assert "hand-typed" not in text
+    # Outside the region nothing moves.
+    assert text.startswith("# A page\n\nIntro.\n")
+    assert text.endswith(f"{END}\n\nAfter table2_iae.\n")
+    assert report == [f"updated: table2_iae (OUT/tables/table2_iae.md -> {page})"]
+    # A second run finds nothing to change.
+    mtime = page.stat().st_mtime_ns
+    docs.run(out=out, docs=[page], figures=None)
+    assert page.read_text() == text and page.stat().st_mtime_ns == mtime
+
+
+def test_a_region_whose_source_is_missing_is_kept_and_reported(out, tmp_path):
+    page = tmp_path / "page.md"
+    kept = "| a table from an earlier run |\n\nRun make monte-carlo && make docs."
+    page.write_text(Page(("monte_carlo", kept), ("table2_iae", "old")))
+    report = docs.run(out=out, docs=[page], figures=None)
+    text = page.read_text()
+    assert Region(text, "monte_carlo") == f"\n{kept}\n"
+    assert "0.435187" in Region(text, "table2_iae")
+    assert (
+        f"kept: monte_carlo (no {out / 'monte_carlo' / 'summary.md'}: "
+        "run make monte-carlo)"
+    ) in report
+
+
+def test_pipes_in_a_tables_header_are_escaped(tmp_path):
+    out = tmp_path / "out"
+    header = ["controller", "final max |q_e| (rad)", "max |tau| (N m)"]
+    WriteTable(
+        out / "tables", "spatial_free_flying", header, [["robust", 1e-20, 1673.0]]
+    )
+    page = tmp_path / "page.md"
+    page.write_text(Page(("spatial_free_flying", "old")))
+    docs.run(out=out, docs=[page], figures=None)
+    region = Region(page.read_text(), "spatial_free_flying")
+    table = [line for line in region.splitlines() if line.startswith("|")]
+    assert table[0] == r"| controller | final max \|q_e\| (rad) | max \|tau\| (N m) |"
+    # Every row has as many cells as the header.
+    assert {len(re.split(r"(?<!\\)\|", line)) for line in table} == {5}
+    assert table[2] == "| robust | 1e-20 | 1673 |"
+
+
+def test_the_same_region_in_two_pages_is_written_in_both(out, tmp_path):
+    pages = [tmp_path / "a.md", tmp_path / "b.md"]
+    for page in pages:
+        page.write_text(Page(("table2_iae", "old")))
+    report = docs.run(out=out, docs=pages, figures=None)
+    assert all("0.435187" in Region(p.read_text(), "table2_iae") for p in pages)
+    assert len(report) == 1  # one line per region name
+
+
+@pytest.mark.parametrize(
+    "text, line, message",
+    [
+        (f"# x\n\n{START.format('table2_iae')}\nold\n", 3, "is not terminated"),
+        (
+            f"{START.format('table2_iae')}\n{START.format('table3_itae')}\n{END}\n",
+            1,
+            "is not terminated",
+        ),
+        (f"a\n{START.format('table_9')}\n{END}\n", 2, "unknown generated region"),
+        (f"a\nb\n{END}\n", 3, "without a region"),
+        ("<!-- generated: table2_iae -->\n<!-- end generated -->\n", 1, "malformed"),
+    ],
+)
+def test_malformed_pages_are_refused_naming_file_and_line(
+    out, tmp_path, text, line, message
+):
+    good, bad = tmp_path / "good.md", tmp_path / "bad.md"
+    good.write_text(Page(("table2_iae", "old")))
+    bad.write_text(text)
+    with pytest.raises(docs.DocsError, match=message) as error:
+        docs.run(out=out, docs=[good, bad], figures=None)
+    assert str(error.value).startswith(f"{bad}:{line}: ")
+    # Nothing was written, not even the good page.
+    assert Region(good.read_text(), "table2_iae") == "\nold\n"
+    assert bad.read_text() == text
+
+
+def test_markers_in_a_code_block_are_text(out, tmp_path):
+    page = tmp_path / "page.md"
+    example = f"```markdown\n{START.format('no_such_region')}\n```\n"
+    page.write_text(example + Page(("table2_iae", "old"), before=""))
+    docs.run(out=out, docs=[page], figures=None)
+    text = page.read_text()
+    assert text.startswith(example)
+    assert "0.435187" in Region(text, "table2_iae")
+
+
+def test_the_command_line_reports_a_bad_page_in_one_line(out, tmp_path, capsys):
+    page = tmp_path / "page.md"
+    page.write_text(f"{START.format('nonsense')}\n{END}\n")
+    with pytest.raises(SystemExit) as exit:
+        docs.main(["--out", str(out), "--docs", str(page), "--no-figures"])
+    assert exit.value.code == 1
+    error = capsys.readouterr().err.strip()
+    assert error.startswith(f"error: {page}:1: unknown generated region 'nonsense'")
+    assert "\n" not in error
+
+
+def test_figures_are_copied_from_the_output_folder(out, tmp_path):
+    figure, axis = plt.subplots()
+    axis.plot([0, 1], [1, 0])
+    (png, _) = SaveFigure(figure, out / "figures", "fig4_position_tracking")
+    target = tmp_path / "figures"
+    report = docs.run(out=out, docs=[], figures=target)
+    assert (target / "fig4_position_tracking.png").read_bytes() == png.read_bytes()
+    # Only the figures the folder holds: the others are reported, not made up.
+    assert [p.name for p in target.iterdir()] == ["fig4_position_tracking.png"]
+    assert any(line.startswith("figures: 1 copied") for line in report)
+    missing = out / "convergence" / "figures" / "convergence.png"
+    assert f"kept: 1 figure (no {missing}: run make convergence)" in report
+    assert docs.run(out=out, docs=[], figures=target)[0].startswith(
+        "figures: 0 copied, 1 unchanged"
+    )
+
+
+def test_every_figure_the_pages_show_is_one_the_copy_knows_or_a_drawing():
+    """The pages show docs/figures/*.png that `make docs` refreshes; the only
+    other one is the closed-loop diagram, which Graphviz draws."""
+    known = {name for name, _, _ in docs.FIGURES} | {"closed_loop_diagram.png"}
+    image = re.compile(r"!\[[^\]]*\]\((?:docs/)?figures/([\w.-]+\.png)\)")
+    shown = set()
+    for page in docs.DefaultDocs():
+        shown |= set(image.findall(page.read_text()))
+    assert shown, "no page shows a figure"
+    assert shown <= known, shown - known
+
+
+def test_the_pages_regions_are_well_formed_and_known():
+    for page in docs.DefaultDocs():
+        docs.FindRegions(page.read_text(), page)
+
+
+def test_the_headline_is_built_from_the_runs_metrics(tmp_path):
+    """Section 4's six runs on a short horizon: the headline lists each run's
+    settling times, final error and peak torque as metrics.json holds them."""
+    from diagrams.scenario import Scenario
+    from studies import comparison, fixed_time
+    from studies.common import RunOptions
+    from studies.run_store import LoadMetrics
+
+    out, quiet = tmp_path / "out", RunOptions(progress=False, warn=False)
+    comparison.run(scenario=Scenario(duration=0.2), out=out, options=quiet)
+    page = tmp_path / "page.md"
+    page.write_text(Page(("headline", "old")))
+    report = docs.run(out=out, docs=[page], figures=None)
+    assert report[0].startswith("kept: headline (no case2_robust in ")
+    fixed_time.run(scenario=Scenario(duration=0.2), out=out, options=quiet)
+    docs.run(out=out, docs=[page], figures=None)
+    rows = [
+        Cells(line)
+        for line in Region(page.read_text(), "headline").splitlines()
+        if line.startswith("| case")
+    ]
+    index = LoadMetrics(out)
+    assert [row[0] for row in rows] == [
+        "case1_robust", "case1_pd_like", "case1_sliding_mode",
+        "case2_robust", "case3_robust", "case4_robust",
+    ]  # fmt: skip
+    for row in rows:
+        record = index[row[0]]
+        # 0.2 s: nothing settles to 1e-4 rad.
+        assert row[3] == "not settled" and record["settling_time_1e-4"] is None
+        assert float(row[4].removesuffix(" rad")) == pytest.approx(
+            max(record["final_abs_q_error"]), rel=0.06
+        )
+        assert float(row[5].removesuffix(" N m")) == pytest.approx(
+            max(record["max_abs_tau"]), rel=0.006
+        )
+
+
+def test_the_convergence_overview_is_built_from_the_studys_summary(tmp_path):
+    from diagrams.scenario import Scenario
+    from studies import convergence
+    from studies.common import RunOptions
+
+    out = tmp_path / "out"
+    summary = convergence.run(
+        scenario=Scenario(duration=0.2),
+        out=out,
+        schemes=("runge_kutta3", "bogacki_shampine3"),
+        accuracies=(1e-3,),
+        reference=("runge_kutta3", 1e-5),
+        sets=("paper",),
+        options=RunOptions(progress=False),
+    )
+    page = tmp_path / "page.md"
+    page.write_text(Page(("convergence", "old")))
+    docs.run(out=out, docs=[page], figures=None)
+    lines = Region(page.read_text(), "convergence").strip().splitlines()
+    assert lines[0] == (
+        "| accuracy | paper set, runge_kutta3 | paper set, bogacki_shampine3 |"
+    )
+    cells = {row[0]: row[1:] for row in map(Cells, lines[2:4])}
+    assert cells["1e-5"] == ["reference", ""]
+    rows = {(r["scheme"], r["accuracy"]): r for r in summary["sets"]["paper"]["rows"]}
+    for column, scheme in enumerate(("runge_kutta3", "bogacki_shampine3")):
+        row = rows[scheme, 1e-3]
+        deviation, evaluations = cells["0.001"][column].split()
+        assert float(deviation) == pytest.approx(row["max_deviation"], rel=0.06)
+        count = int(evaluations.strip("()").replace(",", ""))
+        assert count == row["derivative_evaluations"]
