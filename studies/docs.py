@@ -69,21 +69,28 @@ def _Caption(relative: str, command: str) -> str:
     return f"*Generated from `OUT/{relative}`, which `{command}` writes.*"
 
 
-def _EscapeHeader(text: str, path: Path) -> str:
+def _EscapePipes(text: str, path: Path) -> str:
     """`text` (a table studies.tables.WriteTable wrote to `path`) with the
-    pipes inside its header's names (`max |tau|`) escaped, read from the CSV
-    twin's header, so that the header has as many cells as the rows."""
+    pipes inside its cells (`max |tau|`) escaped, so that every row has as many
+    cells as the header. The cells are read from the CSV twin, where a pipe is
+    part of a cell; a text cell is written to the Markdown as it is."""
     twin = path.with_suffix(".csv")
     if not twin.is_file():
         return text
     with open(twin, newline="") as file:
-        header = next(csv.reader(file), None)
-    if not header or not any("|" in name for name in header):
+        rows = list(csv.reader(file))
+    lines = text.split("\n")
+    if len(lines) < len(rows) + 1:
         return text
-    plain = "| " + " | ".join(header) + " |"
-    escaped = "| " + " | ".join(name.replace("|", "\\|") for name in header) + " |"
-    first, _, rest = text.partition("\n")
-    return escaped + "\n" + rest if first == plain else text
+    for index, row in enumerate(rows):
+        line = lines[index + (index > 0)]  # the separator follows the header
+        for cell in row:
+            if "|" in cell:
+                line = line.replace(
+                    f"| {cell} |", "| " + cell.replace("|", "\\|") + " |"
+                )
+        lines[index + (index > 0)] = line
+    return "\n".join(lines)
 
 
 def _MarkdownFile(relative: str, command: str) -> Callable[[Path], str]:
@@ -92,7 +99,7 @@ def _MarkdownFile(relative: str, command: str) -> Callable[[Path], str]:
 
     def Build(out: Path) -> str:
         lines = []
-        text = _EscapeHeader(_Read(out, relative), out / relative)
+        text = _EscapePipes(_Read(out, relative), out / relative)
         for line in text.rstrip().splitlines():
             heading = re.match(r"^#+\s+(.*)$", line)
             lines.append(f"**{heading.group(1)}**" if heading else line.rstrip())
@@ -386,6 +393,22 @@ def FindRegions(text: str, path: Path, names=REGIONS) -> list[Span]:
     return spans
 
 
+def _Body(content: str) -> str:
+    """A region's lines between its markers, for `content`."""
+    return "\n" + content.strip("\n") + "\n\n"
+
+
+def Changed(text: str, spans: list[Span], contents: dict[str, str]) -> set[str]:
+    """The names of the regions of `spans` whose text `contents` changes."""
+    lines = text.splitlines(keepends=True)
+    return {
+        span.name
+        for span in spans
+        if span.name in contents
+        and "".join(lines[span.start + 1 : span.end]) != _Body(contents[span.name])
+    }
+
+
 def Rewrite(text: str, spans: list[Span], contents: dict[str, str]) -> str:
     """`text` with each region of `spans` whose name `contents` holds replaced
     by that content (the markers kept); the others unchanged."""
@@ -394,7 +417,7 @@ def Rewrite(text: str, spans: list[Span], contents: dict[str, str]) -> str:
     for span in spans:
         result += lines[position : span.start + 1]
         if span.name in contents:
-            result.append("\n" + contents[span.name].strip("\n") + "\n\n")
+            result.append(_Body(contents[span.name]))
         else:
             result += lines[span.start + 1 : span.end]
         position = span.end
@@ -466,24 +489,27 @@ def run(
         text = path.read_text()
         pages[path] = (text, FindRegions(text, _Shown(path), regions))
     names = list(dict.fromkeys(s.name for _, spans in pages.values() for s in spans))
-    contents, report = {}, []
+    contents, lines = {}, {}
     for name in names:
         region = regions[name]
         try:
             contents[name] = region.build(out)
         except MissingSourceError as missing:
-            report.append(f"kept: {name} ({missing.what}: run {region.command})")
-            continue
-        where = [
-            _Shown(p)
-            for p, (_, spans) in pages.items()
-            if any(s.name == name for s in spans)
-        ]
-        report.append(f"updated: {name} (OUT/{region.source} -> {', '.join(where)})")
+            lines[name] = f"kept: {name} ({missing.what}: run {region.command})"
     for path, (text, spans) in pages.items():
         new = Rewrite(text, spans, contents)
         if new != text:
             WriteAtomically(path, new.encode())
+    for name in contents:
+        changed = [_Shown(p) for p, (text, spans) in pages.items()
+                   if name in Changed(text, spans, contents)]  # fmt: skip
+        source = regions[name].source
+        lines[name] = (
+            f"updated: {name} (OUT/{source} -> {', '.join(changed)})"
+            if changed
+            else f"unchanged: {name}"
+        )
+    report = [lines[name] for name in names]
     if figures is not None:
         report += CopyFigures(out, Path(figures))
     return report

@@ -66,7 +66,7 @@ def test_a_region_is_replaced_by_the_table_the_study_wrote(out, tmp_path):
     assert report == [f"updated: table2_iae (OUT/tables/table2_iae.md -> {page})"]
     # A second run finds nothing to change.
     mtime = page.stat().st_mtime_ns
-    docs.run(out=out, docs=[page], figures=None)
+    assert docs.run(out=out, docs=[page], figures=None) == ["unchanged: table2_iae"]
     assert page.read_text() == text and page.stat().st_mtime_ns == mtime
 
 
@@ -84,12 +84,11 @@ def test_a_region_whose_source_is_missing_is_kept_and_reported(out, tmp_path):
     ) in report
 
 
-def test_pipes_in_a_tables_header_are_escaped(tmp_path):
+def test_pipes_in_a_tables_cells_are_escaped(tmp_path):
     out = tmp_path / "out"
     header = ["controller", "final max |q_e| (rad)", "max |tau| (N m)"]
-    WriteTable(
-        out / "tables", "spatial_free_flying", header, [["robust", 1e-20, 1673.0]]
-    )
+    rows = [["robust", 1e-20, 1673.0], ["at |x0| = 1", None, 2.5]]
+    WriteTable(out / "tables", "spatial_free_flying", header, rows)
     page = tmp_path / "page.md"
     page.write_text(Page(("spatial_free_flying", "old")))
     docs.run(out=out, docs=[page], figures=None)
@@ -99,6 +98,7 @@ def test_pipes_in_a_tables_header_are_escaped(tmp_path):
     # Every row has as many cells as the header.
     assert {len(re.split(r"(?<!\\)\|", line)) for line in table} == {5}
     assert table[2] == "| robust | 1e-20 | 1673 |"
+    assert table[3] == r"| at \|x0\| = 1 | n/a | 2.5 |"
 
 
 def test_the_same_region_in_two_pages_is_written_in_both(out, tmp_path):
