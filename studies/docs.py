@@ -227,9 +227,18 @@ def BuildBenchmark(out: Path) -> str:
 
     relative = "benchmark/benchmark.json"
     summary = _Json(out, relative)
+    cost = summary.get("cost_against_n")
+    if isinstance(cost, dict) and isinstance(cost.get("rows"), dict):
+        # JSON keeps the model sizes n as strings.
+        cost["rows"] = {int(n): row for n, row in cost["rows"].items()}
     text = io.StringIO()
-    with contextlib.redirect_stdout(text):
-        benchmark.Print(summary)
+    try:
+        with contextlib.redirect_stdout(text):
+            benchmark.Print(summary)
+    except (KeyError, TypeError, ValueError) as error:
+        raise MissingSourceError(
+            f"unreadable {out / relative} ({type(error).__name__}: {error})"
+        ) from None
     return (
         "```text\n"
         + text.getvalue().rstrip()

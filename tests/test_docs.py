@@ -262,3 +262,19 @@ def test_the_convergence_overview_is_built_from_the_studys_summary(tmp_path):
         assert float(deviation) == pytest.approx(row["max_deviation"], rel=0.06)
         count = int(evaluations.strip("()").replace(",", ""))
         assert count == row["derivative_evaluations"]
+
+
+def test_the_benchmark_region_is_the_report_the_benchmark_printed(tmp_path, capsys):
+    from studies import benchmark
+
+    out = tmp_path / "out"
+    benchmark.run(
+        out=out / "benchmark", only="yardstick", yardstick_steps=3000, progress=False
+    )
+    printed = capsys.readouterr().out.strip()
+    assert printed.startswith("default: event-driven")
+    page = tmp_path / "page.md"
+    page.write_text(Page(("benchmark", "old")))
+    docs.run(out=out, docs=[page], figures=None)
+    region = Region(page.read_text(), "benchmark")
+    assert region.lstrip("\n").startswith(f"```text\n{printed}\n```\n")
