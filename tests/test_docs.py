@@ -264,6 +264,7 @@ def test_the_convergence_overview_is_built_from_the_studys_summary(tmp_path):
         assert count == row["derivative_evaluations"]
 
 
+@pytest.mark.filterwarnings("ignore:the disturbance violates the observer")
 def test_the_benchmark_region_is_the_report_the_benchmark_printed(tmp_path, capsys):
     from studies import benchmark
 
