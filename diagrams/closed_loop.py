@@ -61,7 +61,7 @@ from diagrams.controllers import (
     ControllerConfigFromScenario,
     ControllerPorts,
     LoopSignals,
-    RobustControl,
+    SetInitialControllerState,
 )
 from diagrams.scenario import Scenario, ValidateScenario
 from diagrams.sources import (
@@ -110,15 +110,10 @@ class ClosedLoop:
         self.plant.SetPositionsAndVelocities(
             plant_context, InitialPlantState(scenario, self.actual)
         )
-        if isinstance(self.control, RobustControl):
-            v_d0 = self.ports["v_d"].Eval(
-                self.ports["v_d"].get_system().GetMyContextFromRoot(root_context)
-            )
-            self.controller.SetInitialEstimate(
-                self.controller.GetMyMutableContextFromRoot(root_context),
-                vhat_e=np.asarray(scenario.v0) - v_d0,
-                deltahat=np.zeros(self.nominal.num_reduced()),
-            )
+        SetInitialControllerState(
+            self.control, self.controller, root_context, v0=scenario.v0,
+            v_d=self.ports["v_d"],
+        )  # fmt: skip
 
 
 def InitialPlantState(scenario: Scenario, actual: ReducedModel) -> np.ndarray:

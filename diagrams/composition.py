@@ -1,7 +1,16 @@
 """Wiring a tracking controller to a free-flyer plant in the user's own builder.
 
-`AddFreeFlyerController(builder, plant=, controller=)` adds, around a
-MultibodyPlant already in `builder` (e.g. from `AddFreeFlyingPlant`):
+`AddTrackingController(builder, plant=, desired=, controller=, nominal=)` is the
+one call for every controller: PD-like (17), sliding mode (38)-(40), robust (30)
+continuous, sampled-data or the exact event-driven loop, between a MultibodyPlant
+already in `builder` and the user's own q_d(t) (a PiecewisePolynomial, from which
+it builds the TrajectorySource of q_d and its derivatives, checking that they
+are as smooth as the variant needs). Its docstring is the documentation: which
+to choose, examples, costs.
+
+`AddFreeFlyerController(builder, plant=, controller=)` wires a controller
+system the user built (any system with inputs q, v, q_d, v_d, a_d and one
+torque output "tau" or "tau_c", but the event-driven loop) around the plant:
 
 - the plant state -> reduced [q; v] map (a MatrixGain and a Demultiplexer
   into the reduced q and v output ports where the reduced model's maps are
@@ -12,32 +21,59 @@ MultibodyPlant already in `builder` (e.g. from `AddFreeFlyingPlant`):
   generalized forces (a MatrixGain, or a `GeneralizedForceFromReducedTorque`),
 
 and returns handles to all of it, with the controller's desired-trajectory
-inputs q_d, v_d, a_d to connect (or connected to `desired`). Ports are found by
-name only, so any controller with inputs q, v, q_d, v_d, a_d and one torque
-output "tau" or "tau_c" fits. The two halves are public too
-(`AddReducedStateOutputs`, `AddReducedTorqueInput`); `AddClosedLoop` uses them.
+inputs q_d, v_d, a_d to connect (or connected to `desired`). The halves are
+public too (`AddReducedStateOutputs`, `AddReducedAccelerationOutput`,
+`AddReducedTorqueInput`); `AddClosedLoop` and `AddTrackingController` use them.
 """
 
 import dataclasses
+import os
 from collections.abc import Mapping
 
+import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort, System
-from pydrake.systems.primitives import Adder, Demultiplexer, MatrixGain
+from pydrake.systems.framework import (
+    Context,
+    DiagramBuilder,
+    InputPort,
+    OutputPort,
+    System,
+)
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Demultiplexer,
+    MatrixGain,
+)
+from pydrake.trajectories import Trajectory
 
+from diagrams.controllers import (  # noqa: F401  (CONTROLLER_INPUTS, re-exported)
+    CONTROL_CONFIGS,
+    CONTROLLER_INPUTS,
+    TORQUE_OUTPUTS,
+    AddController,
+    ControllerConfig,
+    ControllerTorqueOutput,
+    LoopSignals,
+    RobustEventDrivenControl,
+    SetInitialControllerState,
+)
+from diagrams.sources import (
+    AddDesiredTrajectorySource,
+    CheckDesiredTrajectory,
+    DesiredTrajectoryPorts,
+    DisturbancePorts,
+)
 from systems.arguments import RequireInstance
+from systems.plant_acceleration_model import PlantAccelerationModel
 from systems.reduced_model import ReducedModel, RequireReducedModel
-from systems.reduced_model_factory import MakeReducedModel
+from systems.reduced_model_factory import LoadReducedModel, MakeReducedModel
 from systems.reduced_plant_interface import (
     GeneralizedForceFromReducedTorque,
     ReducedAccelerationFromPlant,
     ReducedStateFromPlant,
 )
 
-#: The input ports a controller needs, in the order they are connected.
-CONTROLLER_INPUTS = ("q", "v", "q_d", "v_d", "a_d")
-#: The names accepted for a controller's torque output.
-TORQUE_OUTPUTS = ("tau", "tau_c")
 DESIRED_INPUTS = ("q_d", "v_d", "a_d")
 
 
@@ -115,39 +151,6 @@ def _CheckForceInputFree(builder: DiagramBuilder, plant: MultibodyPlant) -> None
             f"the applied generalized force input of plant {plant.get_name()!r} is "
             "already connected; add other torques through external_torque=True"
         )
-
-
-def ControllerTorqueOutput(controller: System) -> OutputPort:
-    """The controller's torque output port ("tau" or "tau_c"), after checking
-    that it has the inputs q, v, q_d, v_d, a_d."""
-    RequireInstance("controller", controller, System)
-    kind = type(controller).__name__
-    missing = [n for n in CONTROLLER_INPUTS if not controller.HasInputPort(n)]
-    torques = [n for n in TORQUE_OUTPUTS if controller.HasOutputPort(n)]
-    problems = []
-    if missing:
-        problems.append(f"no input port(s) {missing}")
-    if len(torques) != 1:
-        problems.append(
-            f"{'no' if not torques else 'both'} torque output port(s) "
-            f"{' or '.join(repr(n) for n in TORQUE_OUTPUTS)}"
-        )
-    if problems:
-        inputs = [
-            controller.get_input_port(i).get_name()
-            for i in range(controller.num_input_ports())
-        ]
-        outputs = [
-            controller.get_output_port(i).get_name()
-            for i in range(controller.num_output_ports())
-        ]
-        raise ValueError(
-            f"{kind} {controller.get_name()!r} is not a tracking controller: "
-            f"{'; '.join(problems)} (it has inputs {inputs}, outputs {outputs}; "
-            f"expected inputs {list(CONTROLLER_INPUTS)} and one output 'tau' or "
-            "'tau_c')"
-        )
-    return controller.GetOutputPort(torques[0])
 
 
 def _AddStateDependentMap(builder, plant, name: str, kind, reduced: ReducedModel):
@@ -319,9 +322,9 @@ def AddFreeFlyerController(
             f"{kind} {controller.get_name()!r} is the event-driven robust controller: "
             "it needs the plant's acceleration model (a PlantAccelerationModel of the "
             "simulated plant and the disturbance, inputs acceleration_model, "
-            "acceleration_model_rate, j_d), which a composed plant does not provide; "
-            "use diagrams.closed_loop.AddClosedLoop for the exact event-driven loop, "
-            "or a SampledRobustFixedTimeController in your own diagram"
+            "acceleration_model_rate, j_d), which this function does not wire; use "
+            "AddTrackingController(builder, plant=, desired=, controller='robust', "
+            "nominal=), which adds the loop with its plant model"
         )
     tau = ControllerTorqueOutput(controller)
     reduced = _CheckReduced(plant, reduced)
@@ -364,4 +367,322 @@ def AddFreeFlyerController(
         v_d=controller.GetInputPort("v_d"),
         a_d=controller.GetInputPort("a_d"),
         external_torque=torque.external_torque,
+    )
+
+
+@dataclasses.dataclass
+class TrackingControllerPorts:
+    """Handles to what `AddTrackingController` added and connected.
+
+    `control` is the typed controller configuration (diagrams.controllers),
+    `controller` its system (the EventDrivenRobustLoop for the exact loop),
+    `desired` the q_d, v_d, a_d (and, for the exact loop, j_d) ports it reads,
+    `desired_source` the TrajectorySource built from a trajectory (None when
+    `desired` gave ports), `acceleration_model` the exact loop's
+    PlantAccelerationModel (None otherwise), `outputs` the controller's further
+    outputs by name (deltahat, vhat_e; the exact loop's observer_sliding,
+    arrived, observer_condition)."""
+
+    control: object
+    controller: System
+    plant: MultibodyPlant
+    reduced: ReducedModel
+    nominal: ReducedModel
+    desired: DesiredTrajectoryPorts
+    desired_source: System | None
+    acceleration_model: PlantAccelerationModel | None
+    reduced_state: System
+    generalized_force_map: System
+    applied_torque: Adder | None
+    q: OutputPort
+    v: OutputPort
+    tau: OutputPort
+    outputs: dict[str, OutputPort]
+
+    def SetInitialState(self, root_context: Context, *, q, v, **placement) -> None:
+        """Sets the plant to the reduced state (`q`, `v`) with the mode's zero
+        momentum (`placement`: e.g. base_pose= for a free-floating plant; see
+        the reduced model's PlantStateFromReducedState) and a robust
+        controller's observer to vhat_e = v - v_d, deltahat = 0 at the
+        context's time."""
+        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
+        self.plant.SetPositionsAndVelocities(
+            plant_context, self.reduced.PlantStateFromReducedState(q, v, **placement)
+        )
+        SetInitialControllerState(
+            self.control, self.controller, root_context, v0=v, v_d=self.desired.v_d
+        )
+
+
+def _NominalModel(nominal, reduced: ReducedModel, mode: str) -> ReducedModel:
+    """`nominal` (a ReducedModel, or a model file loaded with the plant's base
+    joint and reduced in `mode`), checked to have the plant's coordinates."""
+    if isinstance(nominal, (str, os.PathLike)):
+        base = reduced.base_joint().type_name()
+        nominal = LoadReducedModel(
+            os.fspath(nominal),
+            mode=mode,
+            base_joint={"planar": "planar", "rpy_floating": "rpy"}[base],
+        )
+    RequireReducedModel(
+        "nominal", nominal, example="a model file path, or LoadReducedModel(path)"
+    )
+    if nominal.coordinate_names() != reduced.coordinate_names():
+        raise ValueError(
+            f"the nominal model has the reduced coordinates "
+            f"{nominal.coordinate_names()}, plant {reduced.plant().get_name()!r} "
+            f"(mode {mode!r}) has {reduced.coordinate_names()}; the two must "
+            "describe the same joints in the same order"
+        )
+    return nominal
+
+
+def _DesiredSourcePorts(desired, exact: bool, user: str) -> DesiredTrajectoryPorts:
+    """The output ports q_d, v_d, a_d (and, for the exact loop, j_d) given by
+    `desired` (an object with these attributes, or a mapping)."""
+    names = DESIRED_INPUTS + (("j_d",) if exact else ())
+    get = desired.get if isinstance(desired, Mapping) else (
+        lambda n: getattr(desired, n, None)
+    )  # fmt: skip
+    ports = {n: get(n) for n in names}
+    for n, port in ports.items():
+        if not isinstance(port, OutputPort):
+            raise TypeError(
+                f"desired must be a pydrake Trajectory of q_d(t) (e.g. a "
+                f"PiecewisePolynomial) or give the output ports {', '.join(names)} "
+                f"({user} needs them; e.g. DesiredTrajectoryPorts or a mapping); its "
+                f"{n} is {type(port).__name__}"
+            )
+    return DesiredTrajectoryPorts(**{"j_d": None, **ports})
+
+
+def _DisturbanceSourcePorts(disturbance, exact: bool) -> DisturbancePorts:
+    """(d, d_rate) from `disturbance`: an OutputPort d, a pair (d, d_rate), or
+    an object/mapping with d and d_rate; the exact loop needs d_rate."""
+    if isinstance(disturbance, OutputPort):
+        d, d_rate = disturbance, None
+    elif isinstance(disturbance, (tuple, list)) and len(disturbance) == 2:
+        d, d_rate = disturbance
+    elif isinstance(disturbance, Mapping):
+        d, d_rate = disturbance.get("d"), disturbance.get("d_rate")
+    else:
+        d, d_rate = (getattr(disturbance, n, None) for n in ("d", "d_rate"))
+    if not isinstance(d, OutputPort) or not (
+        isinstance(d_rate, OutputPort) or (d_rate is None and not exact)
+    ):
+        raise TypeError(
+            "disturbance must be None, the output port of a torque d(t) added to "
+            "the controller's, or the pair (d, d_rate) of ports (or an object or "
+            "mapping with d and d_rate, e.g. DisturbancePorts); the exact loop "
+            "needs d_rate = d d/dt too (its plant acceleration model); got "
+            f"{disturbance!r}"
+        )
+    return DisturbancePorts(d, d_rate)
+
+
+def AddTrackingController(
+    builder: DiagramBuilder,
+    *,
+    plant: MultibodyPlant,
+    desired,
+    controller,
+    nominal,
+    mode: str = "free_flying",
+    robust_integration: str | None = None,
+    disturbance=None,
+    name: str | None = None,
+) -> TrackingControllerPorts:
+    """Wires a tracking controller, any of the five, between your own free-flyer
+    `plant` (a MultibodyPlant already in `builder`, e.g. from
+    `systems.free_flying_plant.AddFreeFlyingPlant`: free-flying or free-floating,
+    planar or spatial) and your own desired trajectory `desired`; returns the
+    added systems and ports (`TrackingControllerPorts`). The controller is
+    built exactly as `AddClosedLoop` builds it (`diagrams.controllers.AddController`).
+
+    Arguments (keyword-only):
+
+    - `controller`: the variant and its gains, a typed configuration of
+      `diagrams.controllers` (the Scenario's own parameter dataclasses inside):
+      `PdLikeControl(pd_parameters=)` (17), `SlidingModeControl(parameters=)`
+      (38)-(40), `RobustRawControl(pd_parameters=, observer_parameters=)`
+      (30) continuous, `RobustSampledDataControl(..., period=)` (30) sampled,
+      `RobustEventDrivenControl(..., integration=)` (30) integrated exactly. Or
+      a Scenario name, with the Section 4.1 gains: "pd_like", "sliding_mode",
+      "robust" with `robust_integration` "event_driven" (the default),
+      "sampled_data" or "raw".
+    - `nominal`: the controller's NOMINAL model: a model file (SDF or URDF,
+      loaded with the plant's base joint and reduced in `mode`) or a
+      ReducedModel; same reduced coordinates as the plant.
+    - `mode`: "free_flying" (the default) or "free_floating" (an rpy base).
+    - `desired`: q_d(t), a `pydrake.trajectories.PiecewisePolynomial` (or any
+      Trajectory with derivatives) of the n reduced coordinates: the
+      TrajectorySource of it and its derivatives v_d, a_d (and j_d for the
+      exact loop) is added. After its end time q_d is held (a constant segment
+      is appended, so that the derivatives are exactly zero there). It must be
+      smooth enough for the variant, checked at every break and at the end time
+      (a ValueError names the variant, the derivative and the break): the
+      PD-like, sliding-mode, continuous and sampled-data controllers need q_d
+      and v_d continuous (a_d bounded; a cubic spline with zero end velocities
+      does); the exact loop also needs a_d continuous (it solves its sliding
+      observer components algebraically, deltahat = delta, the observer's
+      solution only where delta, hence a_d, is continuous) and uses the jerk
+      j_d: e.g. a C2 cubic spline whose first and last segments are constant
+      (the example below). A jump of derivative k counts as continuous up to
+      `diagrams.sources.CONTINUITY_TOLERANCE` (1e-8) x max(1, the largest
+      |derivative k| at the breaks). Or give your own source's output ports:
+      an object or mapping with q_d, v_d, a_d (and j_d for the exact loop).
+    - `disturbance`: optional external torque d(t) added to the controller's
+      (an output port; for the exact loop the pair (d, d_rate), since the
+      loop's plant acceleration model needs d and d d/dt).
+    - `name`: prefixes the names of the added systems (two controllers in one
+      builder).
+
+    Then set the initial state with `SetInitialState(context, q=, v=)` (plant
+    state and, for a robust controller, its observer: vhat_e = v - v_d,
+    deltahat = 0) and simulate.
+
+    Which to choose:
+
+    - Simulation, exact results: the event-driven loop (`controller="robust"`,
+      the default integration). It is exact up to the integrator's accuracy and
+      cheap, but a simulation device, not a controller to deploy: it reads the
+      simulated plant's acceleration model (a PlantAccelerationModel of your
+      plant, added here, with vdot from the plant). The Simulator must tell it
+      its accuracy: `context.SetAccuracy(accuracy)` (its witness functions and
+      arrival bands scale with it; at most 1e-3); a
+      `systems.event_driven.isolation.WitnessIsolationStepLimit` monitor makes
+      its witness isolations a bisection (about 40% fewer steps, as below).
+    - What a flight computer runs: the sampled-data controller
+      (`robust_integration="sampled_data"`, 1 kHz by default): torque held
+      between samples, implicit observer, no chattering; its error floor is its
+      discretization (~1e-9 rad).
+    - Not `robust_integration="raw"` (the continuous RobustFixedTimeController)
+      under an error-controlled integrator: the observer's sgn chatters on its
+      sliding set. Case 1 of the paper (Scenario(robust_integration="raw"),
+      RK3 at accuracy 1e-4) took RAW_STEPS steps and RAW_WALL s wall for
+      1 simulated second (10 s did not finish in 15 minutes); use the exact loop
+      or the sampled-data controller instead.
+
+    Example, the exact loop (a rest-to-rest move of the planar benchmark, then
+    a hold; the spline through these samples is the cubic B-spline of control
+    points q0, q0, q0, goal, goal, goal: C2 and constant on its first and last
+    segments)::
+
+        builder = DiagramBuilder()
+        plant = AddFreeFlyingPlant(builder, sdf_path=PLANAR_ACTUAL_SDF).plant
+        q0, v0 = np.array([0.2, -0.3, 0.4]), np.array([0.04, 0.02, -0.03])
+        goal = np.array([0.5, 0.2, -0.3])
+        samples = [q0, q0, (5 * q0 + goal) / 6, (q0 + 5 * goal) / 6, goal, goal]
+        q_d = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            0.5 * np.arange(6), np.column_stack(samples), np.zeros((3, 1)),
+            np.zeros((3, 1)))
+        ports = AddTrackingController(
+            builder, plant=plant, desired=q_d, controller="robust",
+            nominal=PLANAR_NOMINAL_SDF)
+        simulator = Simulator(builder.Build())
+        config = SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-5)
+        ApplySimulatorConfig(config, simulator)
+        context = simulator.get_mutable_context()
+        context.SetAccuracy(config.accuracy)
+        ports.SetInitialState(context, q=q0, v=v0)
+        simulator.set_monitor(WitnessIsolationStepLimit(simulator))
+        simulator.AdvanceTo(4.0)  # |q - q_d| EXACT_ERROR rad, EXACT_STEPS steps
+        simulator.clear_monitor()
+
+    The sampled-data controller, same plant and simulator settings, and a
+    plain cubic (a_d may jump)::
+
+        q_d = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            [0.0, 2.5], np.column_stack([q0, goal]), np.zeros((3, 1)),
+            np.zeros((3, 1)))
+        ports = AddTrackingController(
+            builder, plant=plant, desired=q_d, controller="robust",
+            robust_integration="sampled_data", nominal=PLANAR_NOMINAL_SDF)
+        ...
+        simulator.AdvanceTo(4.0)  # |q - q_d| SAMPLED_ERROR rad, 4,000 steps
+    """
+    RequireInstance("builder", builder, DiagramBuilder)
+    control = ControllerConfig(controller, robust_integration=robust_integration)
+    exact = isinstance(control, RobustEventDrivenControl)
+    user = control.label
+    reduced = MakeReducedModel(RequireInstance("plant", plant, MultibodyPlant),
+                               mode=mode)  # fmt: skip
+    _CheckForceInputFree(builder, plant)
+    nominal = _NominalModel(nominal, reduced, mode)
+    n = reduced.num_reduced()
+    smoothness = dict(
+        size=n,
+        derivatives=control.desired_derivatives,
+        continuous=control.continuous_derivatives,
+        user=user,
+    )
+    trajectory = desired if isinstance(desired, Trajectory) else None
+    if trajectory is not None:
+        CheckDesiredTrajectory(trajectory, **smoothness)
+        desired_ports = None
+    else:
+        desired_ports = _DesiredSourcePorts(desired, exact, user)
+    disturbance_ports = (
+        None if disturbance is None else _DisturbanceSourcePorts(disturbance, exact)
+    )
+    # Everything is checked: add the systems.
+    state = AddReducedStateOutputs(builder, plant=plant, reduced=reduced, name=name)
+    desired_source = None
+    if desired_ports is None:
+        desired_ports = AddDesiredTrajectorySource(
+            builder, trajectory, **smoothness, name=_Named(name, "desired_trajectory")
+        )
+        desired_source = desired_ports.q_d.get_system()
+    vdot = None
+    if exact:
+        vdot = AddReducedAccelerationOutput(
+            builder, plant=plant, reduced=reduced, name=name
+        )
+        if disturbance_ports is None:
+            zero = builder.AddNamedSystem(
+                _Named(name, "zero_disturbance"), ConstantVectorSource(np.zeros(n))
+            ).get_output_port()
+            model_disturbance = DisturbancePorts(zero, zero)
+        else:
+            model_disturbance = disturbance_ports
+    loop = LoopSignals(
+        actual=reduced,
+        nominal=nominal,
+        q=state.q,
+        v=state.v,
+        vdot=vdot,
+        desired=desired_ports,
+        disturbance=model_disturbance if exact else disturbance_ports,
+    )
+    added = AddController(control, builder, loop)
+    if name is not None:
+        for system in (added.system, added.plant_model):
+            if system is not None:
+                system.set_name(_Named(name, system.get_name()))
+    torque = AddReducedTorqueInput(
+        builder,
+        plant=plant,
+        reduced=reduced,
+        external_torque=disturbance_ports is not None,
+        name=name,
+    )
+    builder.Connect(added.tau, torque.tau)
+    if disturbance_ports is not None:
+        builder.Connect(disturbance_ports.d, torque.external_torque)
+    return TrackingControllerPorts(
+        control=control,
+        controller=added.system,
+        plant=plant,
+        reduced=reduced,
+        nominal=nominal,
+        desired=desired_ports,
+        desired_source=desired_source,
+        acceleration_model=added.plant_model,
+        reduced_state=state.reduced_state,
+        generalized_force_map=torque.generalized_force_map,
+        applied_torque=torque.applied_torque,
+        q=state.q,
+        v=state.v,
+        tau=added.tau,
+        outputs=added.outputs,
     )

@@ -16,17 +16,26 @@ configuration                     system added by `AddController`
 
 `AddController(config, builder, loop)` is a `functools.singledispatch`
 function: one registered builder per configuration type, each connecting the
-controller's inputs and returning its `ControllerPorts`.
+controller's inputs and returning its `ControllerPorts`. `AddClosedLoop` and
+`diagrams.composition.AddTrackingController` (a user's own plant and q_d) both
+build their controller through it.
+
+Each configuration type says what it needs of the desired trajectory:
+`desired_derivatives` (2: q_d, v_d, a_d; 3: also the jerk j_d) and
+`continuous_derivatives` (the derivatives of q_d that must be continuous), and
+names itself for messages (`label`).
 """
 
 import dataclasses
 import functools
+from typing import ClassVar
 
-from pydrake.systems.framework import DiagramBuilder, OutputPort, System
+import numpy as np
+from pydrake.systems.framework import Context, DiagramBuilder, OutputPort, System
 
-from diagrams.composition import ControllerTorqueOutput
-from diagrams.scenario import Scenario
+from diagrams.scenario import CONTROLLERS, ROBUST_INTEGRATIONS, Scenario
 from diagrams.sources import DesiredTrajectoryPorts, DisturbancePorts
+from systems.arguments import RequireInstance
 from systems.event_driven.integration import EventDrivenIntegration
 from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.fixed_time_laws import (
@@ -40,10 +49,53 @@ from systems.robust_controller import RobustFixedTimeController
 from systems.sampled_robust_controller import SampledRobustFixedTimeController
 from systems.tracking_controllers import FixedTimePDController, SlidingModeController
 
+#: The input ports a controller needs, in the order they are connected.
+CONTROLLER_INPUTS = ("q", "v", "q_d", "v_d", "a_d")
+#: The names accepted for a controller's torque output.
+TORQUE_OUTPUTS = ("tau", "tau_c")
+
+
+def ControllerTorqueOutput(controller: System) -> OutputPort:
+    """The controller's torque output port ("tau" or "tau_c"), after checking
+    that it has the inputs q, v, q_d, v_d, a_d."""
+    RequireInstance("controller", controller, System)
+    kind = type(controller).__name__
+    missing = [n for n in CONTROLLER_INPUTS if not controller.HasInputPort(n)]
+    torques = [n for n in TORQUE_OUTPUTS if controller.HasOutputPort(n)]
+    problems = []
+    if missing:
+        problems.append(f"no input port(s) {missing}")
+    if len(torques) != 1:
+        problems.append(
+            f"{'no' if not torques else 'both'} torque output port(s) "
+            f"{' or '.join(repr(n) for n in TORQUE_OUTPUTS)}"
+        )
+    if problems:
+        inputs = [
+            controller.get_input_port(i).get_name()
+            for i in range(controller.num_input_ports())
+        ]
+        outputs = [
+            controller.get_output_port(i).get_name()
+            for i in range(controller.num_output_ports())
+        ]
+        raise ValueError(
+            f"{kind} {controller.get_name()!r} is not a tracking controller: "
+            f"{'; '.join(problems)} (it has inputs {inputs}, outputs {outputs}; "
+            f"expected inputs {list(CONTROLLER_INPUTS)} and one output 'tau' or "
+            "'tau_c')"
+        )
+    return controller.GetOutputPort(torques[0])
+
 
 @dataclasses.dataclass(frozen=True)
 class PdLikeControl:
     """The nominal fixed-time PD-like law (17) alone."""
+
+    label: ClassVar[str] = "the PD-like controller (17) (PdLikeControl)"
+    # a_d enters the computed torque: it must be bounded (v_d continuous).
+    desired_derivatives: ClassVar[int] = 2
+    continuous_derivatives: ClassVar[int] = 1
 
     pd_parameters: FixedTimePDParameters
 
@@ -51,6 +103,10 @@ class PdLikeControl:
 @dataclasses.dataclass(frozen=True)
 class SlidingModeControl:
     """The conventional sliding-mode comparison (38)-(40)."""
+
+    label: ClassVar[str] = "the sliding-mode controller (38)-(40) (SlidingModeControl)"
+    desired_derivatives: ClassVar[int] = 2
+    continuous_derivatives: ClassVar[int] = 1
 
     parameters: SlidingModeParameters
 
@@ -61,6 +117,12 @@ class RobustControl:
     three ways of integrating it; a robust controller has an observer to
     initialize and outputs deltahat, vhat_e."""
 
+    label: ClassVar[str] = "the robust controller (30)"
+    # The observer absorbs a jump of a_d (a jump of the lumped disturbance) and
+    # converges again in fixed time.
+    desired_derivatives: ClassVar[int] = 2
+    continuous_derivatives: ClassVar[int] = 1
+
     pd_parameters: FixedTimePDParameters
     observer_parameters: FixedTimeObserverParameters
 
@@ -69,11 +131,26 @@ class RobustControl:
 class RobustRawControl(RobustControl):
     """(30) as a plain right-hand side left to the integrator."""
 
+    label: ClassVar[str] = (
+        "the continuous robust controller (30) (RobustRawControl, "
+        "RobustFixedTimeController)"
+    )
+
 
 @dataclasses.dataclass(frozen=True)
 class RobustEventDrivenControl(RobustControl):
     """(30) integrated exactly, mode by mode (needs the plant's acceleration
     model as an input)."""
+
+    label: ClassVar[str] = (
+        "the exact event-driven robust loop (30) (RobustEventDrivenControl, "
+        "EventDrivenRobustLoop)"
+    )
+    # Its sliding observer components are solved for (deltahat_S = delta_S),
+    # the observer's solution only where delta, hence a_d, is continuous; the
+    # exit test differentiates delta along the flow, with j_d.
+    desired_derivatives: ClassVar[int] = 3
+    continuous_derivatives: ClassVar[int] = 2
 
     integration: EventDrivenIntegration
 
@@ -81,6 +158,11 @@ class RobustEventDrivenControl(RobustControl):
 @dataclasses.dataclass(frozen=True)
 class RobustSampledDataControl(RobustControl):
     """(30) with the torque held for `period` and the implicit observer."""
+
+    label: ClassVar[str] = (
+        "the sampled-data robust controller (30) (RobustSampledDataControl, "
+        "SampledRobustFixedTimeController)"
+    )
 
     period: float
 
@@ -115,28 +197,94 @@ def ControllerConfigFromScenario(scenario: Scenario):
     return _CONTROLLERS[scenario.controller](scenario)
 
 
+#: The typed controller configurations.
+CONTROL_CONFIGS = (
+    PdLikeControl,
+    SlidingModeControl,
+    RobustRawControl,
+    RobustEventDrivenControl,
+    RobustSampledDataControl,
+)
+
+
+def ControllerConfig(controller, *, robust_integration: str | None = None):
+    """`controller` if it is a typed configuration (CONTROL_CONFIGS; then
+    `robust_integration` must be None), else the configuration the Scenario's
+    names stand for, with the Scenario's default (Section 4.1) parameters:
+    `controller` one of CONTROLLERS and, for "robust", `robust_integration`
+    one of ROBUST_INTEGRATIONS (default "event_driven", as in a Scenario)."""
+    if isinstance(controller, CONTROL_CONFIGS):
+        if robust_integration is not None:
+            raise ValueError(
+                f"robust_integration={robust_integration!r} goes with a controller "
+                f"name, not with a {type(controller).__name__} (its type is the "
+                "integration)"
+            )
+        return controller
+    if not isinstance(controller, str) or controller not in CONTROLLERS:
+        raise ValueError(
+            f"controller={controller!r} is neither a controller configuration ("
+            f"{', '.join(kind.__name__ for kind in CONTROL_CONFIGS)}) nor one of "
+            f"the names {CONTROLLERS}"
+        )
+    if robust_integration is None:
+        robust_integration = Scenario.robust_integration
+    elif controller != "robust":
+        raise ValueError(
+            f"robust_integration={robust_integration!r} applies to controller "
+            f"'robust' only, not to {controller!r}"
+        )
+    if robust_integration not in ROBUST_INTEGRATIONS:
+        raise ValueError(
+            f"robust_integration={robust_integration!r} is not one of "
+            f"{ROBUST_INTEGRATIONS}"
+        )
+    return ControllerConfigFromScenario(
+        Scenario(controller=controller, robust_integration=robust_integration)
+    )
+
+
+def SetInitialControllerState(
+    config, controller: System, root_context: Context, *, v0, v_d: OutputPort
+) -> None:
+    """Sets the observer of a robust controller (`config` a RobustControl) to
+    vhat_e(0) = v0 - v_d(0) (`v_d` evaluated in `root_context`), deltahat(0) = 0;
+    the other controllers have no state to set."""
+    if isinstance(config, RobustControl):
+        v_d0 = v_d.Eval(v_d.get_system().GetMyContextFromRoot(root_context))
+        controller.SetInitialEstimate(
+            controller.GetMyMutableContextFromRoot(root_context),
+            vhat_e=np.asarray(v0) - v_d0,
+            deltahat=np.zeros(len(v_d0)),
+        )
+
+
 @dataclasses.dataclass
 class LoopSignals:
     """What a controller may be connected to: the plant's reduced signals
-    (q, v, vdot), the actual model, the nominal model, the sources."""
+    (q, v, vdot), the actual model, the nominal model, the sources. Only the
+    event-driven loop reads vdot, the jerk j_d and the disturbance (the
+    simulated plant's acceleration model); they may be None for the others."""
 
     actual: ReducedModel
     nominal: ReducedModel
     q: OutputPort
     v: OutputPort
-    vdot: OutputPort
+    vdot: OutputPort | None
     desired: DesiredTrajectoryPorts
-    disturbance: DisturbancePorts
+    disturbance: DisturbancePorts | None
 
 
 @dataclasses.dataclass
 class ControllerPorts:
-    """What `AddController` added: the controller, its torque output, and the
-    further outputs worth logging (by name)."""
+    """What `AddController` added: the controller, its torque output, the
+    further outputs worth logging (by name), and the event-driven loop's
+    PlantAccelerationModel (None for the others)."""
 
     system: System
     tau: OutputPort
     outputs: dict[str, OutputPort]
+    plant_model: PlantAccelerationModel | None = None
 
 
 def _ConnectTrackingInputs(builder, controller, loop: LoopSignals) -> None:
@@ -150,12 +298,15 @@ def _ConnectTrackingInputs(builder, controller, loop: LoopSignals) -> None:
         builder.Connect(port, controller.GetInputPort(name))
 
 
-def _Ports(builder, controller, loop: LoopSignals, outputs=()) -> ControllerPorts:
+def _Ports(
+    builder, controller, loop: LoopSignals, outputs=(), plant_model=None
+) -> ControllerPorts:
     _ConnectTrackingInputs(builder, controller, loop)
     return ControllerPorts(
         system=controller,
         tau=ControllerTorqueOutput(controller),
         outputs={name: controller.GetOutputPort(name) for name in outputs},
+        plant_model=plant_model,
     )
 
 
@@ -238,4 +389,5 @@ def _(config: RobustEventDrivenControl, builder, loop):
         controller,
         loop,
         _OBSERVER_OUTPUTS + ("observer_sliding", "arrived", "observer_condition"),
+        plant_model,
     )

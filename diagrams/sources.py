@@ -16,19 +16,21 @@ from pydrake.systems.primitives import (
     Sine,
     TrajectorySource,
 )
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from diagrams.scenario import DesiredTrajectory, ExternalDisturbance
 
 
 @dataclasses.dataclass
 class DesiredTrajectoryPorts:
-    """Output ports of the desired trajectory and its first three derivatives."""
+    """Output ports of the desired trajectory and its first three derivatives
+    (`j_d` None where no controller needs it: `AddDesiredTrajectorySource` of
+    order 2)."""
 
     q_d: OutputPort
     v_d: OutputPort
     a_d: OutputPort
-    j_d: OutputPort
+    j_d: OutputPort | None
 
 
 @dataclasses.dataclass
@@ -212,14 +214,9 @@ def _AddDesiredMove(
     a_s - w^2 (q_d - q_s) - 2 w (v_d - v_s), j_d = j_s - w^2 (v_d - v_s)
     - 2 w (a_d - a_s), with (q_s, v_s, a_s, j_s) the profile's exact values."""
     trajectory = MoveProfile(config)
-    profile = builder.AddNamedSystem(
-        "desired_move", TrajectorySource(trajectory, output_derivative_order=3)
+    q_s, v_s, a_s, j_s = _AddTrajectoryDerivatives(
+        builder, trajectory, size=size, order=3, name="desired_move"
     )
-    split = builder.AddNamedSystem(
-        "desired_move_derivatives", Demultiplexer(4 * size, size)
-    )
-    builder.Connect(profile.get_output_port(), split.get_input_port())
-    q_s, v_s, a_s, j_s = (split.get_output_port(k) for k in range(4))
     # Started on the profile at the simulation's start time.
     q = builder.AddNamedSystem("desired_position", Integrator(size))
     q.set_default_integral_value(trajectory.value(start_time).ravel())
@@ -246,3 +243,168 @@ def _AddDesiredMove(
         acceleration.get_output_port(),
         jerk.get_output_port(),
     )
+
+
+def _AddTrajectoryDerivatives(
+    builder: DiagramBuilder, trajectory: Trajectory, *, size: int, order: int,
+    name: str,
+) -> list[OutputPort]:  # fmt: skip
+    """A TrajectorySource `name` of `trajectory` and its derivatives up to
+    `order`, split by a Demultiplexer `name`_derivatives; returns its ports
+    (value first)."""
+    source = builder.AddNamedSystem(
+        name, TrajectorySource(trajectory, output_derivative_order=order)
+    )
+    split = builder.AddNamedSystem(
+        f"{name}_derivatives", Demultiplexer((order + 1) * size, size)
+    )
+    builder.Connect(source.get_output_port(), split.get_input_port())
+    return [split.get_output_port(k) for k in range(order + 1)]
+
+
+#: A jump of derivative k of a PiecewisePolynomial at a break counts as
+#: continuous when it is at most this times max(1, the largest |derivative k|
+#: at its breaks, either side) (in rad/s^k): round-off of Drake's spline solves
+#: is ~1e-15 of that, a real jump (a corner, a step of acceleration) is O(1).
+CONTINUITY_TOLERANCE = 1e-8
+
+_DERIVATIVE_NAMES = ("q_d", "v_d", "a_d", "j_d")
+
+
+def _Names(first: int, last: int) -> str:
+    return ", ".join(_DERIVATIVE_NAMES[first : last + 1])
+
+
+def _Segment(trajectory: PiecewisePolynomial, index: int) -> PiecewisePolynomial:
+    return trajectory.slice(index, 1)
+
+
+def _DerivativeJumps(trajectory: PiecewisePolynomial, k: int):
+    """[(t, |left - right|), ...] of derivative k at each interior break and at
+    the end time (where the trajectory is held: value kept, derivatives 0),
+    with the tolerance of the check (CONTINUITY_TOLERANCE x the scale)."""
+    times = trajectory.get_segment_times()
+    last = trajectory.get_number_of_segments() - 1
+    sides = []
+    for i in range(1, last + 1):
+        left = _Segment(trajectory, i - 1).EvalDerivative(times[i], k).ravel()
+        right = _Segment(trajectory, i).EvalDerivative(times[i], k).ravel()
+        sides.append((times[i], left, right))
+    end = _Segment(trajectory, last).EvalDerivative(times[-1], k).ravel()
+    sides.append((times[-1], end, end if k == 0 else np.zeros_like(end)))
+    scale = max([1.0] + [float(np.abs(np.r_[a, b]).max()) for _, a, b in sides])
+    jumps = [(t, float(np.abs(a - b).max())) for t, a, b in sides]
+    return jumps, CONTINUITY_TOLERANCE * scale
+
+
+def CheckDesiredTrajectory(
+    trajectory: Trajectory, *, size: int, derivatives: int, continuous: int,
+    user: str,
+) -> None:  # fmt: skip
+    """Raises a ValueError unless `trajectory` (the desired q_d(t) of `user`, a
+    controller) is a `size` x 1 Trajectory with derivatives up to `derivatives`
+    and, for a PiecewisePolynomial, derivatives 0..`continuous` continuous at
+    every break and at its end time, where q_d is held (derivatives 1.. zero
+    there). Continuity is checked numerically: a jump of derivative k is at
+    most CONTINUITY_TOLERANCE x max(1, the largest |derivative k| at the
+    breaks)."""
+    if not isinstance(trajectory, Trajectory):
+        raise TypeError(
+            f"desired must be a pydrake Trajectory (e.g. a PiecewisePolynomial) of "
+            f"q_d(t) or the output ports of your own source, got "
+            f"{type(trajectory).__name__}"
+        )
+    shape = (trajectory.rows(), trajectory.cols())
+    if shape != (size, 1):
+        raise ValueError(
+            f"desired is a {shape[0]} x {shape[1]} trajectory; q_d of the plant's "
+            f"{size} reduced coordinates is {size} x 1"
+        )
+    if not trajectory.has_derivative():
+        raise ValueError(
+            f"desired, a {type(trajectory).__name__}, has no derivatives; {user} "
+            f"needs derivatives up to {derivatives} ({_Names(1, derivatives)})"
+        )
+    if not isinstance(trajectory, PiecewisePolynomial):
+        return
+    needs = (
+        f"{user} needs q_d's derivatives up to {derivatives} "
+        f"({_Names(1, derivatives)}) with derivatives 0 to {continuous} "
+        f"({_Names(0, continuous)}) continuous"
+    )
+    degree = max(
+        trajectory.getSegmentPolynomialDegree(i)
+        for i in range(trajectory.get_number_of_segments())
+    )
+    for k in range(continuous + 1):
+        jumps, tolerance = _DerivativeJumps(trajectory, k)
+        for t, jump in jumps:
+            if jump <= tolerance:
+                continue
+            where = (
+                f"at its end time t = {t:g} s (after which q_d is held: "
+                "derivatives 1 and up zero)"
+                if t == trajectory.end_time()
+                else f"at the break t = {t:g} s"
+            )
+            low = (
+                f"; its degree {degree} is too low for a continuous derivative "
+                f"{continuous} and a nonzero derivative {derivatives}"
+                if degree < derivatives
+                else ""
+            )
+            raise ValueError(
+                f"desired: {needs}; derivative {k} ({_DERIVATIVE_NAMES[k]}) of the "
+                f"given PiecewisePolynomial jumps by {jump:.3g} {where}, more "
+                f"than the tolerance {tolerance:.3g}{low}. Give a spline smooth "
+                f"to derivative {continuous} that comes to rest at its end "
+                "(e.g. PiecewisePolynomial.CubicWithContinuousSecondDerivatives"
+                " with zero end velocities"
+                + (")" if continuous < 2 else ", a constant last segment)")
+            )
+
+
+def HeldTrajectory(trajectory: PiecewisePolynomial) -> PiecewisePolynomial:
+    """`trajectory` followed by a constant segment of its end value (until
+    end_time + max(1e9, |end_time|) s), so that after its end q_d is held with
+    derivatives exactly zero (Drake's own PiecewisePolynomial holds its end
+    value but evaluates each derivative at the end time)."""
+    held = trajectory.slice(0, trajectory.get_number_of_segments())
+    end = trajectory.end_time()
+    value = trajectory.value(end)
+    held.ConcatenateInTime(
+        PiecewisePolynomial.ZeroOrderHold(
+            [end, end + max(1e9, abs(end))], np.hstack([value, value])
+        )
+    )
+    return held
+
+
+def AddDesiredTrajectorySource(
+    builder: DiagramBuilder,
+    trajectory: Trajectory,
+    *,
+    size: int,
+    derivatives: int,
+    continuous: int,
+    user: str,
+    name: str = "desired_trajectory",
+) -> DesiredTrajectoryPorts:
+    """Checks `trajectory` (`CheckDesiredTrajectory`) and adds a
+    TrajectorySource `name` of it with its derivatives up to `derivatives` (2:
+    q_d, v_d, a_d; 3: also j_d), held after its end (`HeldTrajectory`) if a
+    PiecewisePolynomial; returns the ports. Unlike the Scenario's moving
+    trajectories (`AddDesiredTrajectory`), q_d is the trajectory itself,
+    evaluated, not integrated with the plant."""
+    CheckDesiredTrajectory(
+        trajectory, size=size, derivatives=derivatives, continuous=continuous,
+        user=user,
+    )  # fmt: skip
+    if derivatives not in (2, 3):
+        raise ValueError(f"derivatives={derivatives!r} must be 2 or 3")
+    if isinstance(trajectory, PiecewisePolynomial):
+        trajectory = HeldTrajectory(trajectory)
+    ports = _AddTrajectoryDerivatives(
+        builder, trajectory, size=size, order=derivatives, name=name
+    )
+    return DesiredTrajectoryPorts(*ports, *([None] * (4 - len(ports))))

@@ -146,7 +146,7 @@ def test_refuses_the_event_driven_controller(nominal):
     builder = DiagramBuilder()
     plant = AddFreeFlyingPlant(builder, sdf_path=PLANAR_ACTUAL_SDF).plant
     with pytest.raises(
-        ValueError, match=r"acceleration model.*diagrams\.closed_loop\.AddClosedLoop"
+        ValueError, match=r"acceleration model.*AddTrackingController\(builder"
     ):
         AddFreeFlyerController(builder, plant=plant, controller=controller)
 

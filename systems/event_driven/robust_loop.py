@@ -26,8 +26,11 @@ not what it is:
    which only damps round-off and keeps the integration non-stiff. If the
    observer coordinate leaves sliding the law (17) resumes.
 
-Without the plant model (a user's own diagram), use `RobustFixedTimeController`
-with any Drake integrator: same solution, at a much higher cost.
+In a user's own diagram, `diagrams.composition.AddTrackingController` adds it
+with the PlantAccelerationModel of the user's plant. Without the plant model,
+`RobustFixedTimeController` gives the same solution under any Drake integrator,
+at a much higher cost (its class docstring), or use the sampled-data
+`SampledRobustFixedTimeController`.
 """
 
 import dataclasses
