@@ -48,7 +48,6 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import Trajectory
 
 from diagrams.controllers import (  # noqa: F401  (CONTROLLER_INPUTS, re-exported)
-    CONTROL_CONFIGS,
     CONTROLLER_INPUTS,
     TORQUE_OUTPUTS,
     AddController,
@@ -517,8 +516,11 @@ def AddTrackingController(
     - `desired`: q_d(t), a `pydrake.trajectories.PiecewisePolynomial` (or any
       Trajectory with derivatives) of the n reduced coordinates: the
       TrajectorySource of it and its derivatives v_d, a_d (and j_d for the
-      exact loop) is added. After its end time q_d is held (a constant segment
-      is appended, so that the derivatives are exactly zero there). It must be
+      exact loop) is added. q_d starts at the trajectory's start time (start
+      the simulation there or later); after its end time q_d is held (a
+      constant segment is appended, so that its derivatives are exactly zero
+      there; another Trajectory type is used as it is, unchecked at breaks,
+      with its own values outside its time span). A PiecewisePolynomial must be
       smooth enough for the variant, checked at every break and at the end time
       (a ValueError names the variant, the derivative and the break): the
       PD-like, sliding-mode, continuous and sampled-data controllers need q_d
@@ -551,7 +553,8 @@ def AddTrackingController(
       its accuracy: `context.SetAccuracy(accuracy)` (its witness functions and
       arrival bands scale with it; at most 1e-3); a
       `systems.event_driven.isolation.WitnessIsolationStepLimit` monitor makes
-      its witness isolations a bisection (about 40% fewer steps, as below).
+      its witness isolations a bisection (in the example below 765 steps
+      instead of 1,302).
     - What a flight computer runs: the sampled-data controller
       (`robust_integration="sampled_data"`, 1 kHz by default): torque held
       between samples, implicit observer, no chattering; its error floor is its
@@ -559,9 +562,11 @@ def AddTrackingController(
     - Not `robust_integration="raw"` (the continuous RobustFixedTimeController)
       under an error-controlled integrator: the observer's sgn chatters on its
       sliding set. Case 1 of the paper (Scenario(robust_integration="raw"),
-      RK3 at accuracy 1e-4) took RAW_STEPS steps and RAW_WALL s wall for
-      1 simulated second (10 s did not finish in 15 minutes); use the exact loop
-      or the sampled-data controller instead.
+      RK3 at accuracy 1e-4) took 95,976 steps (301,524 derivative
+      evaluations, 155 s of CPU) for ONE simulated second, where the exact loop
+      took 204 steps (0.9 s) and the sampled-data controller 1,000 (0.7 s),
+      timed alike on one shared machine; 10 s did not finish in 15 minutes.
+      Use the exact loop or the sampled-data controller instead.
 
     Example, the exact loop (a rest-to-rest move of the planar benchmark, then
     a hold; the spline through these samples is the cubic B-spline of control
@@ -586,7 +591,7 @@ def AddTrackingController(
         context.SetAccuracy(config.accuracy)
         ports.SetInitialState(context, q=q0, v=v0)
         simulator.set_monitor(WitnessIsolationStepLimit(simulator))
-        simulator.AdvanceTo(4.0)  # |q - q_d| EXACT_ERROR rad, EXACT_STEPS steps
+        simulator.AdvanceTo(4.0)  # |q - q_d| = 5.6e-17 rad, 765 steps, ~1.2 s CPU
         simulator.clear_monitor()
 
     The sampled-data controller, same plant and simulator settings, and a
@@ -599,7 +604,7 @@ def AddTrackingController(
             builder, plant=plant, desired=q_d, controller="robust",
             robust_integration="sampled_data", nominal=PLANAR_NOMINAL_SDF)
         ...
-        simulator.AdvanceTo(4.0)  # |q - q_d| SAMPLED_ERROR rad, 4,000 steps
+        simulator.AdvanceTo(4.0)  # |q - q_d| = 2.0e-10 rad, 4,000 steps, ~0.8 s CPU
     """
     RequireInstance("builder", builder, DiagramBuilder)
     control = ControllerConfig(controller, robust_integration=robust_integration)

@@ -18,6 +18,16 @@ class RobustFixedTimeController(Diagram):
     feeds the observer's ``tau`` input; the observer's state-only ``deltahat``
     output closes the loop without an algebraic loop.
 
+    Cost warning: under Drake's default error-controlled integration this
+    plain right-hand side chatters at the observer's sgn on its sliding set.
+    Case 1 of the paper (`Scenario(robust_integration="raw")`, RK3 at accuracy
+    1e-4) took 95,976 integrator steps (301,524 derivative evaluations, 155 s
+    of CPU) for ONE simulated second; 10 s did not finish in 15 minutes. Use
+    the exact event-driven loop (`EventDrivenRobustLoop`, the same solution:
+    204 steps, 0.9 s for that second) or the sampled-data
+    `SampledRobustFixedTimeController` (1,000 steps, 0.7 s); in your own
+    diagram both come from `diagrams.composition.AddTrackingController`.
+
     .. pydrake_system::
 
         name: RobustFixedTimeController

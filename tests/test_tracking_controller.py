@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
 from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams.composition import AddTrackingController, TrackingControllerPorts
@@ -198,3 +199,40 @@ def test_refuses_bad_arguments():
             controller="robust", **common,
         )  # fmt: skip
     assert len(builder.GetSystems()) == 1
+
+
+def test_own_source_ports_disturbance_and_name():
+    """`desired` as the user's own ports, an external torque d added to the
+    controller's (and given to the exact loop's plant model), names prefixed."""
+    builder, plant = _Builder()
+    zero = np.zeros(3)
+    d = np.array([0.1, -0.2, 0.3])
+    source = {name: builder.AddSystem(ConstantVectorSource(x)).get_output_port()
+              for name, x in (("q_d", GOAL), ("v_d", zero), ("a_d", zero),
+                              ("j_d", zero), ("d", d), ("d_rate", zero))}  # fmt: skip
+    ports = AddTrackingController(
+        builder, plant=plant, desired=source, controller="robust",
+        nominal=PLANAR_NOMINAL_SDF, disturbance=(source["d"], source["d_rate"]),
+        name="arm",
+    )  # fmt: skip
+    assert ports.desired_source is None and ports.desired.q_d is source["q_d"]
+    diagram = builder.Build()
+    names = {system.get_name() for system in diagram.GetSystems()}
+    added = ("event_driven_robust_loop", "plant_acceleration_model",
+             "applied_torque", "reduced_vdot", "generalized_force_map")  # fmt: skip
+    for name in added:
+        assert f"arm_{name}" in names, name
+    context = diagram.CreateDefaultContext()
+    ports.SetInitialState(context, q=Q0, v=V0)
+    np.testing.assert_array_equal(
+        _Eval(ports.acceleration_model.get_d_input_port(), context), d
+    )
+    plant_context = plant.GetMyContextFromRoot(context)
+    applied = plant.get_applied_generalized_force_input_port().Eval(plant_context)
+    x = plant.GetPositionsAndVelocities(plant_context)
+    expected = ports.reduced.GeneralizedForcesFromTorque(
+        x, _Eval(ports.tau, context) + d
+    )
+    np.testing.assert_allclose(applied, expected, rtol=0, atol=1e-12)
+    # The observer starts at vhat_e = v - v_d, deltahat = 0.
+    np.testing.assert_array_equal(_Eval(ports.outputs["vhat_e"], context), V0)
