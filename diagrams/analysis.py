@@ -50,12 +50,44 @@ def _Crossing(t: np.ndarray, excess: np.ndarray, k: int, k1: int) -> float:
     return float(t[k] + (t[k1] - t[k]) * excess[k] / (excess[k] - excess[k1]))
 
 
+#: The longest single interval (s) of a violation of the observer's condition
+#: that `ObserverViolationKind` calls brief (see there for the data).
+BRIEF_VIOLATION_SECONDS = 0.03
+
+
+def ObserverViolationKind(violation: dict) -> str:
+    """Brief or sustained: what one coordinate's violation of the
+    observer's condition (an entry of `ObserverConditionViolations`) means.
+
+    Brief (expected, the result unchanged): no single interval longer than
+    BRIEF_VIOLATION_SECONDS. Assumption 1 fails for milliseconds where the
+    fractional powers of the law (17) (|v_e|^alpha with alpha < 1, whose rate
+    has no bound as v_e,j crosses zero) make the lumped disturbance's rate
+    spike, on every coordinate coupled to a crossing one, while the law
+    converges. Sustained (the observer loses the disturbance, the result
+    changes): a disturbance whose own rate exceeds mu2 / 2 keeps the
+    condition violated for a fraction of each of its periods, far longer.
+
+    Measured (RK3 at 1e-5; python -m studies.* and studies.convergence's
+    BROAD_RUNS): the longest single interval is at most 1.85 ms in the
+    Section 4 runs (cases 1-4, robust; all within their first 0.12 s, e.g.
+    case 4's q2: 3 intervals, 4.2 ms in all, peak 88 x mu2/2), 14.3 ms with
+    5 N m at 15 rad/s (below the condition but at the crossings); past it,
+    55 ms with 7 N m (3 s) and 117 ms with 10 N m (86 ms within 0.15 s). The
+    threshold, 30 ms, has a margin of about 2 on both sides (16 over the
+    paper's runs); the peak ratio does not separate them (34 x mu2/2 at the
+    crossings of 5 and 10 N m alike)."""
+    longest = max(end - start for start, end in violation["intervals"])
+    return "brief" if longest <= BRIEF_VIOLATION_SECONDS else "sustained"
+
+
 def ObserverConditionViolations(t: np.ndarray, ratio: np.ndarray) -> dict:
     """Where the logged `observer_condition` (|d delta_i / dt| / (mu2 / 2) on the
     motion with coordinate i sliding) exceeds 1, per coordinate i (a key "i" only
     for coordinates that violate it): "intervals" [[start, end], ...] (s, the
     crossings of 1 interpolated linearly between the logged steps), their
-    "total_time" and the "peak_ratio" over the logged steps."""
+    "count", "total_time" and "longest_interval", the "peak_ratio" over the
+    logged steps and the "kind", brief or sustained (`ObserverViolationKind`)."""
     violations = {}
     for i in range(ratio.shape[1]):
         excess = ratio[:, i] - 1.0
@@ -70,12 +102,34 @@ def ObserverConditionViolations(t: np.ndarray, ratio: np.ndarray) -> dict:
              _Crossing(t, excess, b, b + 1) if b < len(t) - 1 else float(t[-1])]
             for a, b in zip(starts, ends, strict=True)
         ]  # fmt: skip
-        violations[str(i)] = {
+        lengths = [end - start for start, end in intervals]
+        violation = {
             "intervals": intervals,
-            "total_time": float(sum(end - start for start, end in intervals)),
+            "count": len(intervals),
+            "total_time": float(sum(lengths)),
+            "longest_interval": float(max(lengths)),
             "peak_ratio": float(ratio[above, i].max()),
         }
+        violation["kind"] = ObserverViolationKind(violation)
+        violations[str(i)] = violation
     return violations
+
+
+def SustainedViolations(violations: dict) -> dict:
+    """The entries of `violations` (as `ObserverConditionViolations` gives
+    them) whose kind is sustained."""
+    return {i: v for i, v in violations.items() if v["kind"] == "sustained"}
+
+
+def DescribeViolations(violations: dict) -> str:
+    """One clause per coordinate of `violations`: "q2 for 0.004 s (3
+    intervals, longest 0.0019 s), peak 88 x mu2/2"."""
+    return "; ".join(
+        f"q{i} for {v['total_time']:.2g} s ({v['count']} "
+        f"interval{'s' if v['count'] > 1 else ''}, longest "
+        f"{v['longest_interval']:.2g} s), peak {v['peak_ratio']:.3g} x mu2/2"
+        for i, v in violations.items()
+    )
 
 
 def AnalyzeRun(

@@ -47,9 +47,11 @@ from pydrake.systems.primitives import LogVectorOutput, MatrixGain, VectorLogSin
 from diagrams.analysis import (  # noqa: F401  (SETTLING_THRESHOLDS, re-exported)
     SETTLING_THRESHOLDS,
     AnalyzeRun,
+    DescribeViolations,
     ObserverConditionViolations,
     ReadLogs,
     ReadTrackingIntegrals,
+    SustainedViolations,
 )
 from diagrams.composition import (
     AddReducedAccelerationOutput,
@@ -499,8 +501,10 @@ def SimulateClosedLoop(
     max_step_size, whichever is smaller, so that the per-step log resolves it for
     figures. The metrics are `diagrams.analysis.AnalyzeRun(t, signals,
     integrals)`. For an event-driven robust controller, metrics has
-    "observer_condition_violations" (see `ObserverConditionViolations`), and a
-    warning is issued when it is not empty."""
+    "observer_condition_violations" (see `ObserverConditionViolations`: every
+    violation, each classified by `ObserverViolationKind`), and a warning is
+    issued for the sustained ones (the brief ones at the law's velocity-error
+    crossings are expected and only recorded)."""
     scenario = closed_loop.scenario
     duration = scenario.duration if duration is None else duration
     RequireFinitePositive("duration", duration, what="a finite number of seconds > 0")
@@ -539,15 +543,13 @@ def SimulateClosedLoop(
     t, signals = ReadLogs(closed_loop, context)
     integrals = ReadTrackingIntegrals(closed_loop, context)
     metrics = AnalyzeRun(t, signals, integrals)
-    violations = metrics.get("observer_condition_violations")
-    if violations:
+    sustained = SustainedViolations(metrics.get("observer_condition_violations", {}))
+    if sustained:
         warnings.warn(
             "the disturbance violates the observer's condition |d delta_i/dt| "
-            "<= mu2/2 (no sliding there): "
-            + "; ".join(
-                f"q{i} for {v['total_time']:.6g} s, peak {v['peak_ratio']:.4g} x mu2/2"
-                for i, v in violations.items()
-            ),
+            "<= mu2/2 for longer than the law's velocity-error crossings do "
+            "(sustained: the observer loses the disturbance there): "
+            + DescribeViolations(sustained),
             stacklevel=2,
         )
     return SimulationResult(

@@ -11,7 +11,6 @@ screenshot of each page at that playback time is written beside it, taken
 with headless Chromium (CHROMIUM).
 """
 
-import argparse
 import contextlib
 import logging
 import math
@@ -30,6 +29,7 @@ from diagrams.visualization import (
     RunHtml,
 )
 from studies import run_store
+from studies.command_line import StudyParser
 from studies.common import CommandLineErrors
 from studies.run_store import PrepareOutputFolder, Warn, WriteAtomically
 
@@ -232,7 +232,7 @@ def run(
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = StudyParser(__doc__)
     parser.add_argument(
         "run_files", nargs="+", type=Path, metavar="RUN.npz", help="run files"
     )
@@ -261,13 +261,18 @@ def main(argv=None):
         type=float,
         default=None,
         metavar="SECONDS",
-        help="also write <name>.png, a screenshot at this playback time",
+        help="also write <name>.png, a screenshot at this playback time "
+        "(default: no screenshot)",
     )
     parser.add_argument(
-        "--quiet", action="store_true", help="do not report progress on stderr"
+        "--quiet",
+        action="store_true",
+        help="do not report progress on stderr (default: progress)",
     )
     parser.add_argument(
-        "--debug", action="store_true", help="show the full traceback of an error"
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error (default: a one-line error)",
     )
     arguments = parser.parse_args(argv)
     with CommandLineErrors(debug=arguments.debug):

@@ -36,7 +36,6 @@ and the rest), for the exact run and for the sampled-data controller at 1 kHz.
 Prints a table with the ratios and writes benchmark.json into the output folder.
 """
 
-import argparse
 import contextlib
 import cProfile
 import dataclasses
@@ -57,6 +56,7 @@ from models import ResolveModelPath
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
 from studies import comparison, fixed_time, spatial, yardstick
+from studies.command_line import StudyParser
 from studies.common import (
     DEFAULT_OUT,
     DETAIL,
@@ -1144,11 +1144,20 @@ def PrintCostAgainstN(cost: dict) -> None:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT / "benchmark")
+    parser = StudyParser(__doc__)
+    parser.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT / "benchmark", metavar="DIR",
+        help="output folder: benchmark.json",
+    )  # fmt: skip
     AddScenarioArguments(parser)
-    parser.add_argument("--short-horizon", type=float, default=0.5)
-    parser.add_argument("--full-horizon", type=float, default=30.0)
+    parser.add_argument(
+        "--short-horizon", type=float, default=0.5, metavar="SECONDS",
+        help="simulated seconds of the short-horizon comparison (case 1, robust)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--full-horizon", type=float, default=30.0, metavar="SECONDS",
+        help="simulated seconds of the Section 4 runs and the cost-against-n runs",
+    )  # fmt: skip
     parser.add_argument(
         "--wall-limit",
         type=float,
@@ -1174,7 +1183,11 @@ def main():
         help="the yardstick's kind: compiled C (auto: if a C compiler is "
         "available) or pure Python",
     )
-    parser.add_argument("--quiet", action="store_true")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="do not report progress on stderr (default: progress)",
+    )
     arguments = parser.parse_args()
     run(
         scenario=LoadStudyScenario(

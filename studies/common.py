@@ -26,6 +26,7 @@ from diagrams.scenario import (
     ScenarioError,
 )
 from studies import run_store
+from studies.command_line import StudyParser
 from studies.run_engine import FormatSeconds
 from studies.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics, Warn
 from systems.arguments import IsFinitePositive
@@ -166,7 +167,8 @@ def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="FILE",
         help="a Scenario YAML file (studies/paper.yaml lists every key); its "
-        "values replace the defaults, which reproduce the paper",
+        "values replace the defaults (default: none; the defaults reproduce the "
+        "paper)",
     )
     parser.add_argument(
         "--scenario",
@@ -174,7 +176,8 @@ def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="a named scenario of studies/scenarios.yaml ("
         + ", ".join(NamedScenarios())
-        + "), applied to the defaults or, with --config, to the file's scenario",
+        + "), applied to the defaults or, with --config, to the file's scenario "
+        "(default: none)",
     )
     parser.add_argument(
         "--set",
@@ -185,26 +188,39 @@ def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="override one Scenario value, applied last (after --config and "
         "--scenario); KEY is dotted, VALUE is YAML, e.g. --set observer.mu2=30 "
-        "--set simulator_config.accuracy=1e-6 --set q0=[0.1,0.2,0.3]; repeatable",
+        "--set simulator_config.accuracy=1e-6 --set q0=[0.1,0.2,0.3]; repeatable "
+        "(default: none)",
     )
 
 
-def ParseArguments(description: str, argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        description=description,
-        epilog="The scenario is --config FILE, then --scenario NAME, then each "
-        "--set, over the defaults (the paper's); the studies then set controller, "
-        "q0 and v0 per run (their cases), so --scenario case2 or --set q0=... "
-        "changes nothing in them.",
-    )
+#: The epilog of the studies that set controller, q0 and v0 per run.
+STUDY_EPILOG = (
+    "The scenario is --config FILE, then --scenario NAME, then each --set, over "
+    "the defaults (the paper's); the studies then set controller, q0 and v0 per "
+    "run (their cases), so --scenario case2 or --set q0=... changes nothing in "
+    "them (python -m studies.run simulates a scenario as written)."
+)
+
+
+def ParseArguments(
+    description: str, argv=None, *, add_arguments=None, epilog: str = STUDY_EPILOG
+) -> argparse.Namespace:
+    """A study's command line: --out, the scenario (AddScenarioArguments),
+    --duration, --max-wall, --verify, --animate, --quiet, --debug, and what
+    `add_arguments(parser)` adds."""
+    parser = StudyParser(description, epilog=epilog)
     parser.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT, help="output folder (default: output)"
-    )
+        "--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+        help="output folder: runs/, metrics.json, figures/, tables/",
+    )  # fmt: skip
     AddScenarioArguments(parser)
+    if add_arguments is not None:
+        add_arguments(parser)
     parser.add_argument(
         "--duration",
         type=float,
         default=None,
+        metavar="SECONDS",
         help="simulated seconds per run (default: the scenario's, 30 s)",
     )
     parser.add_argument(
@@ -213,7 +229,8 @@ def ParseArguments(description: str, argv=None) -> argparse.Namespace:
         default=None,
         metavar="SECONDS",
         help="stop a run that takes longer than this wall-clock time, keeping "
-        "what it computed (marked incomplete; a rerun simulates it again)",
+        "what it computed (marked incomplete; a rerun simulates it again) "
+        "(default: no limit)",
     )
     parser.add_argument(
         "--verify",
@@ -222,21 +239,26 @@ def ParseArguments(description: str, argv=None) -> argparse.Namespace:
         const=1.0,
         default=None,
         metavar="SECONDS",
-        help="check the first SECONDS (default 1) of every run against a "
+        help="check the first SECONDS (1 if not given) of every run against a "
         "brute-force integration of the raw equations (python -m studies.verify); "
-        "results in OUT/verify.json",
+        "results in OUT/verify.json (default: no check)",
     )
     parser.add_argument(
         "--animate",
         action="store_true",
         help="write each run's Meshcat animation, a self-contained HTML page, to "
-        "OUT/animations/<run>.html (python -m studies.animate)",
+        "OUT/animations/<run>.html (python -m studies.animate) (default: none)",
     )
     parser.add_argument(
-        "--quiet", action="store_true", help="do not report progress on stderr"
+        "--quiet",
+        action="store_true",
+        help="do not report progress on stderr (default: progress per tenth of "
+        "each run, with the wall time left)",
     )
     parser.add_argument(
-        "--debug", action="store_true", help="show the full traceback of an error"
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error (default: a one-line error)",
     )
     arguments = parser.parse_args(argv)
     if arguments.duration is not None and not (
@@ -250,13 +272,23 @@ def ParseArguments(description: str, argv=None) -> argparse.Namespace:
     return arguments
 
 
-def RunFromCommandLine(run, description: str, argv=None):
+def RunFromCommandLine(
+    run,
+    description: str,
+    argv=None,
+    *,
+    add_arguments=None,
+    run_arguments=None,
+    epilog: str = STUDY_EPILOG,
+):
     """A study's main(): parses --out, --config, --scenario, --set, --duration,
-    --max-wall, --quiet, --debug and calls `run(scenario=..., out=...,
-    options=...)`; returns what `run` returns. An error is one line on stderr
-    (exit status 1; 3 for a run stopped by --max-wall) unless --debug asks for
-    the traceback."""
-    arguments = ParseArguments(description, argv)
+    --max-wall, --quiet, --debug (and what `add_arguments(parser)` adds) and
+    calls `run(scenario=..., out=..., options=..., **run_arguments(arguments))`;
+    returns what `run` returns. An error is one line on stderr (exit status 1;
+    3 for a run stopped by --max-wall) unless --debug asks for the traceback."""
+    arguments = ParseArguments(
+        description, argv, add_arguments=add_arguments, epilog=epilog
+    )
     with CommandLineErrors(
         debug=arguments.debug,
         interrupted="interrupted; the runs that ended are kept",
@@ -275,7 +307,8 @@ def RunFromCommandLine(run, description: str, argv=None):
             verify=arguments.verify,
             animate=arguments.animate,
         )
-        return run(scenario=scenario, out=out, options=options)
+        extra = {} if run_arguments is None else run_arguments(arguments)
+        return run(scenario=scenario, out=out, options=options, **extra)
 
 
 @contextlib.contextmanager
@@ -540,6 +573,59 @@ def ReportReplacedFigures(out: Path, study: str, records: dict[str, dict]) -> No
             f"{str(out / 'runs')!r})"
         )
     run_store.WriteAtomically(path, (run_store.Dumps(keys) + "\n").encode())
+
+
+def ReportExpected(records: dict[str, dict], *, file=None) -> str | None:
+    """Says in one line (on stderr, or `file`) what the runs `records` (run
+    name -> record) recorded about the observer's condition: the brief
+    violations at the law's velocity-error crossings (expected, not warned
+    about: `diagrams.analysis.ObserverViolationKind`) and which runs had
+    sustained ones (warned about when they ran). Returns the line; None (and
+    nothing printed) if no run checks the condition (no event-driven robust
+    controller)."""
+    checked = {
+        name: record["observer_condition_violations"]
+        for name, record in records.items()
+        if "observer_condition_violations" in record
+    }
+    if not checked:
+        return None
+    brief = [
+        v
+        for violations in checked.values()
+        for v in violations.values()
+        if v["kind"] == "brief"
+    ]
+    runs_brief = sum(
+        any(v["kind"] == "brief" for v in violations.values())
+        for violations in checked.values()
+    )
+    sustained = [
+        name
+        for name, violations in checked.items()
+        if any(v["kind"] == "sustained" for v in violations.values())
+    ]
+    if brief:
+        longest = max(v["longest_interval"] for v in brief)
+        total = max(v["total_time"] for v in brief)
+        line = (
+            f"observer's condition: brief violations in {runs_brief} of "
+            f"{len(checked)} runs (each interval at most {longest * 1e3:.2g} ms, "
+            f"at most {total * 1e3:.2g} ms per coordinate): expected, where the "
+            "law's velocity errors cross zero; the results are unchanged "
+            "(observer_condition_violations in metrics.json)"
+        )
+    else:
+        line = f"observer's condition: held in {len(checked)} of {len(checked)} runs"
+        if sustained:
+            line = f"observer's condition: no brief violations in {len(checked)} runs"
+    if sustained:
+        line += (
+            f"; sustained in {', '.join(sustained)} (see the warnings: those "
+            "results are not the observer's)"
+        )
+    print(line, file=sys.stderr if file is None else file, flush=True)
+    return line
 
 
 def WriteStudyOutputs(out: Path, study: str, records: dict[str, dict], *writers):

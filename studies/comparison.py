@@ -14,6 +14,7 @@ from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
+    ReportExpected,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
@@ -32,50 +33,77 @@ from studies.tables import WriteTable
 RUNS = {f"case1_{controller}": controller for controller in CONTROLLERS}
 
 
-def WriteFigures(out: Path, records: dict[str, dict]) -> None:
-    """Figures 4-7 from the runs `records` describe (each file checked to be
-    that run)."""
-    runs = {RUNS[name]: LoadRun(out, record) for name, record in records.items()}
-    figures = out / "figures"
+#: The comparison's figures: which -> (file stem in figures/, title).
+FIGURES = {
+    "position": ("fig4_position_tracking", "Figure 4: position tracking (case 1)"),
+    "velocity": (
+        "fig5_velocity_tracking",
+        "Figure 5: velocity tracking (case 1; desired: 0)",
+    ),
+    "torques": ("fig6_control_torques", "Figure 6: control torques (case 1)"),
+    "disturbance": (
+        "fig7_lumped_disturbance",
+        "Figure 7: actual lumped disturbance and its estimate "
+        "(robust controller, case 1)",
+    ),
+}
+#: The comparison's tables: metric key -> (file stem in tables/, caption).
+TABLES = {"iae": ("table2_iae", "IAE"), "itae": ("table3_itae", "ITAE")}
+
+
+def WriteFigures(
+    out: Path,
+    records: dict[str, dict],
+    *,
+    controllers: dict[str, str] = RUNS,
+    figures: dict[str, tuple[str, str]] = FIGURES,
+    velocity_desired: str | None = None,
+) -> None:
+    """Figures 4-7 (`figures`: stems and titles) from the runs `records`
+    describe (each file checked to be that run), one line per run, styled by
+    its controller (`controllers`: run name -> controller); the velocities are
+    drawn against `velocity_desired` (None: zero, the paper's regulation)."""
+    runs = {controllers[name]: LoadRun(out, record) for name, record in records.items()}
+    folder = out / "figures"
+    stem, title = figures["position"]
     SaveFigure(
         PlotTracking(runs, CONTROLLER_STYLES, CONTROLLER_LABELS, signal="q",
-                     desired="q_d", quantity="position", unit="rad",
-                     title="Figure 4: position tracking (case 1)"),
-        figures, "fig4_position_tracking",
+                     desired="q_d", quantity="position", unit="rad", title=title),
+        folder, stem,
     )  # fmt: skip
+    stem, title = figures["velocity"]
     SaveFigure(
         PlotTracking(runs, CONTROLLER_STYLES, CONTROLLER_LABELS, signal="v",
-                     desired=None, quantity="velocity", unit="rad/s",
-                     title="Figure 5: velocity tracking (case 1; desired: 0)"),
-        figures, "fig5_velocity_tracking",
+                     desired=velocity_desired, quantity="velocity", unit="rad/s",
+                     title=title),
+        folder, stem,
     )  # fmt: skip
+    stem, title = figures["torques"]
     SaveFigure(
-        PlotTorques(runs, CONTROLLER_STYLES, CONTROLLER_LABELS,
-                    title="Figure 6: control torques (case 1)"),
-        figures, "fig6_control_torques",
-    )  # fmt: skip
+        PlotTorques(runs, CONTROLLER_STYLES, CONTROLLER_LABELS, title=title),
+        folder,
+        stem,
+    )
     if "robust" in runs:
-        SaveFigure(
-            PlotDisturbanceEstimate(
-                runs["robust"],
-                title="Figure 7: actual lumped disturbance and its estimate "
-                "(robust controller, case 1)",
-            ),
-            figures,
-            "fig7_lumped_disturbance",
-        )
+        stem, title = figures["disturbance"]
+        SaveFigure(PlotDisturbanceEstimate(runs["robust"], title=title), folder, stem)
 
 
-def WriteTables(out: Path, records: dict[str, dict]) -> None:
-    for stem, key, caption in (
-        ("table2_iae", "iae", "IAE"),
-        ("table3_itae", "itae", "ITAE"),
-    ):
+def WriteTables(
+    out: Path,
+    records: dict[str, dict],
+    *,
+    controllers: dict[str, str] = RUNS,
+    tables: dict[str, tuple[str, str]] = TABLES,
+) -> None:
+    """Tables II (IAE) and III (ITAE) (`tables`: metric -> stem and caption),
+    one row per run, named by its controller (`controllers`)."""
+    for key, (stem, caption) in tables.items():
         n = len(next(iter(records.values()))[f"{key}_q"])
         header = ["controller"] + [f"{caption} q_e{i}" for i in range(n)]
         header += [f"{caption} v_e{i}" for i in range(n)]
         rows = [
-            [RUNS[name], *record[f"{key}_q"], *record[f"{key}_v"]]
+            [controllers[name], *record[f"{key}_q"], *record[f"{key}_v"]]
             for name, record in records.items()
         ]
         WriteTable(out / "tables", stem, header, rows)
@@ -93,6 +121,7 @@ def run(
             out, name, CaseScenario(scenario, "case1", controller), options=options
         )
     WriteStudyOutputs(out, "comparison", records, WriteFigures, WriteTables)
+    ReportExpected(records)
     return records
 
 

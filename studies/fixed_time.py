@@ -14,6 +14,7 @@ from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
+    ReportExpected,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
@@ -81,6 +82,7 @@ def run(
         for name, case in RUNS.items()
     }
     WriteStudyOutputs(out, "fixed_time", records, WriteFigures, WriteSettlingTable)
+    ReportExpected(records)
     return records
 
 

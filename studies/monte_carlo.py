@@ -24,7 +24,6 @@ the sampled parameters), models/ (each run's actual SDF, named by its content
 hash) and runs/ (the run engine's store: an interrupted study resumes).
 """
 
-import argparse
 import copy
 import csv
 import dataclasses
@@ -41,6 +40,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from studies.command_line import StudyParser
 from studies.run_store import Dumps, PrepareOutputFolder, WriteAtomically
 
 #: The default distributions.
@@ -1230,19 +1230,24 @@ def run(
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--runs", type=int, required=True, help="number of runs")
-    parser.add_argument("--seed", type=int, required=True, help="the study's seed")
+    parser = StudyParser(__doc__)
+    parser.add_argument(
+        "--runs", type=int, required=True, help="number of runs (required)"
+    )
+    parser.add_argument(
+        "--seed", type=int, required=True, help="the study's seed (required)"
+    )
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes (default: every core; 1: serially "
                         "in this process)")  # fmt: skip
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run on the Dask cluster at ADDRESS (needs the "
-                        "montecarlo extra); --workers is then ignored")  # fmt: skip
+                        "montecarlo extra); --workers is then ignored (default: "
+                        "worker processes on this machine)")  # fmt: skip
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="the file's short horizon (12 s) instead of 30 s",
+        help="the file's short horizon (12 s) instead of 30 s (default: 30 s)",
     )
     parser.add_argument(
         "--config",
@@ -1261,7 +1266,7 @@ def main(argv=None):
         "--duration",
         type=float,
         default=None,
-        help="simulated seconds per run (overrides the horizon)",
+        help="simulated seconds per run, overriding the horizon (default: the horizon)",
     )
     parser.add_argument(
         "--max-wall",
@@ -1272,10 +1277,12 @@ def main(argv=None):
     )
     parser.add_argument("--only-run", type=int, default=None, metavar="K",
                         help="only simulate run K (in this process) and print its "
-                        "row as JSON")  # fmt: skip
-    parser.add_argument("--quiet", action="store_true", help="no progress")
+                        "row as JSON (default: all runs)")  # fmt: skip
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress on stderr (default: progress)")  # fmt: skip
     parser.add_argument("--debug", action="store_true",
-                        help="show the full traceback of an error")  # fmt: skip
+                        help="show the full traceback of an error (default: "
+                        "a one-line error)")  # fmt: skip
     arguments = parser.parse_args(argv)
     for flag, value in (("--duration", arguments.duration),
                         ("--max-wall", arguments.max_wall)):  # fmt: skip

@@ -26,7 +26,6 @@ the worker count, the order or the chunking.
 Run as a script, it measures its own per-task overhead on trivial tasks.
 """
 
-import argparse
 import concurrent.futures
 import dataclasses
 import hashlib
@@ -42,6 +41,8 @@ import time
 import traceback
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
+
+from studies.command_line import StudyParser
 
 #: Bumped when the layout of a stored record changes (old files are then rerun).
 STORE_FORMAT = 1
@@ -642,7 +643,7 @@ def run(*, out: Path, tasks: int = 2000, progress: bool = False) -> dict:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = StudyParser(__doc__)
     parser.add_argument(
         "--out",
         type=Path,

@@ -17,6 +17,7 @@ from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
+    ReportExpected,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
@@ -56,6 +57,7 @@ def run(
         for name, rate in RUNS.items()
     }
     WriteStudyOutputs(out, "sampled_data", records, WriteOutputs)
+    ReportExpected(records)
     return records
 
 

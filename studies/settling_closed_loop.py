@@ -28,7 +28,6 @@ parts 1-2; this script runs it alone:
     python -m studies.settling_closed_loop [--quick] [--out output/settling_closed_loop]
 """
 
-import argparse
 import copy
 import dataclasses
 import json
@@ -43,6 +42,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from diagrams.analysis import AnalyzeRun, ReadLogs, ReadTrackingIntegrals
 from diagrams.closed_loop import AdvanceInPhases, MakeClosedLoop
 from diagrams.scenario import Scenario
+from studies.command_line import StudyParser
 from studies.common import DEFAULT_OUT, DETAIL
 from studies.run_engine import RunTasks, Task
 from studies.run_store import Dumps, Jsonable, WriteAtomically
@@ -699,12 +699,19 @@ def run(*, out: Path, quick: bool = False, workers: int | None = None) -> dict:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = StudyParser(__doc__)
     parser.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT / "settling_closed_loop"
-    )
-    parser.add_argument("--quick", action="store_true", help="a handful of runs")
-    parser.add_argument("--workers", type=int, default=None)
+        "--out", type=Path, default=DEFAULT_OUT / "settling_closed_loop",
+        metavar="DIR", help="output folder: runs/, the summary, table and figure",
+    )  # fmt: skip
+    parser.add_argument(
+        "--quick", action="store_true",
+        help="a handful of runs (default: the full sweep)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--workers", type=int, default=None,
+        help="worker processes (default: one per core; 1: serially in this process)",
+    )  # fmt: skip
     arguments = parser.parse_args()
     summary = run(out=arguments.out, quick=arguments.quick, workers=arguments.workers)
     print(MarkdownTable(summary))

@@ -17,7 +17,6 @@ interrupted study resumes. Writes OUT/settling_time/summary.json,
 settling_time.md (the supremum estimates) and figures/*.png/.pdf.
 """
 
-import argparse
 import dataclasses
 import json
 import math
@@ -28,6 +27,7 @@ import numpy as np
 
 from studies import settling_closed_loop
 from studies import settling_theory as theory
+from studies.command_line import StudyParser
 from studies.figures import SaveFigure
 from studies.run_engine import RunTasks, Task
 from studies.run_store import Jsonable, PrepareOutputFolder, WriteAtomically
@@ -683,11 +683,12 @@ def run(
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = StudyParser(__doc__)
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="fewer radii, directions and closed-loop runs (~1-2 min)",
+        help="fewer radii, directions and closed-loop runs (~1-2 min) (default: "
+        "the full study)",
     )
     parser.add_argument(
         "--workers",
@@ -696,13 +697,17 @@ def main():
         help="worker processes (default: one per core)",
     )
     parser.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT, help="output folder (default: output)"
+        "--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help="output folder"
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument(
+        "--quiet", action="store_true",
+        help="no progress on stderr (default: progress)",
+    )  # fmt: skip
     parser.add_argument(
         "--no-closed-loop",
         action="store_true",
-        help="parts 1-2 only (the closed loop's runs are the costly ones)",
+        help="parts 1-2 only (the closed loop's runs are the costly ones) "
+        "(default: all parts)",
     )
     arguments = parser.parse_args()
     if arguments.workers is not None and arguments.workers < 1:

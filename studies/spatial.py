@@ -40,6 +40,7 @@ from models import ResolveModelPath
 from studies.common import (
     DEFAULT_OPTIONS,
     LoadRun,
+    ReportExpected,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
@@ -214,6 +215,7 @@ def run(
             out, name, SpatialScenario(scenario, mode, controller), options=options
         )
     WriteStudyOutputs(out, "spatial", records, WriteFigures, WriteTables)
+    ReportExpected(records)
     return records
 
 

@@ -13,9 +13,9 @@ own error, below which a deviation means nothing.
 Writes verify.json into the output folder (one entry per scenario checked).
 """
 
-import argparse
 import dataclasses
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -24,12 +24,16 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import Scenario
+from studies.command_line import StudyParser
 from studies.common import (
     DEFAULT_OUT,
     AddScenarioArguments,
+    CommandLineErrors,
     LoadStudyScenario,
+    ProgressReporter,
     ScenarioLabel,
 )
+from studies.run_engine import FormatSeconds
 from studies.run_store import (
     Dumps,
     Locked,
@@ -65,10 +69,18 @@ def _BruteForce(scenario: Scenario, seconds: float, step: float) -> Scenario:
         return dataclasses.replace(scenario, **changes)
 
 
-def _Simulate(scenario: Scenario):
+def _Simulate(scenario: Scenario, *, phase: tuple[str, str] | None = None):
+    """`scenario` simulated, its warnings silenced; with a `phase` (what it is,
+    a short name), announced and its progress reported on stderr
+    (`ProgressReporter`)."""
+    monitor = None
+    if phase is not None:
+        what, short = phase
+        print(f"verify: {what}", file=sys.stderr, flush=True)
+        monitor = ProgressReporter(short, scenario.duration)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        return SimulateClosedLoop(MakeClosedLoop(scenario))
+        return SimulateClosedLoop(MakeClosedLoop(scenario), monitor=monitor)
 
 
 def _At(result, t: np.ndarray, signal: str) -> np.ndarray:
@@ -77,11 +89,23 @@ def _At(result, t: np.ndarray, signal: str) -> np.ndarray:
     return np.column_stack([np.interp(t, result.t, x[:, i]) for i in range(x.shape[1])])
 
 
+#: The brute force's steps, in multiples of the step h, in the order they run:
+#: the cheapest first, so that its wall time estimates the others' (a step
+#: half as long costs about twice as much).
+BRUTE_FORCE_STEPS = (4, 2, 1)
+
+
 def VerifyScenario(
-    scenario: Scenario, *, seconds: float = SECONDS, step: float = STEP
+    scenario: Scenario,
+    *,
+    seconds: float = SECONDS,
+    step: float = STEP,
+    progress: bool = False,
 ) -> dict:
     """Integrates the first `seconds` of `scenario` as configured and by brute
-    force (raw right-hand side, fixed steps h = `step`, 2h, 4h); returns, per
+    force (raw right-hand side, fixed steps 4h, 2h, h = `step`; with
+    `progress`, each phase and the wall time left are reported on stderr,
+    see `BRUTE_FORCE_STEPS`); returns, per
     signal (q rad, v rad/s) and coordinate, the largest deviation from the
     extrapolated brute force and that reference's error estimate, and whether
     they are consistent: the deviation within three error estimates plus ten
@@ -92,8 +116,31 @@ def VerifyScenario(
     seconds = min(seconds, scenario.duration)
     if 4 * step > seconds:
         raise ValueError(f"step={step!r} must be at most seconds / 4 = {seconds / 4}")
-    own = _Simulate(dataclasses.replace(scenario, duration=seconds))
-    brute = [_Simulate(_BruteForce(scenario, seconds, k * step)) for k in (1, 2, 4)]
+
+    def Phase(what: str, short: str) -> tuple[str, str] | None:
+        return (what, short) if progress else None
+
+    own = _Simulate(
+        dataclasses.replace(scenario, duration=seconds),
+        phase=Phase(f"the scenario's own integration of {seconds:g} s", "own"),
+    )
+    runs, first = {}, None
+    for number, k in enumerate(BRUTE_FORCE_STEPS, start=1):
+        what = (
+            f"brute force {number} of {len(BRUTE_FORCE_STEPS)}, fixed step "
+            f"{k * step:g} s"
+        )
+        if first is not None:
+            # The wall time goes as the number of steps, 1 / step.
+            left = sum(first * BRUTE_FORCE_STEPS[0] / j
+                       for j in BRUTE_FORCE_STEPS[number - 1:])  # fmt: skip
+            what += f" (about {FormatSeconds(left)} left in all)"
+        runs[k] = _Simulate(
+            _BruteForce(scenario, seconds, k * step),
+            phase=Phase(what, f"step {k * step:g} s"),
+        )
+        first = runs[k].wall_seconds if first is None else first
+    brute = [runs[k] for k in (1, 2, 4)]
     t = own.t[own.t <= min(b.t[-1] for b in brute)]
     result = {"seconds": seconds, "step": step}
     for signal in ("q", "v"):
@@ -139,16 +186,36 @@ def RecordVerification(out: Path, name: str, result: dict) -> None:
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = StudyParser(__doc__)
     AddScenarioArguments(parser)
     parser.add_argument(
-        "--seconds", type=float, default=SECONDS, help="seconds checked"
+        "--seconds",
+        type=float,
+        default=SECONDS,
+        metavar="SECONDS",
+        help="simulated seconds checked, from the start",
     )
-    parser.add_argument("--step", type=float, default=STEP, help="brute-force step (s)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    parser.add_argument("--debug", action="store_true")
+    parser.add_argument(
+        "--step", type=float, default=STEP, metavar="SECONDS",
+        help="the brute force's finest fixed step h (it also runs 2h and 4h)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+        help="output folder: the result is added to DIR/verify.json",
+    )  # fmt: skip
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="do not report progress on stderr (default: each phase and the "
+        "wall time left)",
+    )
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error (default: a one-line error)",
+    )
     arguments = parser.parse_args(argv)
-    try:
+    with CommandLineErrors(debug=arguments.debug):
         scenario = LoadStudyScenario(
             arguments.config,
             None,
@@ -156,16 +223,21 @@ def main(argv=None):
             overrides=arguments.overrides,
         )
         out = PrepareOutputFolder(arguments.out)
+        start = time.perf_counter()
         result = VerifyScenario(
-            scenario, seconds=arguments.seconds, step=arguments.step
+            scenario,
+            seconds=arguments.seconds,
+            step=arguments.step,
+            progress=not arguments.quiet,
         )
-    except Exception as error:
-        if arguments.debug:
-            raise
-        print(f"error: {error}", file=sys.stderr)
-        raise SystemExit(1) from None
     name = ScenarioLabel(arguments)
     RecordVerification(out, name, result)
+    if not arguments.quiet:
+        print(
+            f"verify: {time.perf_counter() - start:.1f} s wall",
+            file=sys.stderr,
+            flush=True,
+        )
     print(Describe(result))
     return result
 

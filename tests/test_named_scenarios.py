@@ -229,7 +229,7 @@ def test_verify_refuses_an_unknown_scenario(tmp_path, capsys):
 def test_verify_checks_the_scenario_the_command_line_names(tmp_path, monkeypatch):
     checked = []
 
-    def fake(scenario, *, seconds, step):
+    def fake(scenario, *, seconds, step, progress):
         checked.append(scenario)
         return {"seconds": seconds, "step": step}
 
