@@ -68,15 +68,21 @@ def ObserverViolationKind(violation: dict) -> str:
     changes): a disturbance whose own rate exceeds mu2 / 2 keeps the
     condition violated for a fraction of each of its periods, far longer.
 
-    Measured (RK3 at 1e-5; python -m studies.* and studies.convergence's
-    BROAD_RUNS): the longest single interval is at most 1.85 ms in the
-    Section 4 runs (cases 1-4, robust; all within their first 0.12 s, e.g.
-    case 4's q2: 3 intervals, 4.2 ms in all, peak 88 x mu2/2), 14.3 ms with
-    5 N m at 15 rad/s (below the condition but at the crossings); past it,
-    55 ms with 7 N m (3 s) and 117 ms with 10 N m (86 ms within 0.15 s). The
-    threshold, 30 ms, has a margin of about 2 on both sides (16 over the
-    paper's runs); the peak ratio does not separate them (34 x mu2/2 at the
-    crossings of 5 and 10 N m alike)."""
+    Measured (RK3 at 1e-5), the longest single interval of any coordinate:
+    brief, at most 1.85 ms in the Section 4 runs (cases 1-4, robust; all in
+    their first 0.12 s; case 4's q2: 3 intervals, 4.2 ms in all, peak 88 x
+    mu2/2), 11.8 ms in the spatial runs (free-flying, within 0.21 s), 14.3 and
+    16.9 ms with 5 and 6 N m at 15 rad/s on every coordinate (the rate below
+    the condition but at the crossings: nothing after 0.12 s); sustained, past
+    the condition, 55 ms with 7 N m (3 s; it recurs every period from 2.4 s),
+    117 ms with 10 N m (studies.convergence's past_observer_condition_robust;
+    86 ms within its first 0.15 s), 181 ms with 20 N m, 125-131 ms with 10 N m
+    from cases 2 and 3, and 165 / 567 ms with the paper's disturbance and mu2 =
+    2 / 0.5 instead of 27. The threshold, 30 ms, is about the geometric mean
+    of 16.9 and 55 ms: a margin of 1.8 on both sides, 16 over the paper's
+    runs. The peak ratio does not separate them (34 x mu2/2 at the crossings
+    with 5 and 10 N m alike), nor the total time (it grows with the horizon).
+    The sampled-data loop does not log the condition."""
     longest = max(end - start for start, end in violation["intervals"])
     return "brief" if longest <= BRIEF_VIOLATION_SECONDS else "sustained"
 

@@ -440,8 +440,9 @@ def Simulate(
             ),
             detail=DETAIL,
         )
-    # What the simulation warns about (e.g. where the observer's condition
-    # fails) is said once, naming the run, whatever --quiet says.
+    # What the simulation warns about (e.g. a sustained violation of the
+    # observer's condition; the brief ones are only recorded, and summarised by
+    # ReportExpected) is said once, naming the run, whatever --quiet says.
     for warning in caught if options.warn else ():
         Warn(f"{name}: {warning.message}")
     return result
@@ -605,24 +606,24 @@ def ReportExpected(records: dict[str, dict], *, file=None) -> str | None:
         for name, violations in checked.items()
         if any(v["kind"] == "sustained" for v in violations.values())
     ]
+    runs = f"{len(checked)} run{'s' if len(checked) > 1 else ''}"
+    line = f"observer's condition, checked in {runs}: "
     if brief:
         longest = max(v["longest_interval"] for v in brief)
         total = max(v["total_time"] for v in brief)
-        line = (
-            f"observer's condition: brief violations in {runs_brief} of "
-            f"{len(checked)} runs (each interval at most {longest * 1e3:.2g} ms, "
-            f"at most {total * 1e3:.2g} ms per coordinate): expected, where the "
-            "law's velocity errors cross zero; the results are unchanged "
-            "(observer_condition_violations in metrics.json)"
+        line += (
+            f"brief violations in {runs_brief} (intervals of at most "
+            f"{longest * 1e3:.2g} ms, at most {total * 1e3:.2g} ms per "
+            "coordinate) at the law's velocity-error crossings: expected"
+            + ("" if sustained else ", the results unchanged")
+            + " (observer_condition_violations in metrics.json)"
         )
-    else:
-        line = f"observer's condition: held in {len(checked)} of {len(checked)} runs"
-        if sustained:
-            line = f"observer's condition: no brief violations in {len(checked)} runs"
+    elif not sustained:
+        line += "held throughout"
     if sustained:
         line += (
-            f"; sustained in {', '.join(sustained)} (see the warnings: those "
-            "results are not the observer's)"
+            f"{'; ' if brief else ''}sustained violations in {', '.join(sustained)}"
+            " (see the warnings: the observer lost the disturbance there)"
         )
     print(line, file=sys.stderr if file is None else file, flush=True)
     return line

@@ -4,6 +4,7 @@ t = ZERO; with x linear the integrator's steps are its maximum step, so the
 isolation alone decides how many steps the zero costs."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -152,9 +153,15 @@ def test_the_logged_mode_switches_of_the_closed_loop_are_converged():
             integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.1
         ),
     )
-    with pytest.warns(UserWarning, match="violates the observer's condition"):
+    with warnings.catch_warnings():
+        # The observer's condition fails only briefly, at the law's crossings:
+        # recorded, not warned about.
+        warnings.simplefilter("error")
         runs = [SimulateClosedLoop(MakeClosedLoop(s), detail=DETAIL)
                 for s in (scenario, tight)]  # fmt: skip
+    for run in runs:
+        violations = run.metrics["observer_condition_violations"]
+        assert {v["kind"] for v in violations.values()} == {"brief"}
     switches = [_ModeSwitchTimes(run) for run in runs]
     assert len(switches[0]) == 7
     assert [i for i, _ in switches[0]] == [i for i, _ in switches[1]]
@@ -195,8 +202,11 @@ def test_a_crossing_no_witness_can_see_is_handled_at_the_next_step(monkeypatch):
             integration_scheme="runge_kutta5", accuracy=1e-3, max_step_size=0.1
         ),
     )
-    with pytest.warns(UserWarning, match="violates the observer's condition"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # brief violations only (at the crossings)
         result = SimulateClosedLoop(MakeClosedLoop(scenario), detail=DETAIL)
+    violations = result.metrics["observer_condition_violations"]
+    assert {v["kind"] for v in violations.values()} == {"brief"}
     sliding = result.signals["observer_sliding"]  # (samples, n)
     after = result.t >= 0.11
     assert np.all(sliding[after] == 1.0)

@@ -70,7 +70,9 @@ def test_a_default_run_past_a_crossing_records_a_brief_violation_and_no_warning(
     err = capsys.readouterr().err
     assert "warning" not in err
     (line,) = [line for line in err.splitlines() if "observer's condition" in line]
-    assert line.startswith("observer's condition: brief violations in 1 of 1 runs")
+    assert line.startswith(
+        "observer's condition, checked in 1 run: brief violations in 1 "
+    )
 
 
 def test_a_disturbance_past_the_condition_still_warns(capsys):
@@ -86,7 +88,8 @@ def test_a_disturbance_past_the_condition_still_warns(capsys):
     assert violations["2"]["kind"] == "sustained"
     assert violations["2"]["longest_interval"] > 2 * BRIEF_VIOLATION_SECONDS
     line = ReportExpected({"past": result.metrics}, file=io.StringIO())
-    assert "sustained in past" in line
+    assert line.endswith("sustained violations in past (see the warnings: the "
+                         "observer lost the disturbance there)")  # fmt: skip
 
 
 def test_the_summary_counts_the_runs_and_says_nothing_without_the_condition():
@@ -100,6 +103,8 @@ def test_the_summary_counts_the_runs_and_says_nothing_without_the_condition():
     out = io.StringIO()
     line = ReportExpected(records, file=out)
     assert out.getvalue() == line + "\n"
-    assert line.startswith("observer's condition: brief violations in 1 of 2 runs")
+    assert line.startswith(
+        "observer's condition, checked in 2 runs: brief violations in 1 "
+    )
     assert "1 ms" in line and "sustained" not in line
     assert ReportExpected({"c": {}}, file=out) is None
