@@ -39,8 +39,8 @@ def test_a_wrong_integration_is_reported(monkeypatch):
     """The check compares: an integration off by 1e-3 rad is not consistent."""
     original = verify._Simulate
 
-    def perturbed(scenario):
-        result = original(scenario)
+    def perturbed(scenario, **options):
+        result = original(scenario, **options)
         if scenario.simulator_config.use_error_control:  # the scenario's own run
             result.signals["q"] = result.signals["q"] + 1e-3
         return result
