@@ -26,6 +26,7 @@ from diagrams.scenario import (
     ScenarioError,
 )
 from studies import run_store
+from studies.command_line import StudyParser
 from studies.run_engine import FormatSeconds
 from studies.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics, Warn
 from systems.arguments import IsFinitePositive
@@ -75,6 +76,9 @@ class RunOptions:
     #: Write each run's Meshcat animation, OUT/animations/<run>.html
     #: (studies.animate).
     animate: bool = False
+    #: End the study with its one-line summary of the observer's condition
+    #: (ReportExpected); the main job says it once for all its studies.
+    summary: bool = True
 
     def __post_init__(self):
         for name in ("max_wall", "verify"):
@@ -166,7 +170,8 @@ def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="FILE",
         help="a Scenario YAML file (studies/paper.yaml lists every key); its "
-        "values replace the defaults, which reproduce the paper",
+        "values replace the defaults (default: none; the defaults reproduce the "
+        "paper)",
     )
     parser.add_argument(
         "--scenario",
@@ -174,7 +179,8 @@ def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="a named scenario of studies/scenarios.yaml ("
         + ", ".join(NamedScenarios())
-        + "), applied to the defaults or, with --config, to the file's scenario",
+        + "), applied to the defaults or, with --config, to the file's scenario "
+        "(default: none)",
     )
     parser.add_argument(
         "--set",
@@ -185,28 +191,39 @@ def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="override one Scenario value, applied last (after --config and "
         "--scenario); KEY is dotted, VALUE is YAML, e.g. --set observer.mu2=30 "
-        "--set simulator_config.accuracy=1e-6 --set q0=[0.1,0.2,0.3]; repeatable",
+        "--set simulator_config.accuracy=1e-6 --set q0=[0.1,0.2,0.3]; repeatable "
+        "(default: none)",
     )
+
+
+#: The epilog of the studies that set controller, q0 and v0 per run.
+STUDY_EPILOG = (
+    "The scenario is --config FILE, then --scenario NAME, then each --set, over "
+    "the defaults (the paper's); the studies then set controller, q0 and v0 per "
+    "run (their cases), so --scenario case2 or --set q0=... changes nothing in "
+    "them (python -m studies.run simulates a scenario as written)."
+)
 
 
 def ParseArguments(
-    description: str, argv=None, *, workers: bool = False
+    description: str, argv=None, *, add_arguments=None, epilog: str = STUDY_EPILOG
 ) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        description=description,
-        epilog="The scenario is --config FILE, then --scenario NAME, then each "
-        "--set, over the defaults (the paper's); the studies then set controller, "
-        "q0 and v0 per run (their cases), so --scenario case2 or --set q0=... "
-        "changes nothing in them.",
-    )
+    """A study's command line: --out, the scenario (AddScenarioArguments),
+    --duration, --max-wall, --verify, --animate, --quiet, --debug, and what
+    `add_arguments(parser)` adds."""
+    parser = StudyParser(description, epilog=epilog)
     parser.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT, help="output folder (default: output)"
-    )
+        "--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+        help="output folder: runs/, metrics.json, figures/, tables/",
+    )  # fmt: skip
     AddScenarioArguments(parser)
+    if add_arguments is not None:
+        add_arguments(parser)
     parser.add_argument(
         "--duration",
         type=float,
         default=None,
+        metavar="SECONDS",
         help="simulated seconds per run (default: the scenario's, 30 s)",
     )
     parser.add_argument(
@@ -215,7 +232,8 @@ def ParseArguments(
         default=None,
         metavar="SECONDS",
         help="stop a run that takes longer than this wall-clock time, keeping "
-        "what it computed (marked incomplete; a rerun simulates it again)",
+        "what it computed (marked incomplete; a rerun simulates it again) "
+        "(default: no limit)",
     )
     parser.add_argument(
         "--verify",
@@ -224,29 +242,26 @@ def ParseArguments(
         const=1.0,
         default=None,
         metavar="SECONDS",
-        help="check the first SECONDS (default 1) of every run against a "
+        help="check the first SECONDS (1 if not given) of every run against a "
         "brute-force integration of the raw equations (python -m studies.verify); "
-        "results in OUT/verify.json",
+        "results in OUT/verify.json (default: no check)",
     )
     parser.add_argument(
         "--animate",
         action="store_true",
         help="write each run's Meshcat animation, a self-contained HTML page, to "
-        "OUT/animations/<run>.html (python -m studies.animate)",
-    )
-    if workers:
-        parser.add_argument(
-            "--workers",
-            type=int,
-            default=None,
-            metavar="N",
-            help="simulate the runs on N processes (default: one per core)",
-        )
-    parser.add_argument(
-        "--quiet", action="store_true", help="do not report progress on stderr"
+        "OUT/animations/<run>.html (python -m studies.animate) (default: none)",
     )
     parser.add_argument(
-        "--debug", action="store_true", help="show the full traceback of an error"
+        "--quiet",
+        action="store_true",
+        help="do not report progress on stderr (default: progress per tenth of "
+        "each run, with the wall time left)",
+    )
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error (default: a one-line error)",
     )
     arguments = parser.parse_args(argv)
     if arguments.duration is not None and not (
@@ -257,19 +272,26 @@ def ParseArguments(
                         ("--verify", arguments.verify)):  # fmt: skip
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"{flag} {value} must be a finite number > 0")
-    if workers and arguments.workers is not None and arguments.workers < 1:
-        parser.error(f"--workers {arguments.workers} must be an integer >= 1")
     return arguments
 
 
-def RunFromCommandLine(run, description: str, argv=None, *, workers: bool = False):
+def RunFromCommandLine(
+    run,
+    description: str,
+    argv=None,
+    *,
+    add_arguments=None,
+    run_arguments=None,
+    epilog: str = STUDY_EPILOG,
+):
     """A study's main(): parses --out, --config, --scenario, --set, --duration,
-    --max-wall, --quiet, --debug (and, with `workers`, --workers N, passed on as
-    `run(workers=...)`) and calls `run(scenario=..., out=..., options=...)`;
-    returns what `run` returns. An error is one line on stderr (exit status 1; 3
-    for a run stopped by --max-wall) unless --debug asks for the traceback."""
-    arguments = ParseArguments(description, argv, workers=workers)
-    extra = {"workers": arguments.workers} if workers else {}
+    --max-wall, --quiet, --debug (and what `add_arguments(parser)` adds) and
+    calls `run(scenario=..., out=..., options=..., **run_arguments(arguments))`;
+    returns what `run` returns. An error is one line on stderr (exit status 1;
+    3 for a run stopped by --max-wall) unless --debug asks for the traceback."""
+    arguments = ParseArguments(
+        description, argv, add_arguments=add_arguments, epilog=epilog
+    )
     with CommandLineErrors(
         debug=arguments.debug,
         interrupted="interrupted; the runs that ended are kept",
@@ -288,6 +310,7 @@ def RunFromCommandLine(run, description: str, argv=None, *, workers: bool = Fals
             verify=arguments.verify,
             animate=arguments.animate,
         )
+        extra = {} if run_arguments is None else run_arguments(arguments)
         return run(scenario=scenario, out=out, options=options, **extra)
 
 
@@ -420,8 +443,9 @@ def Simulate(
             ),
             detail=DETAIL,
         )
-    # What the simulation warns about (e.g. where the observer's condition
-    # fails) is said once, naming the run, whatever --quiet says.
+    # What the simulation warns about (e.g. a sustained violation of the
+    # observer's condition; the brief ones are only recorded, and summarised by
+    # ReportExpected) is said once, naming the run, whatever --quiet says.
     for warning in caught if options.warn else ():
         Warn(f"{name}: {warning.message}")
     return result
@@ -553,6 +577,59 @@ def ReportReplacedFigures(out: Path, study: str, records: dict[str, dict]) -> No
             f"{str(out / 'runs')!r})"
         )
     run_store.WriteAtomically(path, (run_store.Dumps(keys) + "\n").encode())
+
+
+def ReportExpected(records: dict[str, dict], *, file=None) -> str | None:
+    """Says in one line (on stderr, or `file`) what the runs `records` (run
+    name -> record) recorded about the observer's condition: the brief
+    violations at the law's velocity-error crossings (expected, not warned
+    about: `diagrams.analysis.ObserverViolationKind`) and which runs had
+    sustained ones (warned about when they ran). Returns the line; None (and
+    nothing printed) if no run checks the condition (no event-driven robust
+    controller)."""
+    checked = {
+        name: record["observer_condition_violations"]
+        for name, record in records.items()
+        if "observer_condition_violations" in record
+    }
+    if not checked:
+        return None
+    brief = [
+        v
+        for violations in checked.values()
+        for v in violations.values()
+        if v["kind"] == "brief"
+    ]
+    runs_brief = sum(
+        any(v["kind"] == "brief" for v in violations.values())
+        for violations in checked.values()
+    )
+    sustained = [
+        name
+        for name, violations in checked.items()
+        if any(v["kind"] == "sustained" for v in violations.values())
+    ]
+    runs = f"{len(checked)} run{'s' if len(checked) > 1 else ''}"
+    line = f"observer's condition, checked in {runs}: "
+    if brief:
+        longest = max(v["longest_interval"] for v in brief)
+        total = max(v["total_time"] for v in brief)
+        line += (
+            f"brief violations in {runs_brief} (intervals of at most "
+            f"{longest * 1e3:.2g} ms, at most {total * 1e3:.2g} ms per "
+            "coordinate) at the law's velocity-error crossings: expected"
+            + ("" if sustained else ", the results unchanged")
+            + " (observer_condition_violations in metrics.json)"
+        )
+    elif not sustained:
+        line += "held throughout"
+    if sustained:
+        line += (
+            f"{'; ' if brief else ''}sustained violations in {', '.join(sustained)}"
+            " (see the warnings: the observer lost the disturbance there)"
+        )
+    print(line, file=sys.stderr if file is None else file, flush=True)
+    return line
 
 
 def WriteStudyOutputs(out: Path, study: str, records: dict[str, dict], *writers):

@@ -14,6 +14,7 @@ from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
+    ReportExpected,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
@@ -84,6 +85,8 @@ def run(
         for name, run_scenario in Runs(scenario).items()
     }
     WriteStudyOutputs(out, "fixed_time", records, WriteFigures, WriteSettlingTable)
+    if options.summary:
+        ReportExpected(records)
     return records
 
 

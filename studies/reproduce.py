@@ -12,6 +12,8 @@ commands: python -m studies.convergence, studies.settling_time,
 studies.monte_carlo, studies.benchmark.
 """
 
+import argparse
+import io
 import math
 import sys
 import time
@@ -21,6 +23,7 @@ from diagrams.scenario import DumpScenario, LoadScenario, Scenario
 from studies import comparison, fixed_time, run_store, sampled_data, spatial
 from studies.common import (
     DEFAULT_OPTIONS,
+    ReportExpected,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
@@ -104,9 +107,12 @@ SUMMARY_HEADER = [
 ]
 
 
-def Summary(out: Path, records: dict[str, dict], walls: dict[str, float]) -> str:
-    """The main job's summary as Markdown: one row per run, then the figures
-    and tables and how long each part took."""
+def Summary(
+    out: Path, records: dict[str, dict], walls: dict[str, float], *, condition=""
+) -> str:
+    """The main job's summary as Markdown: one row per run, what the runs say
+    of the observer's condition (`condition`, ReportExpected's line), the
+    figures and tables, and how long each part took."""
     lines = [
         "# Section 4 of Yao (2022), the sampled-data and spatial studies",
         "",
@@ -116,6 +122,8 @@ def Summary(out: Path, records: dict[str, dict], walls: dict[str, float]) -> str
     for name, record in records.items():
         row = _Headline(name, record)
         lines.append("| " + " | ".join([row[0], *map(_Number, row[1:])]) + " |")
+    if condition:
+        lines += ["", condition[0].upper() + condition[1:] + "."]
     lines += ["", "Main figures:"]
     lines += [f"- {out / path}" for path in MAIN_FIGURES if (out / path).exists()]
     lines += ["", "Tables:"]
@@ -164,6 +172,7 @@ def run(
         verify=options.verify,
         animate=options.animate,
         warn=options.warn,
+        summary=False,
     )
     records = {}
     drawing = time.perf_counter()
@@ -175,7 +184,9 @@ def run(
             print(f"{label}: figures and tables written", file=sys.stderr, flush=True)
     walls["figures and tables"] = time.perf_counter() - drawing
     walls["total"] = time.perf_counter() - start
-    summary = Summary(out, records, walls)
+    condition = io.StringIO()
+    ReportExpected(records, file=condition)
+    summary = Summary(out, records, walls, condition=condition.getvalue().strip())
     run_store.WriteAtomically(out / "summary.md", summary.encode())
     run_store.WriteAtomically(
         out / "summary.json",
@@ -202,8 +213,34 @@ def run(
     return records
 
 
-def main():
-    RunFromCommandLine(run, __doc__, workers=True)
+def _AddArguments(parser) -> None:
+    parser.add_argument(
+        "--workers",
+        type=_Workers,
+        default=None,
+        metavar="N",
+        help="simulate the runs on N processes (default: one per core)",
+    )
+
+
+def _Workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 1")
+    return value
+
+
+def main(argv=None):
+    return RunFromCommandLine(
+        run,
+        __doc__,
+        argv,
+        add_arguments=_AddArguments,
+        run_arguments=lambda arguments: {"workers": arguments.workers},
+    )
 
 
 if __name__ == "__main__":

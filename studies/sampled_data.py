@@ -17,6 +17,7 @@ from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
     LoadRun,
+    ReportExpected,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
@@ -61,6 +62,8 @@ def run(
         for name, run_scenario in Runs(scenario).items()
     }
     WriteStudyOutputs(out, "sampled_data", records, WriteOutputs)
+    if options.summary:
+        ReportExpected(records)
     return records
 
 

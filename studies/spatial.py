@@ -40,6 +40,7 @@ from models import ResolveModelPath
 from studies.common import (
     DEFAULT_OPTIONS,
     LoadRun,
+    ReportExpected,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
@@ -221,6 +222,8 @@ def run(
         for name, run_scenario in Runs(scenario).items()
     }
     WriteStudyOutputs(out, "spatial", records, WriteFigures, WriteTables)
+    if options.summary:
+        ReportExpected(records)
     return records
 
 
