@@ -43,6 +43,8 @@ def test_the_main_job_writes_the_studies_outputs_and_a_summary(tmp_path, capsys)
     printed = capsys.readouterr().out
     assert printed == (tmp_path / "summary.md").read_text()
     assert "| case1_robust |" in printed and "tables/table2_iae.md" in printed
+    # The observer's condition is said once, for every run that checks it.
+    assert printed.count("Observer's condition, checked in 6 runs") == 1
 
 
 def test_a_run_that_fails_is_named_and_the_others_are_kept(tmp_path):
