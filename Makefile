@@ -1,12 +1,16 @@
 # Two entry points for a new user on a fresh machine:
 #   make reproduce   set up .venv, run the paper's studies (figures, tables -> output/)
-#   make test        set up .venv, lint, run the test suite
+#   make test        set up .venv, lint, run the whole test suite on every core
+#   make test-fast   the same without the tests marked slow
+#   make wheel-check build the wheel, install it in a fresh venv, import and run it
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= output
+# pytest-xdist workers: one per core unless told (make test JOBS=1).
+JOBS ?= auto
 
-.PHONY: setup reproduce test lint benchmark readme-figures clean
+.PHONY: setup reproduce test test-fast wheel-check lint benchmark readme-figures clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,7 +28,15 @@ lint: setup
 	$(BIN)/ruff format --check .
 
 test: lint
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS)
+
+test-fast: lint
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) -m "not slow"
+
+# Builds the wheel from this tree and checks it in a fresh venv outside the tree
+# (tests/wheel_check.py).
+wheel-check: setup
+	$(BIN)/python tests/wheel_check.py
 
 benchmark: setup
 	$(BIN)/python -m studies.benchmark --out $(OUT)/benchmark

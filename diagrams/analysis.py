@@ -17,6 +17,15 @@ from pydrake.systems.framework import Context
 
 from systems.tracking_metrics import CalcSettlingTime
 
+__all__ = [
+    "SETTLING_THRESHOLDS",
+    "ReadLogs",
+    "ReadTrackingIntegrals",
+    "ObserverConditionViolations",
+    "AnalyzeRun",
+    "AnalyzeContext",
+]
+
 #: Settling-time thresholds (rad) that AnalyzeRun reports, by name.
 SETTLING_THRESHOLDS = {"1e-3": 1e-3, "1e-4": 1e-4}
 

@@ -34,6 +34,20 @@ from systems.reduced_plant_interface import (
     ReducedStateFromPlant,
 )
 
+__all__ = [
+    "CONTROLLER_INPUTS",
+    "TORQUE_OUTPUTS",
+    "DESIRED_INPUTS",
+    "ReducedStatePorts",
+    "ReducedTorqueInput",
+    "FreeFlyerControllerPorts",
+    "ControllerTorqueOutput",
+    "AddReducedStateOutputs",
+    "AddReducedAccelerationOutput",
+    "AddReducedTorqueInput",
+    "AddFreeFlyerController",
+]
+
 #: The input ports a controller needs, in the order they are connected.
 CONTROLLER_INPUTS = ("q", "v", "q_d", "v_d", "a_d")
 #: The names accepted for a controller's torque output.

@@ -40,6 +40,19 @@ from systems.robust_controller import RobustFixedTimeController
 from systems.sampled_robust_controller import SampledRobustFixedTimeController
 from systems.tracking_controllers import FixedTimePDController, SlidingModeController
 
+__all__ = [
+    "PdLikeControl",
+    "SlidingModeControl",
+    "RobustControl",
+    "RobustRawControl",
+    "RobustEventDrivenControl",
+    "RobustSampledDataControl",
+    "ControllerConfigFromScenario",
+    "LoopSignals",
+    "ControllerPorts",
+    "AddController",
+]
+
 
 @dataclasses.dataclass(frozen=True)
 class PdLikeControl:

@@ -28,9 +28,34 @@ from systems.fixed_time_laws import (
     FixedTimePDParameters,
     SlidingModeParameters,
 )
-from systems.reduced_model import MODES  # noqa: F401  (re-exported)
-from systems.reduced_model_factory import BASE_JOINTS, CheckModeAndBaseJoint  # noqa: F401
+from systems.reduced_model import MODES
+from systems.reduced_model_factory import BASE_JOINTS, CheckModeAndBaseJoint
 from systems.sensor_model import DelaySamples, SensorParameters
+
+__all__ = [
+    "CONTROLLERS",
+    "ROBUST_INTEGRATIONS",
+    "PAPER_CASES",
+    "ExternalDisturbance",
+    "DesiredTrajectory",
+    "Scenario",
+    "RealismOptions",
+    "IsIdealLoop",
+    "RealismSummary",
+    "Revalidate",
+    "ValidateScenario",
+    "ScenarioError",
+    "LoadScenario",
+    "DumpScenario",
+    "OverrideScenario",
+    # Re-exported: a Scenario's field types and its mode checks.
+    "ActuatorFaultParameters",
+    "ActuatorParameters",
+    "SensorParameters",
+    "MODES",
+    "BASE_JOINTS",
+    "CheckModeAndBaseJoint",
+]
 
 CONTROLLERS = ("robust", "pd_like", "sliding_mode")
 ROBUST_INTEGRATIONS = ("event_driven", "raw", "sampled_data")

@@ -20,6 +20,14 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams.scenario import DesiredTrajectory, ExternalDisturbance
 
+__all__ = [
+    "DesiredTrajectoryPorts",
+    "DisturbancePorts",
+    "AddExternalDisturbance",
+    "AddDesiredTrajectory",
+    "MoveProfile",
+]
+
 
 @dataclasses.dataclass
 class DesiredTrajectoryPorts:

@@ -50,6 +50,28 @@ from systems.reduced_model import ReducedModel
 from systems.reduced_model_factory import MakeReducedModel
 from systems.rpy_reduced_dynamics import RpyReducedDynamics
 
+__all__ = [
+    "END_EFFECTOR_BODY",
+    "TRACE_RGBA",
+    "DESIRED_TRACE_RGBA",
+    "TRACE_RADIUS",
+    "AnimationParams",
+    "DEFAULT_ANIMATION",
+    "MeshcatStartError",
+    "StartMeshcat",
+    "ReducedPositionIndices",
+    "PlantPositions",
+    "FrameTimes",
+    "Resample",
+    "ModelCopy",
+    "AddModelCopy",
+    "EndEffectorPath",
+    "DesiredPositions",
+    "TubeMesh",
+    "RecordRun",
+    "RunHtml",
+]
+
 #: The body whose frame origin is the end effector (both models weld the
 #: captured target to the arm's last link; its frame is the paper's E).
 END_EFFECTOR_BODY = "target"

@@ -3,6 +3,18 @@
 import os
 from pathlib import Path
 
+__all__ = [
+    "MODELS_DIR",
+    "PLANAR_NOMINAL_SDF",
+    "PLANAR_ACTUAL_SDF",
+    "SPATIAL_NOMINAL_SDF",
+    "SPATIAL_NOMINAL_URDF",
+    "SPATIAL_ACTUAL_SDF",
+    "SPATIAL_ACTUAL_URDF",
+    "ResolveModelPath",
+    "WriteGeneratedModels",
+]
+
 MODELS_DIR = Path(__file__).resolve().parent
 
 #: The controller's (nominal) model of the paper's planar two-link free flyer.

@@ -14,6 +14,8 @@ phi2 = q0 + q1 + q2,
 import dataclasses
 import math
 
+__all__ = ["PlanarFreeFlyerParameters", "NOMINAL_PARAMETERS", "ACTUAL_PARAMETERS"]
+
 
 @dataclasses.dataclass(frozen=True)
 class PlanarFreeFlyerParameters:

@@ -20,6 +20,8 @@ import numpy as np
 
 from models.parameters import PlanarFreeFlyerParameters
 
+__all__ = ["PlanarReferenceModel"]
+
 _W = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
 
 

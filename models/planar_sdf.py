@@ -16,6 +16,8 @@ from models.parameters import (
     PlanarFreeFlyerParameters,
 )
 
+__all__ = ["MakePlanarFreeFlyerSdf", "main"]
+
 _HEADER = """\
 <?xml version="1.0"?>
 <!--

@@ -23,6 +23,8 @@ from models.spatial_parameters import (
     SpatialFreeFlyerParameters,
 )
 
+__all__ = ["MODEL_NAME", "MakeSpatialFreeFlyerSdf", "MakeSpatialFreeFlyerUrdf", "main"]
+
 MODEL_NAME = "spatial_free_flyer"
 _LINK_COLORS = ("0.2 0.4 0.8 1", "0.2 0.7 0.4 1")
 _BASE_COLOR = "0.7 0.7 0.75 1"

@@ -24,6 +24,17 @@ Geometry (every frame in the SDF and URDF follows it):
 import dataclasses
 import math
 
+__all__ = [
+    "N_ARM_JOINTS",
+    "LINK_RADIUS",
+    "SlenderCylinderInertia",
+    "BoxInertia",
+    "SpatialFreeFlyerParameters",
+    "NOMINAL_PARAMETERS",
+    "UNCERTAINTIES",
+    "ACTUAL_PARAMETERS",
+]
+
 N_ARM_JOINTS = 7
 
 #: Radius (m) of the slender cylinders whose inertias the links are given.

@@ -33,6 +33,21 @@ from studies import run_store
 from studies.common import CommandLineErrors
 from studies.run_store import PrepareOutputFolder, Warn, WriteAtomically
 
+__all__ = [
+    "ANIMATIONS",
+    "CHROMIUM",
+    "SCREENSHOT_TIMEOUT",
+    "AnimationPath",
+    "AnimateRunFile",
+    "AnimateRecords",
+    "SeekingHtml",
+    "ChromiumCommand",
+    "Screenshot",
+    "DefaultOut",
+    "run",
+    "main",
+]
+
 #: Where an animation goes, under the output folder.
 ANIMATIONS = "animations"
 #: The browser that takes the stills (Debian's chromium package).

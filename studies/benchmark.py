@@ -69,6 +69,42 @@ from studies.common import (
 from studies.run_store import WriteAtomically
 from systems.reduced_model_factory import LoadReducedModel
 
+__all__ = [
+    "METRICS",
+    "SECTIONS",
+    "HandWrittenSolveIvp",
+    "MetricError",
+    "CostScenarios",
+    "ModelEvaluationCost",
+    "PowerFitExponent",
+    "COST_MEASURES",
+    "CostAgainstN",
+    "YardstickSection",
+    "PROFILE_CATEGORIES",
+    "REST",
+    "ProfileCategory",
+    "WhereTheTimeGoes",
+    "ProfileRun",
+    "ProfileScenarios",
+    "SampledScenario",
+    "WithoutTheSampledArithmetic",
+    "ArithmeticReplay",
+    "ReplayingTheExactArithmetic",
+    "Section4Scenarios",
+    "ReplayedRun",
+    "ExactFloor",
+    "SampledFloor",
+    "FloorSection",
+    "InYardsticks",
+    "run",
+    "PrintYardstick",
+    "Print",
+    "PrintFloor",
+    "PrintProfile",
+    "PrintCostAgainstN",
+    "main",
+]
+
 METRICS = ("iae_q", "iae_v", "itae_q", "itae_v")
 #: The benchmark's sections, each of which `--only` may run alone.
 SECTIONS = (

@@ -29,6 +29,8 @@ from studies.figures import (
 )
 from studies.tables import WriteTable
 
+__all__ = ["RUNS", "WriteFigures", "WriteTables", "run", "main"]
+
 RUNS = {f"case1_{controller}": controller for controller in CONTROLLERS}
 
 

@@ -9,6 +9,22 @@ import numpy as np
 
 from studies.run_store import WriteAtomically
 
+__all__ = [
+    "COORDINATES",
+    "CoordinateLabels",
+    "CONTROLLER_LABELS",
+    "CONTROLLER_STYLES",
+    "CASE_STYLES",
+    "LOG_FLOOR",
+    "SaveFigure",
+    "PlotTracking",
+    "PlotTorques",
+    "PlotDisturbanceEstimate",
+    "PlotErrorNorms",
+    "PlotTorqueNorms",
+    "PlotBaseAttitude",
+]
+
 COORDINATES = ("$q_0$ (base attitude)", "$q_1$ (joint 1)", "$q_2$ (joint 2)")
 
 

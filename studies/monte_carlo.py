@@ -43,6 +43,46 @@ import yaml
 
 from studies.run_store import Dumps, PrepareOutputFolder, WriteAtomically
 
+__all__ = [
+    "DEFAULT_CONFIG",
+    "N",
+    "RUN_FUNCTION",
+    "LOOPS",
+    "Z95",
+    "PLANT_FACTORS",
+    "FAULT_KINDS",
+    "WORST_RUNS",
+    "ConfigError",
+    "Distribution",
+    "ParseDistribution",
+    "StudyConfig",
+    "ParseConfig",
+    "LoadConfig",
+    "SampleInputs",
+    "ActualParameters",
+    "WriteActualModel",
+    "RunScenario",
+    "FlatInputs",
+    "MovingAverage",
+    "ObserverConvergenceTime",
+    "DivergenceMonitor",
+    "RunOne",
+    "RunTask",
+    "TIMING_COLUMNS",
+    "WilsonInterval",
+    "Failed",
+    "FACTORS",
+    "Summarize",
+    "WriteRows",
+    "SummaryMarkdown",
+    "WorstRows",
+    "SCATTER",
+    "WriteFigures",
+    "MakeExecutor",
+    "run",
+    "main",
+]
+
 #: The default distributions.
 DEFAULT_CONFIG = Path(__file__).with_suffix(".yaml")
 #: Reduced coordinates of the planar benchmark (base attitude, joint 1, joint 2).

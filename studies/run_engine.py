@@ -43,6 +43,17 @@ import traceback
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
+__all__ = [
+    "STORE_FORMAT",
+    "CanonicalJson",
+    "Task",
+    "Identity",
+    "FormatSeconds",
+    "RunTasks",
+    "run",
+    "main",
+]
+
 #: Bumped when the layout of a stored record changes (old files are then rerun).
 STORE_FORMAT = 1
 

@@ -37,6 +37,34 @@ import numpy as np
 from diagrams.scenario import DumpScenario, Scenario
 from models import ResolveModelPath
 
+__all__ = [
+    "RUN_FORMAT",
+    "Warn",
+    "CodeHash",
+    "ModelHashes",
+    "RunIdentity",
+    "Identify",
+    "Jsonable",
+    "WriteAtomically",
+    "Locked",
+    "PrepareOutputFolder",
+    "RunPath",
+    "SaveRun",
+    "UnreadableRunError",
+    "ReadRunFile",
+    "FindRun",
+    "LoadRun",
+    "RebuildIndex",
+    "LoadMetrics",
+    "UpdateMetrics",
+    "RecordPath",
+    "SaveRecord",
+    "ReadRecordFile",
+    "FindRecord",
+    "Dumps",
+    "ReadJson",
+]
+
 #: Bumped when the layout of a run file changes (old files are then not reused).
 RUN_FORMAT = 2
 

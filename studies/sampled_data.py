@@ -25,6 +25,17 @@ from studies.common import (
 from studies.figures import PlotTracking, SaveFigure
 from studies.tables import WriteTable
 
+__all__ = [
+    "RATES",
+    "RUNS",
+    "STYLES",
+    "LABELS",
+    "RunScenario",
+    "run",
+    "WriteOutputs",
+    "main",
+]
+
 RATES = (1000, 200)
 RUNS = {"case1_robust": None} | {f"case1_robust_sampled_{r}Hz": r for r in RATES}
 STYLES = {

@@ -48,6 +48,30 @@ from studies.run_engine import RunTasks, Task
 from studies.run_store import Dumps, Jsonable, WriteAtomically
 from systems.event_driven.arrival_modes import ArrivalBands
 
+__all__ = [
+    "MODELS",
+    "RADII",
+    "FAR_FACTORS",
+    "VHAT_OFFSET_PER_FACTOR",
+    "HORIZON",
+    "RANDOM_DIRECTIONS",
+    "OBSERVER_THRESHOLD",
+    "TASK_FUNCTION",
+    "RandomDirection",
+    "Directions",
+    "ModelScenario",
+    "PLANAR_DISTURBANCE_SIZE",
+    "ConvergenceTimes",
+    "ClosedLoopRun",
+    "ClosedLoopTasks",
+    "QUANTITIES",
+    "SummarizeClosedLoop",
+    "MarkdownTable",
+    "PlotClosedLoop",
+    "run",
+    "main",
+]
+
 #: The models of the sweep: "planar" is Section 4's benchmark (Scenario()); the
 #: spatial ones are studies.spatial's capture move in each mode.
 MODELS = ("planar", "free_floating", "free_flying")

@@ -43,6 +43,35 @@ from systems.fixed_time_laws import (
 )
 from systems.tracking_metrics import CalcSettlingTime
 
+__all__ = [
+    "THRESHOLD",
+    "NOMINAL_LAWS",
+    "BALL_DECADES",
+    "ARRIVAL_RATIO",
+    "SCHEMES",
+    "SCHEME",
+    "MAX_STEPS",
+    "FiniteTimeAcceleration",
+    "LinearAcceleration",
+    "ScalarLaw",
+    "SimulateScalarError",
+    "FirstHittingTime",
+    "SettlingTimes",
+    "SimulateSettling",
+    "ObserverMatrix",
+    "PhiInverseRoot",
+    "Phi",
+    "CalcObserverSettlingTime",
+    "ObserverZeta",
+    "WorstDirection",
+    "ObserverBoundAtRadius",
+    "ObserverBound",
+    "SweepRadius",
+    "BoundAtRadius",
+    "ConvergencePoint",
+    "CalibrateLinearRate",
+]
+
 #: The settling threshold on |q_e| and |v_e| (rad, rad/s), as in Section 4.
 THRESHOLD = 1e-4
 NOMINAL_LAWS = ("fixed_time", "finite_time", "linear")

@@ -34,6 +34,32 @@ from studies.run_store import Jsonable, PrepareOutputFolder, WriteAtomically
 from studies.tables import WriteTable
 from systems.fixed_time_laws import FixedTimeObserverParameters
 
+__all__ = [
+    "DEFAULT_OUT",
+    "OBSERVER_CASES",
+    "OBSERVER_LABELS",
+    "LAW_LABELS",
+    "LAW_COLORS",
+    "OBSERVER_COLORS",
+    "CONVERGENCE_POINTS",
+    "SweepSize",
+    "FULL",
+    "QUICK",
+    "EXTRAPOLATE_FROM",
+    "SweepTasks",
+    "BoundTasks",
+    "ConvergenceTasks",
+    "SummarizeSweep",
+    "Summarize",
+    "SummarizeConvergence",
+    "PlotNominal",
+    "PlotWorstDirection",
+    "PlotObserver",
+    "WriteSupremumTable",
+    "run",
+    "main",
+]
+
 DEFAULT_OUT = Path("output")
 _MU2 = FixedTimeObserverParameters().mu2
 #: The observer's cases: name -> (b(t) of ScalarLaw, period of the directions).

@@ -56,6 +56,28 @@ from studies.figures import (
 from studies.tables import WriteTable
 from systems.reduced_model_factory import LoadReducedModel
 
+__all__ = [
+    "MODES",
+    "PLANT_MODEL",
+    "CONTROLLER_MODEL",
+    "CAPTURE",
+    "BERTH",
+    "MOVE_DURATION",
+    "SPATIAL_ACCURACY",
+    "PAPER_DISTURBANCE",
+    "PLANAR_MODEL",
+    "RUNS",
+    "PaperCoordinate",
+    "ScaledDisturbance",
+    "SpatialScenario",
+    "WriteFigures",
+    "TableRows",
+    "TABLE_HEADER",
+    "WriteTables",
+    "run",
+    "main",
+]
+
 MODES = ("free_flying", "free_floating")
 PLANT_MODEL = "spatial_free_flyer_actual.sdf"
 CONTROLLER_MODEL = "spatial_free_flyer_nominal.sdf"

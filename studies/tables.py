@@ -6,6 +6,8 @@ from pathlib import Path
 
 from studies.run_store import WriteAtomically
 
+__all__ = ["WriteTable"]
+
 
 def _Format(value) -> str:
     if value is None:

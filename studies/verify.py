@@ -39,6 +39,15 @@ from studies.run_store import (
 )
 from systems.arguments import IsFinitePositive
 
+__all__ = [
+    "SECONDS",
+    "STEP",
+    "VerifyScenario",
+    "Describe",
+    "RecordVerification",
+    "main",
+]
+
 #: Default seconds checked and brute-force step (s).
 SECONDS = 1.0
 STEP = 1e-5

@@ -35,6 +35,20 @@ from models.parameters import (
     PlanarFreeFlyerParameters,
 )
 
+__all__ = [
+    "SOURCE",
+    "STEP",
+    "STEPS",
+    "PYTHON_STEPS",
+    "COMPILE",
+    "NSTATES",
+    "Compile",
+    "CompiledLoop",
+    "PythonLoop",
+    "Loop",
+    "Measure",
+]
+
 SOURCE = Path(__file__).with_name("yardstick.c")
 #: The compiled workload: STEPS RK4 steps of STEP s.
 STEP = 1e-4

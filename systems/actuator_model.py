@@ -39,6 +39,8 @@ from systems.arguments import (
     RequirePerCoordinate,
 )
 
+__all__ = ["ActuatorParameters", "ActuatorFaultParameters", "ActuatorModel"]
+
 # Sampling instants are computed by Drake as offset + k period; a fault whose
 # start time is on the grid starts at that instant despite the rounding.
 _TIME_TOLERANCE = 1e-6

@@ -11,6 +11,20 @@ import numbers
 
 import numpy as np
 
+__all__ = [
+    "IsNumber",
+    "IsFiniteNumber",
+    "IsFinitePositive",
+    "RequireFinitePositive",
+    "RequirePositiveFields",
+    "RequireNumberList",
+    "RequirePerCoordinate",
+    "RequireInstance",
+    "ValidatedArgument",
+    "Validated",
+    "ObserverEstimateVector",
+]
+
 
 def IsNumber(value) -> bool:
     """A real number (numpy's included), not a bool."""

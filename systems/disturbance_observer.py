@@ -37,6 +37,8 @@ from systems.fixed_time_laws import (
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.reduced_model import ReducedModel, RequireReducedModel
 
+__all__ = ["FixedTimeDisturbanceObserver"]
+
 
 class FixedTimeDisturbanceObserver(LeafSystem):
     """Estimates the lumped disturbance delta of the reduced model (12),

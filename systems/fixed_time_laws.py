@@ -11,6 +11,22 @@ import numpy as np
 
 from systems.arguments import IsNumber, RequirePositiveFields
 
+__all__ = [
+    "sig",
+    "sat",
+    "FixedTimePDParameters",
+    "FixedTimeObserverParameters",
+    "SlidingModeParameters",
+    "CalcFixedTimePDAcceleration",
+    "CalcSlidingModeAcceleration",
+    "CalcObserverInjection",
+    "CalcObserverDisturbanceInjection",
+    "CalcObserverRates",
+    "CalcComputedTorque",
+    "CalcRobustTorque",
+    "CalcLumpedDisturbance",
+]
+
 _EXPONENT_TOLERANCE = 1e-9
 
 

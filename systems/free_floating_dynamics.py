@@ -64,6 +64,8 @@ from systems.rpy_reduced_dynamics import (
     CheckPitch,
 )
 
+__all__ = ["FreeFloatingReducedDynamics"]
+
 
 class FreeFloatingReducedDynamics(ReducedModel):
     """Free-floating (zero linear and angular momentum) dynamics

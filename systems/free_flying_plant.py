@@ -47,6 +47,14 @@ from pydrake.systems.framework import DiagramBuilder
 
 from systems.arguments import IsFinitePositive
 
+__all__ = [
+    "BASE_JOINT_TYPES",
+    "FreeFlyingPlant",
+    "CheckPhysicalInertias",
+    "AddFreeFlyingPlant",
+    "MakeFreeFlyingPlant",
+]
+
 BASE_JOINT_TYPES = ("planar", "rpy", "quaternion")
 
 

@@ -14,6 +14,8 @@ computation being a deterministic function of those bytes, the result is the
 same, bit for bit.
 """
 
+__all__ = ["LastValue", "ArraysKey"]
+
 
 class LastValue:
     """The results of the last `size` keys computed by `Get` (first in, first

@@ -7,6 +7,8 @@ from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_model import ReducedModel, RequireReducedModel
 from systems.small_linalg import Solve
 
+__all__ = ["LumpedDisturbanceMonitor"]
+
 
 class LumpedDisturbanceMonitor(LeafSystem):
     """delta = vdot - M*^-1 (tau - C* v): the part of the plant's actual reduced

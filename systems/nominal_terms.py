@@ -11,6 +11,8 @@ from pydrake.systems.framework import CacheEntry, InputPort, LeafSystem, ValuePr
 from systems.reduced_model import ReducedModel
 from systems.small_linalg import Solve
 
+__all__ = ["NominalTerms", "EvalFiniteInput", "DeclareNominalTermsCache"]
+
 
 @dataclasses.dataclass
 class NominalTerms:

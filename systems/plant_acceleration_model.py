@@ -16,6 +16,8 @@ from systems.nominal_terms import EvalFiniteInput
 from systems.reduced_model import ReducedModel, RequireReducedModel
 from systems.small_linalg import Inverse
 
+__all__ = ["AffineAcceleration", "AffineAccelerationRate", "PlantAccelerationModel"]
+
 
 @dataclasses.dataclass
 class AffineAcceleration:

@@ -2,6 +2,8 @@
 
 from pydrake.systems.framework import InputPort, LeafSystem
 
+__all__ = ["TRACKING_INPUTS", "DeclareTrackingInputs"]
+
 #: The inputs of every tracking controller: the measured reduced state and the
 #: desired trajectory with its first two derivatives.
 TRACKING_INPUTS = ("q", "v", "q_d", "v_d", "a_d")

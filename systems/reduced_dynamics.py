@@ -34,6 +34,8 @@ from pydrake.multibody.tree import Joint
 from systems.free_flying_plant import MakeFreeFlyingPlant
 from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
 
+__all__ = ["RequireFreeFlyerPlant", "ArmJoints", "ReducedDynamics"]
+
 _SUPPORTED_BASE_JOINTS = ("planar", "rpy_floating")
 _FLOATING_JOINTS = _SUPPORTED_BASE_JOINTS + ("quaternion_floating",)
 _AXES = {"x": 0, "y": 1, "z": 2}

@@ -32,6 +32,15 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from systems.last_value import ArraysKey, LastValue
 
+__all__ = [
+    "MODES",
+    "LinearPlantMaps",
+    "ReducedModel",
+    "RequireReducedModel",
+    "TermsMemo",
+    "SelectorMatrix",
+]
+
 #: The reduction modes a Scenario chooses between.
 MODES = ("free_flying", "free_floating")
 

@@ -9,6 +9,13 @@ from systems.reduced_dynamics import ReducedDynamics, RequireFreeFlyerPlant
 from systems.reduced_model import MODES, ReducedModel
 from systems.rpy_reduced_dynamics import RpyReducedDynamics
 
+__all__ = [
+    "BASE_JOINTS",
+    "CheckModeAndBaseJoint",
+    "MakeReducedModel",
+    "LoadReducedModel",
+]
+
 #: The base joint types a reduced model supports, as `MakeFreeFlyingPlant`
 #: names them.
 BASE_JOINTS = ("planar", "rpy")

@@ -17,6 +17,12 @@ from pydrake.systems.framework import (
 from systems.arguments import RequireInstance
 from systems.reduced_model import ReducedModel
 
+__all__ = [
+    "ReducedStateFromPlant",
+    "ReducedAccelerationFromPlant",
+    "GeneralizedForceFromReducedTorque",
+]
+
 
 def _PlantStateInput(system: LeafSystem, model: ReducedModel) -> InputPort:
     plant = model.plant()

@@ -9,6 +9,8 @@ from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDPara
 from systems.reduced_model import ReducedModel
 from systems.tracking_controllers import FixedTimePDController
 
+__all__ = ["RobustFixedTimeController"]
+
 
 class RobustFixedTimeController(Diagram):
     """tau_c = tau(17) - M*(q) deltahat, deltahat from the observer (27) driven by

@@ -37,6 +37,14 @@ from systems.free_flying_plant import MakeFreeFlyingPlant
 from systems.reduced_dynamics import ReducedDynamics, _as_vector
 from systems.reduced_model import ReducedModel
 
+__all__ = [
+    "PITCH_COS_TOLERANCE",
+    "CheckPitch",
+    "CalcRpyRateToAngularVelocityMatrix",
+    "CalcRpyRateToAngularVelocityMatrixDot",
+    "RpyReducedDynamics",
+]
+
 #: States with |cos(pitch)| below this are refused (the roll-pitch-yaw
 #: coordinates are singular at pitch = +-pi/2).
 PITCH_COS_TOLERANCE = 1e-3

@@ -50,6 +50,8 @@ from systems.ports import DeclareTrackingInputs
 from systems.reduced_model import ReducedModel, RequireReducedModel
 from systems.small_linalg import Solve
 
+__all__ = ["ImplicitObserverStep", "SampledRobustFixedTimeController"]
+
 
 def _SolveMagnitude(p: FixedTimeObserverParameters, period: float, r: float) -> float:
     """x >= 0 with x^2 + T mu1 (x + gamma x^3) + T^2 mu2 (2 gamma x^2 +

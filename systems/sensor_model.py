@@ -40,6 +40,16 @@ from systems.arguments import (
 )
 from systems.last_value import LastValue
 
+__all__ = [
+    "DelaySamples",
+    "SensorParameters",
+    "NOISE_BLOCK",
+    "SensorNoiseBlock",
+    "NoiseBlockAndRow",
+    "SensorNoise",
+    "SensorModel",
+]
+
 # Sampling instants are computed by Drake as offset + k period; the index of
 # an instant is found despite the rounding.
 _INDEX_TOLERANCE = 1e-6

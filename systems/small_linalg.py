@@ -12,6 +12,8 @@ it is then handed to numpy.linalg, which raises its LinAlgError as before.
 
 import numpy as np
 
+__all__ = ["Inverse", "Solve"]
+
 try:
     from numpy.linalg import _umath_linalg
 except ImportError:  # another numpy layout: the public functions

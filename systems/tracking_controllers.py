@@ -22,6 +22,8 @@ from systems.nominal_terms import DeclareNominalTermsCache
 from systems.ports import DeclareTrackingInputs
 from systems.reduced_model import ReducedModel, RequireReducedModel
 
+__all__ = ["FixedTimePDController", "SlidingModeController"]
+
 
 class _ComputedTorqueController(LeafSystem):
     """Inputs q, v, q_d, v_d, a_d [, deltahat]; output tau (see subclasses)."""

@@ -21,6 +21,8 @@ from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
 
 from systems.arguments import IsFiniteNumber
 
+__all__ = ["TrackingMetrics", "CalcSettlingTime"]
+
 
 class TrackingMetrics(Diagram):
     """Integrates, from the start time t0, per coordinate i:

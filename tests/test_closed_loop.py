@@ -181,6 +181,7 @@ def paper_comparison():
     }
 
 
+@pytest.mark.slow
 def test_robust_controller_ends_far_more_accurate_than_the_others(paper_comparison):
     final = {c: np.abs(r["q"][r.t >= 25.0]).max() for c, r in paper_comparison.items()}
     # The others keep a steady-state error of the order of 1e-3 rad ...
@@ -204,6 +205,7 @@ def test_observer_estimates_the_lumped_disturbance_the_plant_realises(paper_comp
     np.testing.assert_allclose(result["vhat_e"][sliding], result["v"][sliding], atol=0)
 
 
+@pytest.mark.slow
 def test_robust_errors_arrive_at_zero_and_stay(paper_comparison):
     result = paper_comparison["robust"]
     q_e, v_e = np.abs(result["q"]), np.abs(result["v"])
@@ -214,6 +216,7 @@ def test_robust_errors_arrive_at_zero_and_stay(paper_comparison):
     assert q_e[0].max() > 0.3
 
 
+@pytest.mark.slow
 def test_raw_integration_agrees_with_the_event_driven_one():
     """The plain right-hand side, left to the integrator, approaches the
     event-driven solution (slowly: 0.3 s already needs ~3000 steps)."""

@@ -45,6 +45,7 @@ def _compose(controller, *, desired=True, **kwargs):
     return builder, plant, ports
 
 
+@pytest.mark.slow
 def test_sampled_controller_converges_in_a_users_diagram(nominal):
     controller = SampledRobustFixedTimeController(
         nominal=nominal,
@@ -161,6 +162,7 @@ def test_refuses_a_force_input_already_connected(nominal):
         AddFreeFlyerController(builder, plant=plant, controller=other)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode, n", [("free_floating", 7), ("free_flying", 10)])
 def test_sampled_controller_on_a_spatial_robot_in_a_users_diagram(mode, n):
     """The spatial benchmark in the user's own builder, in either mode: the

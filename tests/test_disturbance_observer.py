@@ -263,6 +263,7 @@ def test_switching_on_a_constant_disturbance_matches_the_exact_arrival():
     np.testing.assert_allclose(log["deltahat"][-1], delta, rtol=0, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_sliding_ends_where_the_disturbance_rate_exceeds_mu2_over_2():
     """delta(t) = sin(15 t): |d delta / dt| = 15 |cos 15 t| exceeds mu2 / 2 = 13.5
     around t = k pi / 15. Sliding must end exactly where 15 |cos 15 t| rises

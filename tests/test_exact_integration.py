@@ -179,6 +179,7 @@ def _EventEntries(result, i):
     return result.t[np.flatnonzero(np.diff(flag) > 0)]
 
 
+@pytest.mark.slow
 def test_past_the_observers_condition_the_run_is_the_filippov_solution():
     """d = 10 cos(15 t) + 0.1 N m on every coordinate: q2's equivalent sgn leaves
     [-1, 1] periodically (|d delta_2/dt| up to ~1.8 mu2 / 2), so q2 must slide only
@@ -223,6 +224,7 @@ def test_past_the_observers_condition_the_run_is_the_filippov_solution():
         assert not interior[inside, 2].any()
 
 
+@pytest.mark.slow
 def test_a_moving_reference_is_tracked_exactly_after_arrival():
     """Sinusoids of 0.1-0.2 rad at 0.5-0.9 rad/s from case 1: once the law has
     arrived the exact error is zero whatever q_d does. Before, |q_e| stayed at
@@ -252,6 +254,7 @@ def test_a_moving_reference_is_tracked_exactly_after_arrival():
     np.testing.assert_allclose(first["q"][-1], 2 * fine - coarse, rtol=0, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_arrivals_on_a_moving_reference_cost_no_round_off_steps():
     """At accuracy 1e-8 the arrivals on a moving reference are taken in ordinary
     steps. (A witness on the arrival band, which q_e = q - q_d resolves only to

@@ -131,6 +131,7 @@ def _ModeSwitchTimes(result) -> list[tuple[int, float]]:
     ]
 
 
+@pytest.mark.slow
 def test_the_logged_mode_switches_of_the_closed_loop_are_converged():
     """Case 1's first 0.2 s (seven observer mode switches, two of them 8 us
     apart): the logs show every switch at the time of its event, whatever the
@@ -163,6 +164,7 @@ def test_the_logged_mode_switches_of_the_closed_loop_are_converged():
     assert runs[0].integrator["isolation_limited_steps"] > 0
 
 
+@pytest.mark.slow
 def test_a_crossing_no_witness_can_see_is_handled_at_the_next_step(monkeypatch):
     """RK5 at the loosest supported accuracy on case 3: after q2's exit at
     0.083 s a coarse step carries vtilde_2 across before its crossing witness

@@ -86,6 +86,7 @@ def test_settling_time_edge_cases():
     )
 
 
+@pytest.mark.slow
 def test_metrics_of_a_moving_reference_match_a_quadrature_of_a_tight_run():
     """IAE and ITAE of the robust loop on a moving reference, integrated at the
     default accuracy (1e-5), against an independent quadrature (the trapezoid of

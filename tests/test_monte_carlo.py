@@ -129,6 +129,7 @@ def test_wilson_interval_against_a_hand_computation():
     assert mc.WilsonInterval(0, 10)[0] == 0.0
 
 
+@pytest.mark.slow
 def test_rows_are_the_same_for_one_and_two_workers(serial, config, tmp_path):
     out, study = serial
     parallel = mc.run(runs=RUNS, seed=SEED, out=tmp_path, config=config,
@@ -165,6 +166,7 @@ def test_rows_are_the_same_for_one_and_two_workers(serial, config, tmp_path):
     assert _Inputs(again["rows"]) == _Inputs(rows)
 
 
+@pytest.mark.slow
 def test_a_dask_cluster_gives_the_same_rows(serial, tmp_path):
     distributed = pytest.importorskip(
         "distributed", reason="the montecarlo extra (dask[distributed]) is missing"

@@ -178,6 +178,7 @@ def test_concurrent_writers_keep_every_metrics_entry(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
+@pytest.mark.slow
 def test_another_configuration_keeps_both_runs_and_says_so(tmp_path, capfd):
     out = tmp_path / "out"
     a = comparison.run(scenario=_short(), out=out, options=QUIET)
@@ -358,6 +359,7 @@ def test_metrics_index_has_ordinary_permissions_and_no_stray_temporaries(tmp_pat
                                                           "metrics.json"]  # fmt: skip
 
 
+@pytest.mark.slow
 def test_the_convergence_study_resumes(tmp_path, monkeypatch):
     arguments = dict(
         scenario=Scenario(duration=0.05),

@@ -105,6 +105,7 @@ def test_bias_is_christoffel_and_mdot_minus_2c_skew(spatial):
         assert abs(v @ Mdot @ v - 2 * v @ bias) <= 1e-7 * scale * (v @ v)
 
 
+@pytest.mark.slow
 def test_reduced_model_matches_full_plant_simulation():
     """10 s of the reduced model (DOP853) against the full plant (Drake's RK5
     at accuracy 1e-14) under the same torques, from the same zero-momentum

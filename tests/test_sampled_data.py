@@ -113,6 +113,7 @@ def test_sampled_controller_refuses_non_finite_estimates_and_measurements():
         simulator.Initialize()
 
 
+@pytest.mark.slow
 def test_sampled_closed_loop_at_1khz_tracks_the_continuous_time_one():
     continuous = SimulateClosedLoop(MakeClosedLoop(Scenario(duration=10.0)))
     sampled = SimulateClosedLoop(

@@ -199,6 +199,7 @@ TINY = SweepSize(
 )
 
 
+@pytest.mark.slow
 def test_tiny_study_writes_outputs_and_is_independent_of_workers(tmp_path):
     one = run(
         out=tmp_path / "one", size=TINY, workers=1, progress=False, closed_loop=False

@@ -94,6 +94,7 @@ def test_free_flying_torque_map_preserves_power():
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["free_floating", "free_flying"])
 def test_event_driven_spatial_run_agrees_with_brute_force(mode):
     """The first 20 ms of the robust loop (the observer's transient, its first
@@ -105,6 +106,7 @@ def test_event_driven_spatial_run_agrees_with_brute_force(mode):
     assert result["consistent"], result
 
 
+@pytest.mark.slow
 def test_free_floating_robust_loop_arrives_exactly_and_the_base_turns():
     """Tracking the capture move, the robust loop settles in fixed time (the
     observer first, then the law: as on the planar benchmark, about 7 s), every

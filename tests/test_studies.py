@@ -69,6 +69,7 @@ def _check_record(record):
     assert record["wall_seconds"] > 0
 
 
+@pytest.mark.slow
 def test_comparison_smoke(tmp_path):
     duration = 0.3
     _study("studies.comparison", tmp_path, duration)
@@ -93,6 +94,7 @@ def test_comparison_smoke(tmp_path):
     assert (tmp_path / "tables" / "table3_itae.csv").exists()
 
 
+@pytest.mark.slow
 def test_fixed_time_smoke_and_reuse(tmp_path):
     duration = 0.3
     _study("studies.fixed_time", tmp_path, duration)
@@ -117,6 +119,7 @@ def test_fixed_time_smoke_and_reuse(tmp_path):
     assert len(json.loads((tmp_path / "metrics.json").read_text())) == 6
 
 
+@pytest.mark.slow
 def test_convergence_smoke(tmp_path):
     scenario = Scenario(duration=0.2)
     summary = convergence.run(
@@ -239,6 +242,7 @@ def paper_runs(tmp_path_factory):
     return json.loads((out / "metrics.json").read_text())
 
 
+@pytest.mark.slow
 def test_claim_robust_velocity_errors_are_smallest(paper_runs):
     """Tables II/III, velocity columns: the robust controller has the smallest
     IAE and ITAE of v_e in every coordinate."""
@@ -256,6 +260,7 @@ def test_claim_robust_position_itae_beats_pd_like(paper_runs):
     assert np.all(np.array(robust["itae_q"]) < np.array(pd_like["itae_q"]))
 
 
+@pytest.mark.slow
 def test_claim_others_keep_a_steady_state_error(paper_runs):
     for name in ("case1_pd_like", "case1_sliding_mode"):
         assert max(paper_runs[name]["final_abs_q_error"]) > 1e-4
@@ -272,6 +277,7 @@ def test_claim_fixed_time_settling_in_all_four_cases(paper_runs):
         assert max(paper_runs[f"case{k}_robust"]["final_abs_q_error"]) < 1e-12
 
 
+@pytest.mark.slow
 def test_benchmark_smoke(tmp_path, capsys):
     from studies import benchmark
 
@@ -445,6 +451,7 @@ def test_benchmark_yardstick_and_profile_smoke(tmp_path, capsys):
     assert python["kind"] == "python" and "pure Python" in python["label"]
 
 
+@pytest.mark.slow
 def test_spatial_study_smoke(tmp_path):
     """python -m studies.spatial with a short horizon: six runs (three
     controllers, two modes), their tables and figures; the runs carry the
@@ -467,6 +474,7 @@ def test_spatial_study_smoke(tmp_path):
     assert all(c in table for c in ("robust", "pd_like", "sliding_mode"))
 
 
+@pytest.mark.slow
 def test_benchmark_floor_removes_only_the_arithmetic_and_restores_it(tmp_path, capsys):
     """The floor's device holds the sampled controller's torque and zeroes the
     monitor, in the same diagram, and leaves the systems as they were."""

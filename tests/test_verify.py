@@ -26,6 +26,7 @@ PROJECT = Path(__file__).resolve().parent.parent
     ],
     ids=["robust event-driven", "pd_like moving reference"],
 )
+@pytest.mark.slow
 def test_a_scenario_agrees_with_brute_force(scenario):
     result = verify.VerifyScenario(scenario, seconds=0.06, step=1e-5)
     assert result["consistent"], result

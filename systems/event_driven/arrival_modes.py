@@ -33,6 +33,26 @@ from systems.event_driven.integration import (
 )
 from systems.fixed_time_laws import FixedTimePDParameters
 
+__all__ = [
+    "ArrivalModes",
+    "ArrivalBands",
+    "WithinArrivalBands",
+    "ArrivalEvent",
+    "ActiveArrivalEvents",
+    "ErrorCrossingWitness",
+    "VelocityErrorCrossingWitness",
+    "DepartureWitness",
+    "SyncErrorSigns",
+    "ErrorCrossingTransition",
+    "VelocityErrorCrossingTransition",
+    "DepartureTransition",
+    "ObserverExitArrivalTransition",
+    "ObserverEntryArrivalTransition",
+    "ArrivalCandidates",
+    "PerStepArrivalTransition",
+    "ArrivalModeLogic",
+]
+
 
 @dataclasses.dataclass
 class ArrivalModes:

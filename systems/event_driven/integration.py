@@ -10,6 +10,15 @@ from systems.arguments import (
     ValidatedArgument,
 )
 
+__all__ = [
+    "EventDrivenIntegration",
+    "LOOSEST_SUPPORTED_ACCURACY",
+    "MAX_ARRIVAL_POSITION_BAND",
+    "RequireSupportedAccuracy",
+    "ContextAccuracy",
+    "ValidatedIntegration",
+]
+
 
 @dataclasses.dataclass
 class EventDrivenIntegration:

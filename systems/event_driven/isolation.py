@@ -30,6 +30,8 @@ from pydrake.systems.framework import Context, EventStatus
 
 from systems.arguments import RequireFinitePositive
 
+__all__ = ["WitnessIsolationStepLimit"]
+
 
 class WitnessIsolationStepLimit:
     """The monitor of `simulator` (install it with simulator.set_monitor) that

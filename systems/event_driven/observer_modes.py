@@ -46,6 +46,26 @@ from systems.event_driven.integration import (
 )
 from systems.fixed_time_laws import CalcObserverRates, FixedTimeObserverParameters
 
+__all__ = [
+    "ObserverModes",
+    "CalcFreeObserverRates",
+    "InitialObserverModes",
+    "HandledAtThisStepStart",
+    "CrossingWitness",
+    "EntryTolerance",
+    "ApproachWitness",
+    "ExitWitness",
+    "OnSlidingSet",
+    "CanSlide",
+    "ObserverEvent",
+    "ObserverTransition",
+    "ActiveObserverEvents",
+    "CrossingTransition",
+    "ApproachTransition",
+    "ExitTransition",
+    "ObserverModeLogic",
+]
+
 
 @dataclasses.dataclass
 class ObserverModes:

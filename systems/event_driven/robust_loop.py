@@ -70,6 +70,8 @@ from systems.ports import DeclareTrackingInputs
 from systems.reduced_model import ReducedModel, RequireReducedModel
 from systems.small_linalg import Solve
 
+__all__ = ["EventDrivenLoopModes", "EventDrivenRobustLoop"]
+
 
 @dataclasses.dataclass
 class EventDrivenLoopModes:
