@@ -7,8 +7,11 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= output
-# pytest-xdist workers: one per core unless told (make test JOBS=1).
+# pytest-xdist workers: one per core unless told (make test JOBS=1). loadgroup:
+# the tests that share an expensive module fixture (xdist_group) run on one
+# worker, which computes it once.
 JOBS ?= auto
+PYTEST := MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist loadgroup
 
 .PHONY: setup reproduce test test-fast wheel-check lint benchmark readme-figures clean
 
@@ -28,10 +31,10 @@ lint: setup
 	$(BIN)/ruff format --check .
 
 test: lint
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS)
+	$(PYTEST)
 
 test-fast: lint
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) -m "not slow"
+	$(PYTEST) -m "not slow"
 
 # Builds the wheel from this tree and checks it in a fresh venv outside the tree
 # (tests/wheel_check.py).

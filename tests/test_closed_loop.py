@@ -182,6 +182,7 @@ def paper_comparison():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("paper_comparison")
 def test_robust_controller_ends_far_more_accurate_than_the_others(paper_comparison):
     final = {c: np.abs(r["q"][r.t >= 25.0]).max() for c, r in paper_comparison.items()}
     # The others keep a steady-state error of the order of 1e-3 rad ...
@@ -192,6 +193,8 @@ def test_robust_controller_ends_far_more_accurate_than_the_others(paper_comparis
     assert final["robust"] < 1e-6 * min(final["pd_like"], final["sliding_mode"])
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("paper_comparison")
 def test_observer_estimates_the_lumped_disturbance_the_plant_realises(paper_comparison):
     """The monitor computes delta from the Drake plant's own accelerations; once
     the observer slides its estimate equals that delta to round-off."""
@@ -206,6 +209,7 @@ def test_observer_estimates_the_lumped_disturbance_the_plant_realises(paper_comp
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("paper_comparison")
 def test_robust_errors_arrive_at_zero_and_stay(paper_comparison):
     result = paper_comparison["robust"]
     q_e, v_e = np.abs(result["q"]), np.abs(result["v"])

@@ -16,6 +16,7 @@ def case1():
     return study.ClosedLoopRun(model="planar", error=CASE1, duration=30.0)
 
 
+@pytest.mark.xdist_group("case1")
 def test_case1_settling_time_matches_the_readme(case1):
     # README, "Settling times of the robust controller": case 1, 7.038 s to 1e-4.
     assert case1["settling_time_1e-4"] == pytest.approx(7.038, abs=1e-3)
@@ -40,6 +41,7 @@ def test_case1_settling_time_matches_the_readme(case1):
     assert np.allclose(case1["vhat_tilde0"], 0.0, atol=1e-15)
 
 
+@pytest.mark.xdist_group("case1")
 def test_planar_disturbance_size_is_case1_lumped_disturbance(case1):
     assert case1["max_abs_delta"] == pytest.approx(
         list(study.PLANAR_DISTURBANCE_SIZE), rel=1e-3

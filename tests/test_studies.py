@@ -243,6 +243,7 @@ def paper_runs(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("paper_runs")
 def test_claim_robust_velocity_errors_are_smallest(paper_runs):
     """Tables II/III, velocity columns: the robust controller has the smallest
     IAE and ITAE of v_e in every coordinate."""
@@ -255,12 +256,15 @@ def test_claim_robust_velocity_errors_are_smallest(paper_runs):
             )
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("paper_runs")
 def test_claim_robust_position_itae_beats_pd_like(paper_runs):
     robust, pd_like = paper_runs["case1_robust"], paper_runs["case1_pd_like"]
     assert np.all(np.array(robust["itae_q"]) < np.array(pd_like["itae_q"]))
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("paper_runs")
 def test_claim_others_keep_a_steady_state_error(paper_runs):
     for name in ("case1_pd_like", "case1_sliding_mode"):
         assert max(paper_runs[name]["final_abs_q_error"]) > 1e-4
@@ -268,6 +272,8 @@ def test_claim_others_keep_a_steady_state_error(paper_runs):
     assert max(paper_runs["case1_robust"]["final_abs_q_error"]) < 1e-12
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("paper_runs")
 def test_claim_fixed_time_settling_in_all_four_cases(paper_runs):
     """All four cases settle, and within a bound: below 1e-4 rad by 8 s (the
     paper's "nearly the same" settling time; here they spread over ~1.5 s)."""
