@@ -1,12 +1,19 @@
 # Two entry points for a new user on a fresh machine:
 #   make reproduce   set up .venv, run the paper's studies (figures, tables -> output/)
-#   make test        set up .venv, lint, run the test suite
+#   make test        set up .venv, lint, run the whole test suite on every core
+#   make test-fast   the same without the tests marked slow
+#   make wheel-check build the wheel, install it in a fresh venv, import and run it
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= output
+# pytest-xdist workers: one per core unless told (make test JOBS=1). loadgroup:
+# the tests that share an expensive module fixture (xdist_group) run on one
+# worker, which computes it once.
+JOBS ?= auto
+PYTEST := MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist loadgroup
 
-.PHONY: setup reproduce test lint benchmark docs clean
+.PHONY: setup reproduce test test-fast wheel-check lint benchmark docs clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,7 +31,15 @@ lint: setup
 	$(BIN)/ruff format --check .
 
 test: lint
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+	$(PYTEST)
+
+test-fast: lint
+	$(PYTEST) -m "not slow"
+
+# Builds the wheel from this tree and checks it in a fresh venv outside the tree
+# (tests/wheel_check.py).
+wheel-check: setup
+	$(BIN)/python tests/wheel_check.py
 
 benchmark: setup
 	$(BIN)/python -m studies.benchmark --out $(OUT)/benchmark

@@ -73,6 +73,22 @@ from systems.reduced_plant_interface import (
     ReducedStateFromPlant,
 )
 
+__all__ = [
+    "CONTROLLER_INPUTS",
+    "TORQUE_OUTPUTS",
+    "DESIRED_INPUTS",
+    "ReducedStatePorts",
+    "ReducedTorqueInput",
+    "FreeFlyerControllerPorts",
+    "ControllerTorqueOutput",
+    "AddReducedStateOutputs",
+    "AddReducedAccelerationOutput",
+    "AddReducedTorqueInput",
+    "AddFreeFlyerController",
+    "TrackingControllerPorts",
+    "AddTrackingController",
+]
+
 DESIRED_INPUTS = ("q_d", "v_d", "a_d")
 
 

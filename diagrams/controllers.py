@@ -88,6 +88,23 @@ def ControllerTorqueOutput(controller: System) -> OutputPort:
     return controller.GetOutputPort(torques[0])
 
 
+__all__ = [
+    "PdLikeControl",
+    "SlidingModeControl",
+    "RobustControl",
+    "RobustRawControl",
+    "RobustEventDrivenControl",
+    "RobustSampledDataControl",
+    "ControllerConfigFromScenario",
+    "LoopSignals",
+    "ControllerPorts",
+    "AddController",
+    "CONTROLLER_INPUTS",
+    "TORQUE_OUTPUTS",
+    "ControllerTorqueOutput",
+]
+
+
 @dataclasses.dataclass(frozen=True)
 class PdLikeControl:
     """The nominal fixed-time PD-like law (17) alone."""

@@ -44,6 +44,17 @@ from pathlib import Path
 
 from studies.command_line import StudyParser
 
+__all__ = [
+    "STORE_FORMAT",
+    "CanonicalJson",
+    "Task",
+    "Identity",
+    "FormatSeconds",
+    "RunTasks",
+    "run",
+    "main",
+]
+
 #: Bumped when the layout of a stored record changes (old files are then rerun).
 STORE_FORMAT = 1
 
