@@ -19,39 +19,61 @@ evaluations, wall time). Converged means: every metric of every run of the set
 within 0.1% of the reference; the cheapest setting converged on both sets is
 named, and the scenario's own setting (the one the figures use) is checked.
 
-Writes convergence/metrics.json, convergence/runs/ (one record per simulation,
-so an interrupted study resumes), convergence/summary.json,
+Each simulation is a task of the run engine (studies.run_engine: its scenario
+as YAML; the worker builds its own diagram), run on every core by default
+(--workers N), costliest first, with one progress line (done/total, failures,
+the time left for the whole study); its records do not depend on the worker
+count. --sets, --schemes and --accuracies (--broad-accuracies,
+--spatial-accuracies) run a part of the grid (each set's reference always runs).
+It ends with a summary: each set's verdict, the cheapest converged setting,
+whether the scenario's own setting is converged, and where the tables and the
+figure are.
+
+Writes convergence/metrics.json, convergence/runs/ (the engine's store: one
+record per simulation, with its scenario and the content hashes of its models
+and code, so an interrupted study resumes), convergence/summary.json,
 convergence/tables/convergence.{csv,md} (paper set),
 convergence/tables/convergence_broad.{csv,md} (broader set, per scenario) and
 convergence/figures/convergence.{png,pdf} under the output folder.
 """
 
+import argparse
 import dataclasses
 import json
 import math
-import sys
+import time
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
-from diagrams.scenario import DesiredTrajectory, ExternalDisturbance, Scenario
+from diagrams.scenario import (
+    DesiredTrajectory,
+    DumpScenario,
+    ExternalDisturbance,
+    LoadScenario,
+    Scenario,
+)
 from studies import comparison, fixed_time, run_store, spatial
 from studies.common import (
     DEFAULT_OPTIONS,
+    DEFAULT_OUT,
+    AddScenarioArguments,
     CaseScenario,
+    CommandLineErrors,
     Identify,
     Jsonable,
+    LoadStudyScenario,
     MetricsRecord,
     PrepareOutputFolder,
-    RunFromCommandLine,
     RunOptions,
     RunStoppedError,
     Simulate,
     UpdateMetrics,
 )
 from studies.figures import SaveFigure
+from studies.run_engine import FormatSeconds, RunTasks, Task
 from studies.tables import WriteTable
 
 SCHEMES = ("runge_kutta3", "bogacki_shampine3", "runge_kutta5")
@@ -205,6 +227,138 @@ def _Key(scheme: str, accuracy: float) -> str:
     return f"{scheme}@{accuracy:g}"
 
 
+#: The function each of the study's simulations runs in a worker of the run
+#: engine.
+TASK_FUNCTION = "studies.convergence:SimulateRecord"
+
+#: The cost model that orders the simulations longest first: derivative
+#: evaluations per step of each scheme and how the step count grows as the
+#: accuracy tightens (planar RK3 runs take about 17 + 1.05 accuracy^(-1/4)
+#: steps per simulated second: the maximum step at loose accuracies, the error
+#: control at tight ones).
+_SCHEME_COST = {
+    "runge_kutta3": (3.0, 0.25),
+    "bogacki_shampine3": (3.0, 0.25),
+    "runge_kutta5": (6.0, 0.15),
+}
+#: A spatial run's evaluation costs several times a planar one's.
+_SET_COST = {"paper": 1.0, "broad": 1.0, "spatial": 4.0}
+
+
+def ExpectedCost(which: str, scenario: Scenario) -> float:
+    """The relative wall time of simulating `scenario` in set `which` (it only
+    orders the runs and weighs the estimate of the time left)."""
+    config = scenario.simulator_config
+    stages, growth = _SCHEME_COST.get(config.integration_scheme, (4.0, 0.25))
+    steps = 17.0 + 1.05 * config.accuracy**-growth
+    return _SET_COST[which] * scenario.duration * stages * steps
+
+
+def SimulateRecord(
+    *, name: str, scenario: str, run_key: str, max_wall: float | None = None
+) -> dict:
+    """The record of run `name` of the scenario in YAML `scenario` (what a
+    worker of the run engine computes): its metrics, integrator statistics,
+    wall time, scenario and identity (models' and code's content hashes).
+    `run_key` is the identity's key the study computed: a model file or the
+    code changed since then is an error, not a record of other inputs."""
+    run_scenario = LoadScenario(data=scenario)
+    if DumpScenario(run_scenario) != scenario:
+        raise ValueError(f"{name}: the scenario does not load back as it was written")
+    identity = Identify(name, run_scenario)
+    if identity.key != run_key:
+        raise ValueError(
+            f"{name}: its inputs changed since the study started (run {identity.key}, "
+            f"expected {run_key}): a model file or the simulation code was edited"
+        )
+    # The grid's runs are recorded, not reported one by one (a condition
+    # violation is in each record and counted in the summary).
+    options = RunOptions(progress=False, warn=False, max_wall=max_wall)
+    result = Simulate(name, run_scenario, options=options)
+    if not result.complete:
+        raise RunStoppedError(f"{name}: {result.stopped}")
+    return {**MetricsRecord(result, run_scenario), "run": identity.Describe()}
+
+
+@dataclasses.dataclass(frozen=True)
+class Simulation:
+    """One simulation of the study: run `name` of set `which` at `setting`."""
+
+    which: str
+    name: str
+    setting: str
+    scenario: Scenario
+
+    @property
+    def run_name(self) -> str:
+        """The name its record and metrics.json entry carry."""
+        return f"{self.name}@{self.setting}"
+
+    @property
+    def key(self) -> str:
+        """Its task's key (the file name of its record in the store)."""
+        scheme, accuracy = self.setting.split("@")
+        return f"{self.which}.{self.name}.{scheme}.{accuracy}"
+
+
+def Simulations(
+    scenario: Scenario,
+    *,
+    schemes=SCHEMES,
+    accuracies=ACCURACIES,
+    broad_accuracies=BROAD_ACCURACIES,
+    spatial_accuracies=SPATIAL_ACCURACIES,
+    reference=REFERENCE,
+    spatial_reference=SPATIAL_REFERENCE,
+    sets=SETS,
+) -> list[Simulation]:
+    """Every simulation of the grids of `sets`, each with its reference first,
+    set by set, setting by setting."""
+    for which in sets:
+        if which not in SETS:
+            raise ValueError(f"sets: {which!r} is not one of {SETS}")
+    grids = {
+        "paper": [(s, a) for s in schemes for a in accuracies],
+        "broad": [(REFERENCE[0], a) for a in broad_accuracies],
+        "spatial": [(SPATIAL_REFERENCE[0], a) for a in spatial_accuracies],
+    }
+    references = {"paper": reference, "broad": reference, "spatial": spatial_reference}
+    simulations = []
+    for which in dict.fromkeys(sets):
+        runs = SetScenarios(scenario, which)
+        for scheme, accuracy in dict.fromkeys([references[which]] + grids[which]):
+            simulations += [
+                Simulation(which, name, _Key(scheme, accuracy),
+                           _WithConfig(base, scheme, accuracy))
+                for name, base in runs.items()
+            ]  # fmt: skip
+    return simulations
+
+
+def SimulationTasks(
+    simulations: list[Simulation], *, max_wall: float | None = None
+) -> list[Task]:
+    """The run engine's task of each simulation: plain data (its scenario as
+    YAML, its identity's key), from which a worker builds its own diagram."""
+    tasks = []
+    for simulation in simulations:
+        identity = Identify(simulation.run_name, simulation.scenario)
+        tasks.append(
+            Task(
+                key=simulation.key,
+                function=TASK_FUNCTION,
+                arguments={
+                    "name": simulation.run_name,
+                    "scenario": identity.scenario_yaml,
+                    "run_key": identity.key,
+                    "max_wall": max_wall,
+                },
+                cost=ExpectedCost(simulation.which, simulation.scenario),
+            )
+        )
+    return tasks
+
+
 def run(
     *,
     scenario: Scenario,
@@ -217,52 +371,50 @@ def run(
     spatial_reference=SPATIAL_REFERENCE,
     sets=SETS,
     options: RunOptions = DEFAULT_OPTIONS,
+    workers: int | None = None,
 ) -> dict:
-    """Runs the grids of `sets` (each with the reference), writes metrics,
-    tables and figure into out/convergence as it goes, and returns the summary.
-    Each simulation's record is kept in out/convergence/runs as soon as it ends,
-    keyed by its inputs, so an interrupted study resumes where it stopped."""
-    for which in sets:
-        if which not in SETS:
-            raise ValueError(f"sets: {which!r} is not one of {SETS}")
+    """Runs the grids of `sets` (each with the reference) through the run engine
+    on `workers` processes (None: every core; 1: serially in this process),
+    writes metrics, tables and figure into out/convergence and returns the
+    summary. Each simulation's record is kept in out/convergence/runs as soon
+    as it ends, with its identity, so an interrupted study resumes where it
+    stopped; the records do not depend on the worker count."""
+    simulations = Simulations(
+        scenario,
+        schemes=schemes,
+        accuracies=accuracies,
+        broad_accuracies=broad_accuracies,
+        spatial_accuracies=spatial_accuracies,
+        reference=reference,
+        spatial_reference=spatial_reference,
+        sets=sets,
+    )
     folder = PrepareOutputFolder(out / "convergence")
-    grids = {
-        "paper": [(s, a) for s in schemes for a in accuracies],
-        "broad": [(REFERENCE[0], a) for a in broad_accuracies],
-        "spatial": [(SPATIAL_REFERENCE[0], a) for a in spatial_accuracies],
-    }
-    references = {"paper": reference, "broad": reference, "spatial": spatial_reference}
-    # The grid's runs are recorded, not reported one by one (a condition
-    # violation is in each record and counted in the summary).
-    quiet = dataclasses.replace(options, progress=False, warn=False)
+    tasks = SimulationTasks(simulations, max_wall=options.max_wall)
+    done = RunTasks(
+        tasks,
+        store=folder / "runs",
+        workers=workers,
+        progress=options.progress,
+        label="convergence",
+    )
+    failed = {key: r["error"] for key, r in done.items() if r["status"] != "ok"}
+    ok = [s for s in simulations if s.key not in failed]
+    UpdateMetrics(folder, {s.run_name: done[s.key]["result"] for s in ok})
+    if failed:
+        stopped = all(e.startswith(RunStoppedError.__name__) for e in failed.values())
+        lines = [f"{key}: {error.splitlines()[0]}" for key, error in failed.items()]
+        message = (
+            f"{len(failed)} of {len(tasks)} simulations failed (the others are "
+            f"kept in {folder / 'runs'}):\n  " + "\n  ".join(lines[:10])
+        )
+        raise (RunStoppedError if stopped else RuntimeError)(message)
     records: dict[str, dict[str, dict[str, dict]]] = {}
-    for which in sets:
-        runs = SetScenarios(scenario, which)
-        records[which] = {}
-        for scheme, accuracy in dict.fromkeys([references[which]] + grids[which]):
-            key = _Key(scheme, accuracy)
-            by_run = records[which][key] = {}
-            reused = 0
-            for name, base in runs.items():
-                run_scenario = _WithConfig(base, scheme, accuracy)
-                identity = Identify(f"{name}@{key}", run_scenario)
-                record = run_store.FindRecord(folder, identity)
-                if record is None:
-                    result = Simulate(f"{name} [{key}]", run_scenario, options=quiet)
-                    if not result.complete:
-                        raise RunStoppedError(f"{name} [{key}]: {result.stopped}")
-                    record = {**MetricsRecord(result, run_scenario),
-                              "run": identity.Describe()}  # fmt: skip
-                    run_store.SaveRecord(folder, identity, record)
-                else:
-                    reused += 1
-                by_run[name] = record
-                UpdateMetrics(folder, {f"{name}@{key}": record})
-            if options.progress:
-                wall = sum(r["wall_seconds"] for r in by_run.values())
-                note = f", {reused} reused" if reused else ""
-                print(f"convergence ({which} set): {key} done ({wall:.1f} s wall"
-                      f"{note})", file=sys.stderr)  # fmt: skip
+    for simulation in simulations:
+        by_setting = records.setdefault(simulation.which, {})
+        by_run = by_setting.setdefault(simulation.setting, {})
+        by_run[simulation.name] = done[simulation.key]["result"]
+    references = {"paper": reference, "broad": reference, "spatial": spatial_reference}
     summary = Jsonable(Summarize(records, references, scenario))
     run_store.WriteAtomically(
         folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode()
@@ -466,17 +618,145 @@ def WriteConvergenceFigure(folder: Path, summary: dict) -> None:
     SaveFigure(figure, folder / "figures", "convergence")
 
 
-def main():
-    summary = RunFromCommandLine(run, __doc__)
+def _Positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number > 0")
+    return value
+
+
+def ParseArguments(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help="output folder (default: output)"
+    )
+    AddScenarioArguments(parser)
+    parser.add_argument(
+        "--duration",
+        type=_Positive,
+        default=None,
+        help="simulated seconds per run (default: the scenario's, 30 s; the "
+        "past-condition run at most 3 s)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="simulate on N processes (default: every core; 1: serially in this "
+        "process); the records do not depend on it",
+    )
+    parser.add_argument(
+        "--sets", nargs="+", choices=SETS, default=list(SETS),
+        help="the sets of runs (default: all three)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--schemes", nargs="+", choices=SCHEMES, default=list(SCHEMES),
+        help="the paper set's schemes (default: all three)",
+    )  # fmt: skip
+    for flag, default, which in (
+        ("--accuracies", ACCURACIES, "paper"),
+        ("--broad-accuracies", BROAD_ACCURACIES, "broader"),
+        ("--spatial-accuracies", SPATIAL_ACCURACIES, "spatial"),
+    ):
+        parser.add_argument(
+            flag, nargs="+", type=_Positive, default=list(default), metavar="A",
+            help=f"the {which} set's accuracies (default: "
+            f"{' '.join(f'{a:g}' for a in default)}; its reference always runs)",
+        )  # fmt: skip
+    parser.add_argument(
+        "--max-wall",
+        type=_Positive,
+        default=None,
+        metavar="SECONDS",
+        help="stop a simulation that takes longer than this wall-clock time "
+        "(the study then fails, keeping the others)",
+    )
+    parser.add_argument(
+        "--quiet", action="store_true", help="do not report progress on stderr"
+    )
+    parser.add_argument(
+        "--debug", action="store_true", help="show the full traceback of an error"
+    )
+    arguments = parser.parse_args(argv)
+    if arguments.workers is not None and arguments.workers < 1:
+        parser.error(f"--workers {arguments.workers} must be an integer >= 1")
+    return arguments
+
+
+def Report(summary: dict, folder: Path) -> str:
+    """The end of the study in a few lines: each set's verdict, the cheapest
+    converged setting, the scenario's own setting, where the outputs are."""
+    tolerance = summary["tolerance"]
+
+    def Setting(entry):
+        return f"{entry['scheme']} at {entry['accuracy']:g}"
+
+    lines = []
     for which, content in summary["sets"].items():
-        cheapest, study = content["cheapest_converged"], content["study_setting"]
+        rows = [r for r in content["rows"] if not r["is_reference"]]
+        good = sum(r["max_deviation"] <= tolerance for r in rows)
+        cheapest = content["cheapest_converged"]
         best = "none" if cheapest is None else (
-            f"{cheapest['scheme']} at {cheapest['accuracy']:g}")  # fmt: skip
-        print(
-            f"{which} set: cheapest converged {best}; its study's setting "
-            f"({study['scheme']} at {study['accuracy']:g}) converged: "
-            f"{content['study_setting_converged']}"
+            f"{Setting(cheapest)} ({cheapest['max_deviation']:.1e})")  # fmt: skip
+        verdict = {True: "yes", False: "no", None: "not run"}[
+            content["study_setting_converged"]
+        ]
+        lines.append(
+            f"{which} set: {good} of {len(rows)} settings converged (within "
+            f"{tolerance:.1%} of {Setting(content['reference'])}); cheapest "
+            f"{best}; its study's setting ({Setting(content['study_setting'])}) "
+            f"converged: {verdict}"
         )
+    cheapest = summary["cheapest_converged"]
+    lines.append(
+        "cheapest setting converged on every set: "
+        + ("none" if cheapest is None else Setting(cheapest))
+    )
+    default = summary["scenario_default_converged"]
+    lines.append(
+        "the scenario's own setting converged on every set: "
+        + {True: "yes", False: "no", None: "not known (not run on every set)"}[default]
+    )
+    tables = [folder / "tables" / f"{stem}.md" for stem, which in (
+        ("convergence", "paper"), ("convergence_broad", "broad"),
+        ("convergence_spatial", "spatial")) if which in summary["sets"]]  # fmt: skip
+    lines.append("tables: " + ", ".join(str(t) for t in tables))
+    lines.append(f"figure: {folder / 'figures' / 'convergence.png'} (and .pdf)")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    arguments = ParseArguments(argv)
+    with CommandLineErrors(
+        debug=arguments.debug,
+        interrupted="interrupted; the simulations that ended are kept",
+        status=lambda error: 3 if isinstance(error, RunStoppedError) else 1,
+    ):
+        scenario = LoadStudyScenario(
+            arguments.config,
+            arguments.duration,
+            scenario=arguments.scenario,
+            overrides=arguments.overrides,
+        )
+        out = PrepareOutputFolder(arguments.out)
+        start = time.perf_counter()
+        summary = run(
+            scenario=scenario,
+            out=out,
+            schemes=tuple(arguments.schemes),
+            accuracies=tuple(arguments.accuracies),
+            broad_accuracies=tuple(arguments.broad_accuracies),
+            spatial_accuracies=tuple(arguments.spatial_accuracies),
+            sets=tuple(arguments.sets),
+            options=RunOptions(
+                progress=not arguments.quiet, max_wall=arguments.max_wall
+            ),
+            workers=arguments.workers,
+        )
+        print(Report(summary, out / "convergence"))
+        print(f"wall time: {FormatSeconds(time.perf_counter() - start)}")
+        return summary
 
 
 if __name__ == "__main__":

@@ -17,6 +17,9 @@ the worker count, the order or the chunking.
   flight are run again one submission at a time in a new pool, so that the task
   that kills its worker is recorded as failed ("its worker process died") and
   the others end as they would have.
+- A task's `cost` (its expected wall time, in any unit) orders the runs
+  longest first, so that the workers end together, and weighs the progress
+  line's estimate of the time left; it is no part of the identity.
 - With `store`, every record is written atomically to store/<key>.json with its
   identity (a hash of the function, its arguments, the project's code hash and
   the source file of the task's module); a later call reuses a record of the same
@@ -38,6 +41,7 @@ import multiprocessing
 import os
 import re
 import sys
+import threading
 import time
 import traceback
 from concurrent.futures.process import BrokenProcessPool
@@ -94,6 +98,10 @@ class Task:
     function: str
     #: JSON-able keyword arguments of the callable.
     arguments: dict
+    #: The expected wall time relative to the other tasks' (any unit, > 0):
+    #: RunTasks starts the costliest first and weighs its estimate of the time
+    #: left with it. It does not change the result (nor the stored identity).
+    cost: float = 1.0
 
     def __post_init__(self):
         if (
@@ -118,6 +126,14 @@ class Task:
         bad = _JsonPath(self.arguments, "arguments")
         if bad:
             raise ValueError(f"Task {self.key}: {bad} is not JSON-able")
+        if (
+            isinstance(self.cost, bool)
+            or not isinstance(self.cost, int | float)
+            or not (math.isfinite(self.cost) and self.cost > 0)
+        ):
+            raise ValueError(
+                f"Task {self.key}: cost={self.cost!r} must be a finite number > 0"
+            )
 
 
 # What a worker runs (kept free of heavy imports: every worker imports this).
@@ -282,63 +298,121 @@ def FormatSeconds(seconds: float) -> str:
 
 
 class _Progress:
-    """One line on stderr: rewritten in place on a terminal, else printed every
-    `interval` s and at every tenth of the runs."""
+    """One line on stderr: done/total, failed, reused, elapsed and the time left
+    for all the runs. On a terminal it is rewritten in place (every second, also
+    while no run ends); otherwise it is printed at every tenth of the runs, at
+    most every `interval` s as runs end, and every `heartbeat` s while none does.
 
-    def __init__(self, label: str, total: int, parallel: int, *, enabled: bool):
-        self._label, self._total, self._parallel = label, total, max(parallel, 1)
-        self._enabled = enabled and total > 0
+    The time left is the wall time per unit of cost of the runs computed so far
+    times the cost of the runs left, shared by the workers (no more of them than
+    runs left), counted down from the last run that ended."""
+
+    def __init__(
+        self,
+        label: str,
+        costs: dict[str, float],
+        parallel: int,
+        *,
+        enabled: bool,
+        interval: float = 5.0,
+        heartbeat: float = 30.0,
+    ):
+        self._label, self._costs = label, costs
+        self._total, self._parallel = len(costs), max(parallel, 1)
+        self._enabled = enabled and self._total > 0
         self._tty = sys.stderr.isatty()
+        self._interval, self._heartbeat = interval, heartbeat
         self._start = self._last = time.perf_counter()
         self._next_tenth = 1
         self.done = self.failed = self.reused = 0
-        self._wall = 0.0
-        self._run = 0
+        self._cost_left = sum(costs.values())
+        self._wall = self._run_cost = 0.0
+        self._estimate, self._estimated_at = math.inf, self._start
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._ticker = None
+
+    def Start(self) -> None:
+        """Starts the line's updates while no run ends."""
+        if self._enabled and self._ticker is None:
+            period = 1.0 if self._tty else self._heartbeat
+            self._ticker = threading.Thread(
+                target=self._Tick, args=(period,), daemon=True
+            )
+            self._ticker.start()
+
+    def _Tick(self, period: float) -> None:
+        while not self._stop.wait(period):
+            with self._lock:
+                if time.perf_counter() - self._last >= period * 0.99:
+                    self._Print(final=False)
 
     def Add(self, record: dict) -> None:
-        self.done += 1
-        self.failed += record["status"] == "failed"
-        if record["reused"]:
-            self.reused += 1
-        else:
-            self._run += 1
-            self._wall += record["wall_seconds"]
-        self._Report(final=False)
+        with self._lock:
+            cost = self._costs[record["key"]]
+            self.done += 1
+            self.failed += record["status"] == "failed"
+            self._cost_left -= cost
+            if record["reused"]:
+                self.reused += 1
+            else:
+                self._wall += record["wall_seconds"]
+                self._run_cost += cost
+            now = time.perf_counter()
+            left = self._total - self.done
+            if left == 0:
+                self._estimate = 0.0
+            elif self._run_cost > 0 and self._wall > 0:
+                parallel = min(self._parallel, left)
+                rate = self._wall / self._run_cost
+                self._estimate = rate * max(self._cost_left, 0.0) / parallel
+            self._estimated_at = now
+            self._Report()
+
+    def Remaining(self, now: float | None = None) -> float:
+        """Seconds left (inf before any computed run has ended)."""
+        now = time.perf_counter() if now is None else now
+        if self.done == self._total:
+            return 0.0
+        return max(self._estimate - (now - self._estimated_at), 0.0)
 
     def Line(self) -> str:
-        elapsed = time.perf_counter() - self._start
-        left = self._total - self.done
-        if left == 0:
-            remaining = 0.0
-        elif self._run:
-            remaining = self._wall / self._run * left / self._parallel
-        else:
-            remaining = math.inf
+        now = time.perf_counter()
         return (
             f"{self._label}: {self.done}/{self._total} done, {self.failed} failed, "
-            f"{self.reused} reused, {FormatSeconds(elapsed)} elapsed, "
-            f"about {FormatSeconds(remaining)} left"
+            f"{self.reused} reused, {FormatSeconds(now - self._start)} elapsed, "
+            f"about {FormatSeconds(self.Remaining(now))} left"
         )
 
-    def _Report(self, *, final: bool) -> None:
+    def _Print(self, *, final: bool) -> None:
+        if self._tty:
+            end = "\n" if final else ""
+            print(f"\r{self.Line()}\033[K", end=end, file=sys.stderr, flush=True)
+        else:
+            print(self.Line(), file=sys.stderr, flush=True)
+        self._last = time.perf_counter()
+
+    def _Report(self) -> None:
         if not self._enabled:
             return
         now = time.perf_counter()
         if self._tty:
-            if final or now - self._last >= 0.2:
-                end = "\n" if final else ""
-                print(f"\r{self.Line()}\033[K", end=end, file=sys.stderr, flush=True)
-                self._last = now
+            if now - self._last >= 0.2:
+                self._Print(final=False)
             return
         tenth = self.done * 10 >= self._next_tenth * self._total
-        if final or tenth or now - self._last >= 5.0:
-            print(self.Line(), file=sys.stderr, flush=True)
-            self._last = now
+        if tenth or now - self._last >= self._interval:
+            self._Print(final=False)
             while self._next_tenth * self._total <= self.done * 10:
                 self._next_tenth += 1
 
     def Close(self) -> None:
-        self._Report(final=True)
+        self._stop.set()
+        if self._ticker is not None:
+            self._ticker.join()
+        if self._enabled:
+            with self._lock:
+                self._Print(final=True)
 
 
 # Running.
@@ -465,6 +539,14 @@ def _RunInExecutor(chunks: list[list], executor, finish) -> None:
             finish(record)
 
 
+def Cores() -> int:
+    """The cores this process may run on (its CPU affinity), at least 1."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def _CheckTasks(tasks: list) -> None:
     seen = set()
     for task in tasks:
@@ -491,11 +573,15 @@ def RunTasks(
     <dict or None>, "error": <str or None: exception type and message, plus the
     traceback's last lines>, "wall_seconds": float, "reused": bool}.
 
-    workers: None = os.cpu_count(), 1 = in this process, serially, k > 1 = a
-    spawn ProcessPoolExecutor; ignored when `executor` is given (which is not
-    shut down). chunk_size: tasks per submission. With `store`, finished records
-    are kept in store/<key>.json and reused when their identity matches; stored
-    failed records are run again unless rerun_failed is False.
+    workers: None = every core this process may use (Cores()), 1 = in this
+    process, serially, k > 1 = a spawn ProcessPoolExecutor; ignored when
+    `executor` is given (which is not shut down). The tasks to run are submitted
+    costliest first (Task.cost; equal costs in the order given). chunk_size:
+    tasks per submission. With `store`, finished records are kept in
+    store/<key>.json and reused when their identity matches; stored failed
+    records are run again unless rerun_failed is False. With `progress`, one
+    line on stderr tells done/total, failed, reused, elapsed and the time left
+    for all of them.
     """
     tasks = list(tasks)
     _CheckTasks(tasks)
@@ -510,7 +596,7 @@ def RunTasks(
     ):
         raise ValueError(f"chunk_size={chunk_size!r} must be an int >= 1")
     if workers is None:
-        workers = os.cpu_count() or 1
+        workers = Cores()
 
     records, identities = {}, {}
     reports = _Reports(label)
@@ -540,7 +626,10 @@ def RunTasks(
             else:
                 records[task.key] = {**document["record"], "reused": True}
 
-    to_run = [task for task in tasks if task.key not in records]
+    # The costliest first (a stable sort: equal costs keep their order).
+    to_run = sorted(
+        (task for task in tasks if task.key not in records), key=lambda t: -t.cost
+    )
     parallel = workers
     if executor is not None:
         parallel = getattr(executor, "_max_workers", None) or max(workers, 1)
@@ -550,9 +639,12 @@ def RunTasks(
     if executor is None:
         workers = min(workers, len(chunks))
         parallel = max(workers, 1)
-    bar = _Progress(label, len(tasks), parallel, enabled=progress)
-    for key in records:
+    bar = _Progress(
+        label, {task.key: task.cost for task in tasks}, parallel, enabled=progress
+    )
+    for key in list(records):
         bar.Add(records[key])
+    bar.Start()
 
     def Finish(record: dict) -> None:
         records[record["key"]] = record

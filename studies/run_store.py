@@ -405,39 +405,29 @@ def UpdateMetrics(folder: Path, entries: dict[str, dict]) -> Path:
     return path
 
 
-# Records without arrays (the convergence study keeps metrics only).
-
-
-def RecordPath(folder: Path, identity: RunIdentity) -> Path:
-    return Path(folder) / "runs" / f"{identity.name}-{identity.key}.json"
-
-
-def SaveRecord(folder: Path, identity: RunIdentity, record: dict) -> Path:
-    path = RecordPath(folder, identity)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    document = Jsonable({**record, "run": identity.Describe()})
-    return WriteAtomically(path, (json.dumps(document, indent=2) + "\n").encode())
+# Records without arrays (the convergence study keeps metrics only, in the run
+# engine's store: studies.run_engine).
 
 
 def ReadRecordFile(path: Path) -> dict | None:
+    """The study record (with its identity, "run") that a run engine store file
+    holds; None if the file is absent or its run failed, and, reported, if it is
+    unreadable or holds no such record."""
     try:
-        record = json.loads(Path(path).read_text())
+        document = json.loads(Path(path).read_text())
     except FileNotFoundError:
         return None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        Warn(f"{str(path)!r} is unreadable ({error}); computing it again")
+        Warn(f"{str(path)!r} is unreadable ({error}); left out of the index")
         return None
-    if not isinstance(record, dict) or "run" not in record:
-        Warn(f"{str(path)!r} is not a run record; computing it again")
+    record = document.get("record") if isinstance(document, dict) else None
+    if isinstance(record, dict) and record.get("status") == "failed":
         return None
-    return record
-
-
-def FindRecord(folder: Path, identity: RunIdentity) -> dict | None:
-    record = ReadRecordFile(RecordPath(folder, identity))
-    if record is not None and record["run"].get("key") != identity.key:
+    result = record.get("result") if isinstance(record, dict) else None
+    if not isinstance(result, dict) or not isinstance(result.get("run"), dict):
+        Warn(f"{str(path)!r} is not a run record; left out of the index")
         return None
-    return record
+    return result
 
 
 def Dumps(value) -> str:

@@ -56,3 +56,10 @@ def IntegrateConstant(*, rate, duration):
     simulator.AdvanceTo(duration)
     context = integrator.GetMyContextFromRoot(simulator.get_context())
     return {"x": float(context.get_continuous_state_vector()[0]), "pid": os.getpid()}
+
+
+def Stamp(*, folder, name):
+    """Appends `name` to folder/order, so that a test can tell the calls' order."""
+    with open(Path(folder, "order"), "a") as file:
+        file.write(f"{name}\n")
+    return {"name": name}

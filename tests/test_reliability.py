@@ -358,7 +358,7 @@ def test_metrics_index_has_ordinary_permissions_and_no_stray_temporaries(tmp_pat
                                                           "metrics.json"]  # fmt: skip
 
 
-def test_the_convergence_study_resumes(tmp_path, monkeypatch):
+def test_the_convergence_study_resumes(tmp_path, monkeypatch, capfd):
     arguments = dict(
         scenario=Scenario(duration=0.05),
         out=tmp_path,
@@ -367,6 +367,8 @@ def test_the_convergence_study_resumes(tmp_path, monkeypatch):
         reference=("runge_kutta3", 1e-4),
         sets=("paper",),
         options=QUIET,
+        # In this process, where Simulate is replaced below.
+        workers=1,
     )
     first = convergence.run(**arguments)
 
@@ -375,6 +377,15 @@ def test_the_convergence_study_resumes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(convergence, "Simulate", no_simulation)
     assert convergence.run(**arguments) == first
+    # The index, unreadable, is rebuilt from the engine's store of records.
+    folder = tmp_path / "convergence"
+    index = json.loads((folder / "metrics.json").read_text())
+    assert len(index) == 6 * 2
+    (folder / "metrics.json").write_text("{garbage")
+    capfd.readouterr()
+    assert run_store.LoadMetrics(folder) == index
+    warnings = capfd.readouterr().err.splitlines()
+    assert len(warnings) == 1 and "metrics.json" in warnings[0], warnings
 
 
 def test_figures_and_tables_are_written_atomically(tmp_path, monkeypatch):

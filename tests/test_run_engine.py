@@ -2,15 +2,17 @@
 sizes, failures and dead workers recorded, store and resume, validation."""
 
 import concurrent.futures
+import dataclasses
 import json
 import math
 import os
+import time
 
 import numpy as np
 import pytest
 
 from studies import run_store
-from studies.run_engine import RunTasks, Task
+from studies.run_engine import RunTasks, Task, _Progress
 
 
 def Strip(records):
@@ -184,6 +186,66 @@ def test_progress_line(capsys):
     assert len(lines) <= 10
 
 
+def test_the_costliest_tasks_run_first(tmp_path):
+    costs = {"a": 1.0, "b": 5.0, "c": 3.0, "d": 5.0, "e": 0.5}
+    tasks = [
+        Task(name, "engine_tasks:Stamp", {"folder": str(tmp_path), "name": name},
+             cost=cost)
+        for name, cost in costs.items()
+    ]  # fmt: skip
+    records = RunTasks(tasks, workers=1, progress=False)
+    # Returned in the order given, run costliest first (equal costs in order).
+    assert list(records) == list(costs)
+    order = (tmp_path / "order").read_text().split()
+    assert order == ["b", "d", "c", "a", "e"]
+    # The cost is no part of the identity: a stored record is reused whatever
+    # cost its task now carries.
+    store = tmp_path / "store"
+    RunTasks(tasks, store=store, workers=1, progress=False)
+    cheap = [dataclasses.replace(task, cost=1.0) for task in tasks]
+    again = RunTasks(cheap, store=store, workers=1, progress=False)
+    assert all(record["reused"] for record in again.values())
+
+
+def Record(key, wall, *, reused=False, status="ok"):
+    return {"key": key, "status": status, "result": None, "error": None,
+            "wall_seconds": wall, "reused": reused}  # fmt: skip
+
+
+def test_time_left_is_the_cost_weighted_rate_counted_down():
+    costs = {"old": 10.0, "a": 1.0, "b": 3.0, "c": 6.0, "d": 6.0}
+    bar = _Progress("x", costs, parallel=2, enabled=False)
+    assert bar.Remaining() == math.inf
+    # A reused record tells nothing of the rate.
+    bar.Add(Record("old", 1000.0, reused=True))
+    assert bar.Remaining() == math.inf
+    bar.Add(Record("a", 2.0))  # 2 s per unit of cost
+    at = bar._estimated_at
+    assert bar.Remaining(at) == pytest.approx(2.0 * (3 + 6 + 6) / 2)
+    # Counted down while no run ends, never below zero.
+    assert bar.Remaining(at + 5.0) == pytest.approx(15.0 - 5.0)
+    assert bar.Remaining(at + 100.0) == 0.0
+    bar.Add(Record("b", 10.0, status="failed"))  # (2 + 10) / (1 + 3) s per cost
+    assert bar.Remaining(bar._estimated_at) == pytest.approx(3.0 * 12 / 2)
+    bar.Add(Record("c", 18.0))  # one run left: one worker on it
+    assert bar.Remaining(bar._estimated_at) == pytest.approx(3.0 * 6 / 1)
+    assert (bar.done, bar.failed, bar.reused) == (4, 1, 1)
+    bar.Add(Record("d", 18.0))
+    assert bar.Remaining() == 0.0
+    assert bar.Line().startswith("x: 5/5 done, 1 failed, 1 reused, ")
+
+
+def test_the_progress_line_is_printed_while_no_run_ends(capsys):
+    bar = _Progress("x", {"a": 1.0}, parallel=1, enabled=True, heartbeat=0.1)
+    bar.Start()
+    time.sleep(0.45)
+    bar.Close()
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) >= 3, lines
+    assert lines[0].startswith("x: 0/1 done, 0 failed, 0 reused, ")
+    assert lines[0].endswith("about ? s left")
+
+
 def test_a_drake_diagram_built_in_the_workers():
     tasks = [
         Task(
@@ -212,6 +274,9 @@ def test_a_drake_diagram_built_in_the_workers():
         (lambda: Task("a", "m:f", {"x": [1, {2}]}), r"arguments\['x'\]\[1\]"),
         (lambda: Task("a", "m:f", {"x": math.nan}), "not finite"),
         (lambda: Task("a", "m:f", [1]), r"\[1\]"),
+        (lambda: Task("a", "m:f", {}, cost=0.0), "cost=0.0"),
+        (lambda: Task("a", "m:f", {}, cost=math.inf), "cost=inf"),
+        (lambda: Task("a", "m:f", {}, cost=True), "cost=True"),
     ],
 )
 def test_bad_tasks_are_refused(make, match):

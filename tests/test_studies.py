@@ -13,6 +13,7 @@ import pytest
 from diagrams.scenario import Scenario
 from studies import common, comparison, convergence, fixed_time, spatial
 from studies.common import RunOptions
+from studies.run_engine import RunTasks
 
 QUIET = RunOptions(progress=False)
 
@@ -165,6 +166,53 @@ def test_convergence_smoke(tmp_path):
     for stem in ("convergence", "convergence_broad", "convergence_spatial"):
         assert (folder / "tables" / f"{stem}.md").exists()
     assert (folder / "figures" / "convergence.png").exists()
+
+
+def test_convergence_records_do_not_depend_on_the_workers_and_resume(tmp_path):
+    """One run at two accuracies, through the run engine serially and on two
+    worker processes: the same records, those of the study's simulation in this
+    process; a second call computes nothing."""
+    simulations = [
+        s
+        for s in convergence.Simulations(
+            Scenario(duration=0.1),
+            schemes=("runge_kutta3",),
+            accuracies=(1e-3,),
+            reference=("runge_kutta3", 1e-5),
+            sets=("paper",),
+        )
+        if s.name == "case1_robust"
+    ]
+    assert [s.setting for s in simulations] == [
+        "runge_kutta3@1e-05", "runge_kutta3@0.001"]  # fmt: skip
+    tasks = convergence.SimulationTasks(simulations)
+
+    def Metrics(records):
+        return {key: {k: v for k, v in r["result"].items() if k != "wall_seconds"}
+                for key, r in records.items()}  # fmt: skip
+
+    serial = RunTasks(tasks, store=tmp_path / "serial", workers=1, progress=False)
+    parallel = RunTasks(tasks, store=tmp_path / "two", workers=2, progress=False)
+    for records in (serial, parallel):
+        assert all(r["status"] == "ok" and not r["reused"] for r in records.values())
+    assert Metrics(parallel) == Metrics(serial)
+    # The two accuracies give different runs (the comparison can fail).
+    low, high = (serial[s.key]["result"] for s in simulations)
+    assert low["integrator"]["steps"] > high["integrator"]["steps"]
+    # What the study computed before the engine: the simulation in this process.
+    simulation = simulations[1]
+    result = common.Simulate(
+        "x", simulation.scenario, options=RunOptions(progress=False, warn=False)
+    )
+    direct = json.loads(json.dumps(common.MetricsRecord(result, simulation.scenario)))
+    direct.pop("wall_seconds")
+    engine = dict(Metrics(parallel)[simulation.key])
+    assert engine.pop("run")["name"] == simulation.run_name
+    assert engine == direct
+    # Resumed from the store: nothing computed, the same records.
+    again = RunTasks(tasks, store=tmp_path / "two", workers=2, progress=False)
+    assert all(r["reused"] for r in again.values())
+    assert again == {k: {**r, "reused": True} for k, r in parallel.items()}
 
 
 def test_the_broad_set_is_what_it_says():
