@@ -328,6 +328,7 @@ class _Progress:
         self._cost_left = sum(costs.values())
         self._wall = self._run_cost = 0.0
         self._estimate, self._estimated_at = math.inf, self._start
+        self._printed_done = -1
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._ticker = None
@@ -391,6 +392,7 @@ class _Progress:
         else:
             print(self.Line(), file=sys.stderr, flush=True)
         self._last = time.perf_counter()
+        self._printed_done = self.done
 
     def _Report(self) -> None:
         if not self._enabled:
@@ -412,7 +414,9 @@ class _Progress:
             self._ticker.join()
         if self._enabled:
             with self._lock:
-                self._Print(final=True)
+                # Off a terminal, the last line may already say it all.
+                if self._tty or self._printed_done != self.done:
+                    self._Print(final=True)
 
 
 # Running.
