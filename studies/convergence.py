@@ -243,15 +243,20 @@ _SCHEME_COST = {
 }
 #: A spatial run's evaluation costs several times a planar one's.
 _SET_COST = {"paper": 1.0, "broad": 1.0, "spatial": 4.0}
+#: Runs whose events make a simulated second costlier: the first 3 s at RK3
+#: 1e-6 took 26 and 3.1 times the CPU time of moving_reference_pd_like.
+_RUN_COST = {"past_observer_condition_robust": 20.0,
+             "near_observer_condition_robust": 3.0}  # fmt: skip
 
 
-def ExpectedCost(which: str, scenario: Scenario) -> float:
-    """The relative wall time of simulating `scenario` in set `which` (it only
-    orders the runs and weighs the estimate of the time left)."""
+def ExpectedCost(which: str, name: str, scenario: Scenario) -> float:
+    """The relative wall time of simulating `scenario` as run `name` of set
+    `which` (it only orders the runs and weighs the estimate of the time left)."""
     config = scenario.simulator_config
     stages, growth = _SCHEME_COST.get(config.integration_scheme, (4.0, 0.25))
     steps = 17.0 + 1.05 * config.accuracy**-growth
-    return _SET_COST[which] * scenario.duration * stages * steps
+    factor = _SET_COST[which] * _RUN_COST.get(name, 1.0)
+    return factor * scenario.duration * stages * steps
 
 
 def SimulateRecord(
@@ -353,7 +358,9 @@ def SimulationTasks(
                     "run_key": identity.key,
                     "max_wall": max_wall,
                 },
-                cost=ExpectedCost(simulation.which, simulation.scenario),
+                cost=ExpectedCost(
+                    simulation.which, simulation.name, simulation.scenario
+                ),
             )
         )
     return tasks
