@@ -388,6 +388,24 @@ def test_the_convergence_study_resumes(tmp_path, monkeypatch, capfd):
     assert len(warnings) == 1 and "metrics.json" in warnings[0], warnings
 
 
+def test_a_convergence_simulation_stopped_by_max_wall_stops_the_study(tmp_path):
+    arguments = dict(
+        scenario=Scenario(duration=0.05),
+        out=tmp_path,
+        schemes=("runge_kutta3",),
+        accuracies=(1e-3,),
+        reference=("runge_kutta3", 1e-4),
+        sets=("paper",),
+        workers=1,
+    )
+    with pytest.raises(common.RunStoppedError, match="12 of 12 simulations failed"):
+        convergence.run(**arguments, options=RunOptions(progress=False, max_wall=1e-9))
+    # The stopped ones are run again (and end) without the limit.
+    summary = convergence.run(**arguments, options=QUIET)
+    assert [row["is_reference"] for row in summary["sets"]["paper"]["rows"]] == [
+        True, False]  # fmt: skip
+
+
 def test_figures_and_tables_are_written_atomically(tmp_path, monkeypatch):
     """A write that dies half-way keeps the previous table and figure whole."""
     import matplotlib.pyplot as plt
