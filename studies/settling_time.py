@@ -626,7 +626,9 @@ def run(
         closed_loop_tasks = settling_closed_loop.ClosedLoopTasks(
             quick=size.closed_loop_quick
         )
-    records = RunTasks(tasks + closed_loop_tasks, label="settling time", **common)
+    # The closed loop's runs, the costliest (up to minutes each), first: no
+    # worker is left with one of them at the end.
+    records = RunTasks(closed_loop_tasks + tasks, label="settling time", **common)
     failed = [k for k, r in records.items() if r["status"] != "ok"]
     sweep = SummarizeSweep(records)
     worst = {
