@@ -3,6 +3,13 @@
 #   make test        set up .venv, lint, run the whole test suite on every core
 #   make test-fast   the same without the tests marked slow
 #   make wheel-check build the wheel, install it in a fresh venv, import and run it
+# The studies beyond `make reproduce` run on every core (python -m studies.<study>
+# --workers N for fewer) and resume where they stopped:
+#   make convergence  numerical convergence (OUT/convergence)
+#   make settling     the settling-time sweep (OUT/settling_time)
+#   make monte-carlo  1000 runs of the Monte Carlo study (OUT/monte_carlo)
+#   make benchmark    the benchmark (OUT/benchmark)
+#   make docs         the pages' generated tables and figures from OUT
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -13,7 +20,8 @@ OUT ?= output
 JOBS ?= auto
 PYTEST := MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist loadgroup
 
-.PHONY: setup reproduce test test-fast wheel-check lint benchmark docs clean
+.PHONY: setup reproduce test test-fast wheel-check lint benchmark convergence \
+	settling monte-carlo docs clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +51,15 @@ wheel-check: setup
 
 benchmark: setup
 	$(BIN)/python -m studies.benchmark --out $(OUT)/benchmark
+
+convergence: setup
+	$(BIN)/python -m studies.convergence --out $(OUT)
+
+settling: setup
+	$(BIN)/python -m studies.settling_time --out $(OUT)
+
+monte-carlo: setup
+	$(BIN)/python -m studies.monte_carlo --runs 1000 --seed 1 --out $(OUT)
 
 # Rewrites the generated tables of README.md and docs/*.md from the studies'
 # outputs in $(OUT) and copies their figures to docs/figures (what is missing is

@@ -360,7 +360,7 @@ def test_metrics_index_has_ordinary_permissions_and_no_stray_temporaries(tmp_pat
 
 
 @pytest.mark.slow
-def test_the_convergence_study_resumes(tmp_path, monkeypatch):
+def test_the_convergence_study_resumes(tmp_path, monkeypatch, capfd):
     arguments = dict(
         scenario=Scenario(duration=0.05),
         out=tmp_path,
@@ -369,6 +369,8 @@ def test_the_convergence_study_resumes(tmp_path, monkeypatch):
         reference=("runge_kutta3", 1e-4),
         sets=("paper",),
         options=QUIET,
+        # In this process, where Simulate is replaced below.
+        workers=1,
     )
     first = convergence.run(**arguments)
 
@@ -377,6 +379,33 @@ def test_the_convergence_study_resumes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(convergence, "Simulate", no_simulation)
     assert convergence.run(**arguments) == first
+    # The index, unreadable, is rebuilt from the engine's store of records.
+    folder = tmp_path / "convergence"
+    index = json.loads((folder / "metrics.json").read_text())
+    assert len(index) == 6 * 2
+    (folder / "metrics.json").write_text("{garbage")
+    capfd.readouterr()
+    assert run_store.LoadMetrics(folder) == index
+    warnings = capfd.readouterr().err.splitlines()
+    assert len(warnings) == 1 and "metrics.json" in warnings[0], warnings
+
+
+def test_a_convergence_simulation_stopped_by_max_wall_stops_the_study(tmp_path):
+    arguments = dict(
+        scenario=Scenario(duration=0.05),
+        out=tmp_path,
+        schemes=("runge_kutta3",),
+        accuracies=(1e-3,),
+        reference=("runge_kutta3", 1e-4),
+        sets=("paper",),
+        workers=1,
+    )
+    with pytest.raises(common.RunStoppedError, match="12 of 12 simulations failed"):
+        convergence.run(**arguments, options=RunOptions(progress=False, max_wall=1e-9))
+    # The stopped ones are run again (and end) without the limit.
+    summary = convergence.run(**arguments, options=QUIET)
+    assert [row["is_reference"] for row in summary["sets"]["paper"]["rows"]] == [
+        True, False]  # fmt: skip
 
 
 def test_figures_and_tables_are_written_atomically(tmp_path, monkeypatch):
