@@ -24,6 +24,10 @@ __all__ = [
     "ObserverConditionViolations",
     "AnalyzeRun",
     "AnalyzeContext",
+    "BRIEF_VIOLATION_SECONDS",
+    "ObserverViolationKind",
+    "SustainedViolations",
+    "DescribeViolations",
 ]
 
 #: Settling-time thresholds (rad) that AnalyzeRun reports, by name.

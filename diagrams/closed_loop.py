@@ -83,6 +83,26 @@ from systems.reduced_model_factory import LoadReducedModel, MakeReducedModel
 from systems.sensor_model import SensorModel
 from systems.tracking_metrics import TrackingMetrics
 
+__all__ = [
+    "ClosedLoop",
+    "InitialPlantState",
+    "PlantPorts",
+    "Monitors",
+    "AddPlant",
+    "AddSources",
+    "AddSensor",
+    "AddActuatorModel",
+    "AddActuation",
+    "AddMonitors",
+    "LoggedPorts",
+    "AddLoggers",
+    "AddClosedLoop",
+    "MakeClosedLoop",
+    "SimulationResult",
+    "AdvanceInPhases",
+    "SimulateClosedLoop",
+]
+
 
 @dataclasses.dataclass
 class ClosedLoop:

@@ -102,6 +102,9 @@ __all__ = [
     "CONTROLLER_INPUTS",
     "TORQUE_OUTPUTS",
     "ControllerTorqueOutput",
+    "CONTROL_CONFIGS",
+    "ControllerConfig",
+    "SetInitialControllerState",
 ]
 
 

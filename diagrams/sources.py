@@ -26,6 +26,10 @@ __all__ = [
     "AddExternalDisturbance",
     "AddDesiredTrajectory",
     "MoveProfile",
+    "CONTINUITY_TOLERANCE",
+    "CheckDesiredTrajectory",
+    "HeldTrajectory",
+    "AddDesiredTrajectorySource",
 ]
 
 

@@ -6,6 +6,12 @@ import sys
 import textwrap
 from pathlib import Path
 
+__all__ = [
+    "StudyProg",
+    "HelpFormatter",
+    "StudyParser",
+]
+
 
 def StudyProg(argv0: str | None = None) -> str | None:
     """The command that runs the script `argv0` (default sys.argv[0]): "python

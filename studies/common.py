@@ -31,7 +31,43 @@ from studies.run_engine import FormatSeconds
 from studies.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics, Warn
 from systems.arguments import IsFinitePositive
 
-__all__ = ["Jsonable", "PrepareOutputFolder", "UpdateMetrics"]
+__all__ = [
+    "Jsonable",
+    "PrepareOutputFolder",
+    "UpdateMetrics",
+    "DEFAULT_OUT",
+    "SCENARIOS_YAML",
+    "RUN_ARRAYS",
+    "DETAIL",
+    "RunOptions",
+    "DEFAULT_OPTIONS",
+    "RunStoppedError",
+    "NamedScenarios",
+    "LoadNamedScenario",
+    "ParseOverride",
+    "Overrides",
+    "AddScenarioArguments",
+    "STUDY_EPILOG",
+    "ParseArguments",
+    "RunFromCommandLine",
+    "CommandLineErrors",
+    "LoadStudyScenario",
+    "ScenarioLabel",
+    "CaseScenario",
+    "ProgressReporter",
+    "Simulate",
+    "RunArrays",
+    "MetricsRecord",
+    "LoadMetrics",
+    "Identify",
+    "RunAndSave",
+    "Animate",
+    "Verify",
+    "LoadRun",
+    "ReportReplacedFigures",
+    "ReportExpected",
+    "WriteStudyOutputs",
+]
 
 #: Where the studies write unless told otherwise (git ignores it).
 DEFAULT_OUT = Path("output")

@@ -30,7 +30,16 @@ from studies.figures import (
 )
 from studies.tables import WriteTable
 
-__all__ = ["RUNS", "WriteFigures", "WriteTables", "run", "main"]
+__all__ = [
+    "RUNS",
+    "WriteFigures",
+    "WriteTables",
+    "run",
+    "main",
+    "FIGURES",
+    "TABLES",
+    "Runs",
+]
 
 RUNS = {f"case1_{controller}": controller for controller in CONTROLLERS}
 

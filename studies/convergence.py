@@ -56,6 +56,7 @@ from diagrams.scenario import (
     Scenario,
 )
 from studies import comparison, fixed_time, run_store, spatial
+from studies.command_line import StudyParser
 from studies.common import (
     DEFAULT_OPTIONS,
     DEFAULT_OUT,
@@ -75,6 +76,38 @@ from studies.common import (
 from studies.figures import SaveFigure
 from studies.run_engine import FormatSeconds, RunTasks, Task
 from studies.tables import WriteTable
+
+__all__ = [
+    "SCHEMES",
+    "ACCURACIES",
+    "BROAD_ACCURACIES",
+    "REFERENCE",
+    "TOLERANCE",
+    "ZERO_ERROR",
+    "RUNS",
+    "MOVING_REFERENCE",
+    "BROAD_RUNS",
+    "SPATIAL_ACCURACIES",
+    "SPATIAL_REFERENCE",
+    "SETS",
+    "BroadScenario",
+    "SetScenarios",
+    "Deviation",
+    "TASK_FUNCTION",
+    "ExpectedCost",
+    "SimulateRecord",
+    "Simulation",
+    "Simulations",
+    "SimulationTasks",
+    "run",
+    "Summarize",
+    "StudySetting",
+    "WriteConvergenceTables",
+    "WriteConvergenceFigure",
+    "ParseArguments",
+    "Report",
+    "main",
+]
 
 SCHEMES = ("runge_kutta3", "bogacki_shampine3", "runge_kutta5")
 ACCURACIES = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
@@ -633,7 +666,7 @@ def _Positive(text: str) -> float:
 
 
 def ParseArguments(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = StudyParser(__doc__)
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, help="output folder (default: output)"
     )
@@ -677,6 +710,7 @@ def ParseArguments(argv=None) -> argparse.Namespace:
         default=None,
         metavar="SECONDS",
         help="stop a simulation that takes longer than this wall-clock time "
+        "(default: no limit) "
         "(the study then fails, keeping the others)",
     )
     parser.add_argument(

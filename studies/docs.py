@@ -18,7 +18,6 @@ file and the line, before any file is written. Every file is written
 atomically (studies.run_store.WriteAtomically), and only if it changes.
 """
 
-import argparse
 import contextlib
 import csv
 import dataclasses
@@ -29,7 +28,35 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from studies.command_line import StudyParser
 from studies.run_store import WriteAtomically
+
+__all__ = [
+    "ROOT",
+    "DEFAULT_FIGURES",
+    "START",
+    "START_PREFIX",
+    "END",
+    "FENCE",
+    "DocsError",
+    "MissingSourceError",
+    "BuildHeadline",
+    "BuildConvergenceOverview",
+    "BuildClosedLoopSettling",
+    "BuildEngineOverhead",
+    "BuildBenchmark",
+    "Region",
+    "REGIONS",
+    "FIGURES",
+    "Span",
+    "FindRegions",
+    "Changed",
+    "Rewrite",
+    "DefaultDocs",
+    "CopyFigures",
+    "run",
+    "main",
+]
 
 #: The project's root (README.md, docs/).
 ROOT = Path(__file__).resolve().parents[1]
@@ -527,7 +554,7 @@ def run(
 def main(argv=None):
     from studies.common import CommandLineErrors
 
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = StudyParser(__doc__)
     parser.add_argument(
         "--out",
         type=Path,

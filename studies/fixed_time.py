@@ -23,7 +23,14 @@ from studies.common import (
 from studies.figures import CASE_STYLES, PlotTorques, PlotTracking, SaveFigure
 from studies.tables import WriteTable
 
-__all__ = ["RUNS", "WriteFigures", "WriteSettlingTable", "run", "main"]
+__all__ = [
+    "RUNS",
+    "WriteFigures",
+    "WriteSettlingTable",
+    "run",
+    "main",
+    "Runs",
+]
 
 RUNS = {f"{case}_robust": case for case in PAPER_CASES}
 

@@ -30,7 +30,17 @@ from studies.common import (
 )
 from studies.run_engine import FormatSeconds, RunTasks, Task
 
-__all__ = ["STUDIES", "PaperRuns", "SimulateRun", "Summary", "run", "main"]
+__all__ = [
+    "STUDIES",
+    "PaperRuns",
+    "SimulateRun",
+    "Summary",
+    "run",
+    "main",
+    "MAIN_FIGURES",
+    "MAIN_TABLES",
+    "SUMMARY_HEADER",
+]
 
 #: The studies of the main job, in the order they write their outputs.
 STUDIES = {

@@ -30,6 +30,16 @@ from studies.common import (
     WriteStudyOutputs,
 )
 
+__all__ = [
+    "DEFAULT_NAME",
+    "Controllers",
+    "Figures",
+    "Tables",
+    "run",
+    "EPILOG",
+    "main",
+]
+
 #: The name of the runs of a scenario from neither a file nor a named scenario.
 DEFAULT_NAME = "paper"
 

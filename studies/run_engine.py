@@ -57,6 +57,7 @@ __all__ = [
     "RunTasks",
     "run",
     "main",
+    "Cores",
 ]
 
 #: Bumped when the layout of a stored record changes (old files are then rerun).

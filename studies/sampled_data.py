@@ -35,6 +35,7 @@ __all__ = [
     "run",
     "WriteOutputs",
     "main",
+    "Runs",
 ]
 
 RATES = (1000, 200)

@@ -77,6 +77,7 @@ __all__ = [
     "WriteTables",
     "run",
     "main",
+    "Runs",
 ]
 
 MODES = ("free_flying", "free_floating")

@@ -50,6 +50,7 @@ __all__ = [
     "Describe",
     "RecordVerification",
     "main",
+    "BRUTE_FORCE_STEPS",
 ]
 
 #: Default seconds checked and brute-force step (s).

@@ -17,6 +17,7 @@ SCRIPTS = sorted(
     path.stem
     for path in STUDIES.glob("*.py")
     if "\ndef main(" in path.read_text(encoding="utf-8")
+    or "\nfrom studies.reproduce import main\n" in path.read_text(encoding="utf-8")
 )
 
 
@@ -40,7 +41,14 @@ def _Parser(monkeypatch, script: str) -> argparse.ArgumentParser:
 
 
 def test_the_scripts_are_found():
-    assert {"__main__", "comparison", "run", "verify", "monte_carlo"} <= set(SCRIPTS)
+    assert {
+        "__main__",
+        "reproduce",
+        "comparison",
+        "run",
+        "verify",
+        "monte_carlo",
+    } <= set(SCRIPTS)
 
 
 @pytest.mark.parametrize("script", SCRIPTS)

@@ -11,12 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("diagrams", "systems", "models", "studies")
 #: Modules whose __all__ is still to be written (or completed).
-PENDING = {
-    "diagrams.closed_loop",
-    "studies.__main__",
-    "studies.common",
-    "studies.convergence",
-}
+PENDING: set[str] = set()
 
 
 def _Modules() -> list[tuple[str, Path]]:
