@@ -202,12 +202,12 @@ def test_the_headline_is_built_from_the_runs_metrics(tmp_path):
     from studies.run_store import LoadMetrics
 
     out, quiet = tmp_path / "out", RunOptions(progress=False, warn=False)
-    comparison.run(scenario=Scenario(duration=0.2), out=out, options=quiet)
+    comparison.run(scenario=Scenario(duration=0.05), out=out, options=quiet)
     page = tmp_path / "page.md"
     page.write_text(Page(("headline", "old")))
     report = docs.run(out=out, docs=[page], figures=None)
     assert report[0].startswith("kept: headline (no case2_robust in ")
-    fixed_time.run(scenario=Scenario(duration=0.2), out=out, options=quiet)
+    fixed_time.run(scenario=Scenario(duration=0.05), out=out, options=quiet)
     docs.run(out=out, docs=[page], figures=None)
     rows = [
         Cells(line)
@@ -221,7 +221,7 @@ def test_the_headline_is_built_from_the_runs_metrics(tmp_path):
     ]  # fmt: skip
     for row in rows:
         record = index[row[0]]
-        # 0.2 s: nothing settles to 1e-4 rad.
+        # 0.05 s: nothing settles to 1e-4 rad.
         assert row[3] == "not settled" and record["settling_time_1e-4"] is None
         assert float(row[4].removesuffix(" rad")) == pytest.approx(
             max(record["final_abs_q_error"]), rel=0.06

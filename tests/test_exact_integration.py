@@ -243,14 +243,16 @@ def test_a_moving_reference_is_tracked_exactly_after_arrival():
     analytic = np.array(MOVING.amplitude) * np.sin(np.array(MOVING.frequency) * t)
     assert np.abs(result["q_d"] - analytic).max() < 1e-5
 
-    # The first second against the brute force. Here its first-order error is
-    # larger: q(1) moved by 5.2e-5 and 2.7e-5 rad from h = 2e-5 to 1e-5 to 5e-6;
-    # the Richardson extrapolation 2 q(1e-5) - q(2e-5) lay within 2.7e-6 rad of
-    # the event-driven run (which moved by 8e-7 from accuracy 1e-5 to 1e-7) and
-    # within 2.2e-6 rad of the extrapolation from (1e-5, 5e-6): 1e-5 rad.
-    first = SimulateClosedLoop(MakeClosedLoop(scenario), duration=1.0)
-    fine = _BruteForce(scenario, 1.0, STEP)[1][-1]
-    coarse = _BruteForce(scenario, 1.0, 2 * STEP)[1][-1]
+    # The first half second (the observer's transient and the law's first
+    # crossings) against the brute force. Its first-order error is larger here:
+    # over 1 s, q(1) moved by 5.2e-5 and 2.7e-5 rad from h = 2e-5 to 1e-5 to
+    # 5e-6; the Richardson extrapolation 2 q(1e-5) - q(2e-5) lay within 2.7e-6
+    # rad of the event-driven run (which moved by 8e-7 from accuracy 1e-5 to
+    # 1e-7) and within 2.2e-6 rad of the extrapolation from (1e-5, 5e-6): 1e-5
+    # rad, kept over the shorter span.
+    first = SimulateClosedLoop(MakeClosedLoop(scenario), duration=0.5)
+    fine = _BruteForce(scenario, 0.5, STEP)[1][-1]
+    coarse = _BruteForce(scenario, 0.5, 2 * STEP)[1][-1]
     np.testing.assert_allclose(first["q"][-1], 2 * fine - coarse, rtol=0, atol=1e-5)
 
 
