@@ -1,7 +1,7 @@
 """Physical parameters of the paper's planar two-link free flyer (MODEL.md).
 
 The geometry reading (the paper shows it only as a figure) is documented in
-``models/README`` section of the project README and in each SDF file: with
+docs/model.md and in each SDF file: with
 e(phi) = [cos phi, sin phi] and absolute angles phi0 = q0, phi1 = q0 + q1,
 phi2 = q0 + q1 + q2,
 

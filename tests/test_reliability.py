@@ -1,5 +1,5 @@
 """What the studies guarantee after a crash, an edited model, a second process
-or a careless setting (README, "Reliability"): runs are self-describing and
+or a careless setting (docs/reliability.md): runs are self-describing and
 keyed by their inputs, written atomically, checked before reuse, and bad
 settings or folders are refused before anything is simulated."""
 

@@ -1,5 +1,5 @@
 """The closed-loop settling study (studies.settling_closed_loop): its task
-function against the README's case 1, the far observer start, the task list and
+function against docs/section4.md's case 1, the far observer start, the task list and
 the summary."""
 
 import numpy as np
@@ -18,7 +18,7 @@ def case1():
 
 @pytest.mark.xdist_group("case1")
 def test_case1_settling_time_matches_the_readme(case1):
-    # README, "Settling times of the robust controller": case 1, 7.038 s to 1e-4.
+    # docs/section4.md, the settling times: case 1, 7.038 s to 1e-4.
     assert case1["settling_time_1e-4"] == pytest.approx(7.038, abs=1e-3)
     assert case1["settling_time_1e-3"] == pytest.approx(6.611, abs=1e-3)
     assert case1["settled"] and case1["final_abs_q_error"] < 1e-15
@@ -27,7 +27,8 @@ def test_case1_settling_time_matches_the_readme(case1):
     assert case1["arrival_bands"][0] < 1e-4
     assert case1["arrival_time_lower"] < case1["arrival_time"]
     assert case1["settling_time_1e-4"] < case1["arrival_time"] < 8.0
-    # README: the observer's third coordinate slides from 34.85 ms; two leave
+    # docs/exact_integration.md: the observer's third coordinate slides from
+    # 34.85 ms; two leave
     # sliding briefly at 0.116 s (the observer's condition fails), so it has
     # converged for good only after that exit. The logs resolve the entry (the
     # step after an isolated event is short, systems/event_driven/isolation.py).

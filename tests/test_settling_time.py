@@ -21,7 +21,7 @@ from systems.fixed_time_laws import (
 P = FixedTimeObserverParameters()
 #: A rounded-up estimate of sup T (exact arrival) of the fixed-time law (18)
 #: with the paper's gains: the full sweep of python -m studies.settling_time
-#: finds 33.4 s (README_settling.md).
+#: finds 33.4 s (docs/settling_time.md).
 FIXED_TIME_SUPREMUM = 34.0
 
 

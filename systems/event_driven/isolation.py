@@ -20,7 +20,7 @@ isolated the zero, its event is handled at the next step's start and the limit
 costs one short step after it.) Drake isolates the zero to the same window, 0.01
 times the context's accuracy in seconds; the same witness functions and events
 act on the same solution. Only the integrator's steps before a zero change, so
-results move by their integration error (measured in the README). The limit
+results move by their integration error (docs/exact_integration.md). The limit
 only ever shortens a step. It does nothing in fixed-step mode, where the maximum
 step is the step.
 """
