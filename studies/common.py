@@ -66,6 +66,7 @@ __all__ = [
     "LoadRun",
     "ReportReplacedFigures",
     "ReportExpected",
+    "ObserverConditionLine",
     "WriteStudyOutputs",
 ]
 
@@ -616,13 +617,21 @@ def ReportReplacedFigures(out: Path, study: str, records: dict[str, dict]) -> No
 
 
 def ReportExpected(records: dict[str, dict], *, file=None) -> str | None:
-    """Says in one line (on stderr, or `file`) what the runs `records` (run
-    name -> record) recorded about the observer's condition: the brief
-    violations at the law's velocity-error crossings (expected, not warned
-    about: `diagrams.analysis.ObserverViolationKind`) and which runs had
-    sustained ones (warned about when they ran). Returns the line; None (and
-    nothing printed) if no run checks the condition (no event-driven robust
-    controller)."""
+    """Says `ObserverConditionLine(records)` on stderr (or `file`) and returns
+    it; None (and nothing printed) if no run checks the condition."""
+    line = ObserverConditionLine(records)
+    if line is not None:
+        print(line, file=sys.stderr if file is None else file, flush=True)
+    return line
+
+
+def ObserverConditionLine(records: dict[str, dict]) -> str | None:
+    """One line on what the runs `records` (run name -> record) recorded about
+    the observer's condition: the brief violations at the law's velocity-error
+    crossings (expected, not warned about:
+    `diagrams.analysis.ObserverViolationKind`) and which runs had sustained
+    ones (warned about when they ran). None if no run checks the condition (no
+    event-driven robust controller)."""
     checked = {
         name: record["observer_condition_violations"]
         for name, record in records.items()
@@ -664,7 +673,6 @@ def ReportExpected(records: dict[str, dict], *, file=None) -> str | None:
             f"{'; ' if brief else ''}sustained violations in {', '.join(sustained)}"
             " (see the warnings: the observer lost the disturbance there)"
         )
-    print(line, file=sys.stderr if file is None else file, flush=True)
     return line
 
 

@@ -13,7 +13,6 @@ studies.monte_carlo, studies.benchmark.
 """
 
 import argparse
-import io
 import math
 import sys
 import time
@@ -23,12 +22,13 @@ from diagrams.scenario import DumpScenario, LoadScenario, Scenario
 from studies import comparison, fixed_time, run_store, sampled_data, spatial
 from studies.common import (
     DEFAULT_OPTIONS,
-    ReportExpected,
+    ObserverConditionLine,
     RunAndSave,
     RunFromCommandLine,
     RunOptions,
 )
 from studies.run_engine import FormatSeconds, RunTasks, Task
+from studies.tables import MarkdownTable
 
 __all__ = [
     "STUDIES",
@@ -103,6 +103,8 @@ def _Headline(name: str, record: dict) -> list:
 
 
 def _Number(value) -> str:
+    if isinstance(value, str):
+        return value
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "n/a"
     return f"{value:.4g}"
@@ -118,20 +120,17 @@ SUMMARY_HEADER = [
 
 
 def Summary(
-    out: Path, records: dict[str, dict], walls: dict[str, float], *, condition=""
+    out: Path, rows: list[list], walls: dict[str, float], *, condition=None
 ) -> str:
-    """The main job's summary as Markdown: one row per run, what the runs say
-    of the observer's condition (`condition`, ReportExpected's line), the
-    figures and tables, and how long each part took."""
+    """The main job's summary as Markdown: the headline `rows` (one per run,
+    SUMMARY_HEADER's columns), what the runs say of the observer's condition
+    (`condition`, ObserverConditionLine's line), the figures and tables, and
+    how long each part took."""
     lines = [
         "# Section 4 of Yao (2022), the sampled-data and spatial studies",
         "",
-        "| " + " | ".join(SUMMARY_HEADER) + " |",
-        "|" + "---|" * len(SUMMARY_HEADER),
+        *MarkdownTable(SUMMARY_HEADER, rows, format=_Number),
     ]
-    for name, record in records.items():
-        row = _Headline(name, record)
-        lines.append("| " + " | ".join([row[0], *map(_Number, row[1:])]) + " |")
     if condition:
         lines += ["", condition[0].upper() + condition[1:] + "."]
     lines += ["", "Main figures:"]
@@ -194,22 +193,13 @@ def run(
             print(f"{label}: figures and tables written", file=sys.stderr, flush=True)
     walls["figures and tables"] = time.perf_counter() - drawing
     walls["total"] = time.perf_counter() - start
-    condition = io.StringIO()
-    ReportExpected(records, file=condition)
-    summary = Summary(out, records, walls, condition=condition.getvalue().strip())
+    rows = [_Headline(name, record) for name, record in records.items()]
+    condition = ObserverConditionLine(records)
+    summary = Summary(out, rows, walls, condition=condition)
     run_store.WriteAtomically(out / "summary.md", summary.encode())
+    document = {"header": SUMMARY_HEADER, "rows": rows, "wall_seconds": walls}
     run_store.WriteAtomically(
-        out / "summary.json",
-        (
-            run_store.Dumps(
-                {
-                    "header": SUMMARY_HEADER,
-                    "rows": [_Headline(n, r) for n, r in records.items()],
-                    "wall_seconds": walls,
-                }
-            )
-            + "\n"
-        ).encode(),
+        out / "summary.json", (run_store.Dumps(document) + "\n").encode()
     )
     print(summary, end="", flush=True)
     if failed:

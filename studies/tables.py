@@ -6,7 +6,7 @@ from pathlib import Path
 
 from studies.run_store import WriteAtomically
 
-__all__ = ["WriteTable"]
+__all__ = ["MarkdownTable", "WriteTable"]
 
 
 def _Format(value) -> str:
@@ -17,6 +17,16 @@ def _Format(value) -> str:
     return str(value)
 
 
+def MarkdownTable(header: list[str], rows: list[list], *, format=_Format) -> list[str]:
+    """The lines of a Markdown table: `header`, then each row's cells as
+    `format` writes them (default: 6 significant digits, n/a for None)."""
+    return [
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+        *("| " + " | ".join(format(x) for x in row) + " |" for row in rows),
+    ]
+
+
 def WriteTable(out: Path, stem: str, header: list[str], rows: list[list]) -> list[Path]:
     """out/<stem>.csv (full precision) and out/<stem>.md (6 significant digits),
     each written atomically."""
@@ -25,11 +35,7 @@ def WriteTable(out: Path, stem: str, header: list[str], rows: list[list]) -> lis
     writer = csv.writer(text)
     writer.writerow(header)
     writer.writerows([["" if x is None else x for x in row] for row in rows])
-    lines = [
-        "| " + " | ".join(header) + " |",
-        "|" + "---|" * len(header),
-        *("| " + " | ".join(_Format(x) for x in row) + " |" for row in rows),
-    ]
+    lines = MarkdownTable(header, rows)
     return [
         WriteAtomically(out / f"{stem}.csv", text.getvalue().encode()),
         WriteAtomically(out / f"{stem}.md", ("\n".join(lines) + "\n").encode()),

@@ -12,12 +12,11 @@ from studies import verify
 from studies.command_line import StudyProg
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
-#: Every script under studies/ with a main().
+#: Every script under studies/ that runs its main() (python -m studies.<name>).
 SCRIPTS = sorted(
     path.stem
     for path in STUDIES.glob("*.py")
-    if "\ndef main(" in path.read_text(encoding="utf-8")
-    or "\nfrom studies.reproduce import main\n" in path.read_text(encoding="utf-8")
+    if '\nif __name__ == "__main__":\n    main()' in path.read_text(encoding="utf-8")
 )
 
 
