@@ -10,6 +10,7 @@
 #   make monte-carlo  1000 runs of the Monte Carlo study (OUT/monte_carlo)
 #   make benchmark    the benchmark (OUT/benchmark)
 #   make docs         the pages' generated tables and figures from OUT
+#   make bit-identity BASE=REV  REV's runs against this tree's, bit for bit
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -21,7 +22,7 @@ JOBS ?= auto
 PYTEST := MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist loadgroup
 
 .PHONY: setup reproduce test test-fast wheel-check lint benchmark convergence \
-	settling monte-carlo docs clean
+	settling monte-carlo docs bit-identity clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -69,3 +70,7 @@ docs: setup
 
 clean:
 	rm -rf $(VENV) $(OUT)
+
+bit-identity: setup
+	@test -n "$(BASE)" || { echo "usage: make bit-identity BASE=REV"; exit 2; }
+	MPLBACKEND=Agg $(BIN)/python tests/bit_identity.py --base $(BASE)
