@@ -23,21 +23,14 @@ its change per sample by r_i T and a saturated torque never exceeds its limit.
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import (
-    Context,
-    DiscreteValues,
-    EventStatus,
-    InputPort,
-    LeafSystem,
-    OutputPort,
-)
+from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
 from systems.arguments import (
     IsFiniteNumber,
-    RequireFinitePositive,
     RequireNumberList,
-    RequirePerCoordinate,
+    RequireSampledModelArguments,
 )
+from systems.ports import DeclareSampledState
 
 __all__ = ["ActuatorParameters", "ActuatorFaultParameters", "ActuatorModel"]
 
@@ -146,18 +139,15 @@ class ActuatorModel(LeafSystem):
         fault: ActuatorFaultParameters,
     ):
         super().__init__()
-        if not (isinstance(size, int) and not isinstance(size, bool) and size > 0):
-            raise ValueError(f"size={size!r} must be a positive integer")
-        RequireFinitePositive("period", period, what="a finite number of seconds > 0")
         limits = dataclasses.replace(limits)
         fault = dataclasses.replace(fault)
-        n = self._n = size
-        RequirePerCoordinate(
-            n, torque_limit=limits.torque_limit, rate_limit=limits.rate_limit,
+        self._period = RequireSampledModelArguments(
+            size=size, period=period,
+            torque_limit=limits.torque_limit, rate_limit=limits.rate_limit,
             effectiveness=fault.effectiveness, bias=fault.bias, stuck=fault.stuck,
         )  # fmt: skip
+        n = self._n = size
         self.set_name("actuator_model")
-        self._period = float(period)
         self._limits, self._fault = limits, fault
         self._torque_limit = (
             np.asarray(limits.torque_limit, float) if limits.torque_limit else None
@@ -172,11 +162,10 @@ class ActuatorModel(LeafSystem):
         self._stuck = np.asarray(fault.stuck or [False] * n, bool)
         self._fault_on = fault.IsSet()
         self._tau_c = self.DeclareVectorInputPort("tau_c", n)
-        self._state = self.DeclareDiscreteState(2 * n + 1)
-        self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            self._period, self._period, self._Sample
-        )
+        self._state = DeclareSampledState(
+            self, size=2 * n + 1, period=self._period,
+            initial=self._InitialState, update=self._NextState,
+        )  # fmt: skip
         # The applied torque changes only where tau_c or the stage's state do
         # (at the samples): declared so, Drake keeps it over a step's
         # derivative evaluations instead of recomputing it at each.
@@ -227,20 +216,18 @@ class ActuatorModel(LeafSystem):
             self._fault.start_time - _TIME_TOLERANCE * self._period
         )
 
-    def _Initialize(self, context: Context, discrete_state: DiscreteValues):
+    def _InitialState(self, context: Context) -> np.ndarray:
         values = np.zeros(2 * self._n + 1)  # the stage at rest
         if self._FaultStarts(context.get_time()):
             values[-1] = 1.0  # stuck from the start: at the stage's rest torque 0
-        discrete_state.set_value(int(self._state), values)
-        return EventStatus.Succeeded()
+        return values
 
-    def _Sample(self, context: Context, discrete_state: DiscreteValues):
+    def _NextState(self, context: Context, values: np.ndarray) -> np.ndarray:
         n = self._n
-        values = context.get_discrete_state(self._state).value().copy()
+        values = values.copy()
         u = self._Limited(context)  # applied over the period ending now
         if values[-1] == 0.0 and self._FaultStarts(context.get_time()):
             values[n : 2 * n] = u
             values[-1] = 1.0
         values[:n] = u
-        discrete_state.set_value(int(self._state), values)
-        return EventStatus.Succeeded()
+        return values

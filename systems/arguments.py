@@ -16,6 +16,8 @@ __all__ = [
     "IsFiniteNumber",
     "IsFinitePositive",
     "RequireFinitePositive",
+    "RequireSamplingPeriod",
+    "RequireSampledModelArguments",
     "RequirePositiveFields",
     "RequireNumberList",
     "RequirePerCoordinate",
@@ -50,6 +52,26 @@ def RequireFinitePositive(
     if not IsFinitePositive(value):
         raise ValueError(f"{name}={value!r} must be {what}{hint}")
     return value
+
+
+def RequireSamplingPeriod(period) -> float:
+    """`period` as a float if it is a finite number of seconds > 0 (the sampling
+    period of a sampled-data system); else a ValueError naming the value."""
+    return float(
+        RequireFinitePositive("period", period, what="a finite number of seconds > 0")
+    )
+
+
+def RequireSampledModelArguments(*, size, period, **lists) -> float:
+    """The checks every sampled per-coordinate model (the sensor, the actuator)
+    makes of its arguments: `size` a positive integer, `period` a sampling
+    period (`RequireSamplingPeriod`) and each keyword list empty or of `size`
+    entries (`RequirePerCoordinate`). Returns the period as a float."""
+    if not (isinstance(size, int) and not isinstance(size, bool) and size > 0):
+        raise ValueError(f"size={size!r} must be a positive integer")
+    period = RequireSamplingPeriod(period)
+    RequirePerCoordinate(size, **lists)
+    return period
 
 
 def RequirePositiveFields(owner: str, **values) -> None:

@@ -52,10 +52,11 @@ the plant state.
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from systems.free_flying_plant import MakeFreeFlyingPlant
 from systems.reduced_dynamics import (
     ArmJoints,
+    MakeRpyBasePlant,
     RequireFreeFlyerPlant,
+    RequireRpyBase,
     _as_vector,
 )
 from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
@@ -80,13 +81,8 @@ class FreeFloatingReducedDynamics(ReducedModel):
     mode = "free_floating"
 
     def __init__(self, plant: MultibodyPlant):
-        base = RequireFreeFlyerPlant(plant, "FreeFloatingReducedDynamics")
-        if base.type_name() != "rpy_floating":
-            raise ValueError(
-                f"base joint {base.name()!r} is a {base.type_name()} joint; "
-                "FreeFloatingReducedDynamics needs an rpy_floating base (load the "
-                "model with base_joint_type='rpy')"
-            )
+        owner = "FreeFloatingReducedDynamics"
+        base = RequireRpyBase(RequireFreeFlyerPlant(plant, owner), owner)
         self._plant = plant
         self._base_joint = base
         self._bq = np.arange(base.position_start(), base.position_start() + 6)
@@ -107,11 +103,8 @@ class FreeFloatingReducedDynamics(ReducedModel):
 
     @staticmethod
     def FromSdf(sdf_path: str) -> "FreeFloatingReducedDynamics":
-        """Loads the SDF or URDF file `sdf_path` with an RpyFloatingJoint base
-        and reduces it."""
-        return FreeFloatingReducedDynamics(
-            MakeFreeFlyingPlant(sdf_path, base_joint_type="rpy").plant
-        )
+        """Loads the SDF or URDF file `sdf_path` (`MakeRpyBasePlant`), reduced."""
+        return FreeFloatingReducedDynamics(MakeRpyBasePlant(sdf_path))
 
     def plant(self) -> MultibodyPlant:
         return self._plant

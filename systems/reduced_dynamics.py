@@ -34,7 +34,13 @@ from pydrake.multibody.tree import Joint
 from systems.free_flying_plant import MakeFreeFlyingPlant
 from systems.reduced_model import LinearPlantMaps, ReducedModel, SelectorMatrix
 
-__all__ = ["RequireFreeFlyerPlant", "ArmJoints", "ReducedDynamics"]
+__all__ = [
+    "RequireFreeFlyerPlant",
+    "RequireRpyBase",
+    "MakeRpyBasePlant",
+    "ArmJoints",
+    "ReducedDynamics",
+]
 
 _SUPPORTED_BASE_JOINTS = ("planar", "rpy_floating")
 _FLOATING_JOINTS = _SUPPORTED_BASE_JOINTS + ("quaternion_floating",)
@@ -107,6 +113,25 @@ def RequireFreeFlyerPlant(plant, owner: str) -> Joint:
             "a free flyer, requires zero gravity"
         )
     return _find_base_joint(plant)
+
+
+def RequireRpyBase(base: Joint, owner: str) -> Joint:
+    """Returns `base` if it is an `RpyFloatingJoint` (`owner`, a reduced model
+    in roll-pitch-yaw base coordinates, needs one); else a ValueError saying how
+    to load the model."""
+    if base.type_name() != "rpy_floating":
+        raise ValueError(
+            f"base joint {base.name()!r} is a {base.type_name()} joint; "
+            f"{owner} needs an rpy_floating base (load the model with "
+            "base_joint_type='rpy')"
+        )
+    return base
+
+
+def MakeRpyBasePlant(sdf_path: str) -> MultibodyPlant:
+    """The finalized plant of the SDF or URDF file `sdf_path` with an
+    RpyFloatingJoint base (`MakeFreeFlyingPlant`)."""
+    return MakeFreeFlyingPlant(sdf_path, base_joint_type="rpy").plant
 
 
 def ArmJoints(plant: MultibodyPlant, base: Joint) -> tuple[list, list, list]:

@@ -7,6 +7,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from systems.disturbance_observer import FixedTimeDisturbanceObserver
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 from systems.reduced_model import ReducedModel
+from systems.robust_arguments import ValidatedRobustArguments
 from systems.tracking_controllers import FixedTimePDController
 
 __all__ = ["RobustFixedTimeController"]
@@ -15,6 +16,12 @@ __all__ = ["RobustFixedTimeController"]
 class RobustFixedTimeController(Diagram):
     """tau_c = tau(17) - M*(q) deltahat, deltahat from the observer (27) driven by
     tau_c itself (the torque actually applied).
+
+    .. pydrake_system::
+
+        name: RobustFixedTimeController
+        input_ports: [q, v, q_d, v_d, a_d]
+        output_ports: [tau_c, deltahat, vhat_e]
 
     Internally: a `FixedTimePDController` with a ``deltahat`` input whose output
     feeds the observer's ``tau`` input; the observer's state-only ``deltahat``
@@ -29,20 +36,6 @@ class RobustFixedTimeController(Diagram):
     204 steps, 0.9 s for that second) or the sampled-data
     `SampledRobustFixedTimeController` (1,000 steps, 0.7 s); in your own
     diagram both come from `diagrams.composition.AddTrackingController`.
-
-    .. pydrake_system::
-
-        name: RobustFixedTimeController
-        input_ports:
-        - q
-        - v
-        - q_d
-        - v_d
-        - a_d
-        output_ports:
-        - tau_c
-        - deltahat
-        - vhat_e
     """
 
     def __init__(
@@ -53,6 +46,9 @@ class RobustFixedTimeController(Diagram):
         observer_parameters: FixedTimeObserverParameters,
     ):
         super().__init__()
+        nominal, pd_parameters, observer_parameters = ValidatedRobustArguments(
+            nominal, pd_parameters, observer_parameters
+        )
         builder = DiagramBuilder()
         self._controller = builder.AddSystem(
             FixedTimePDController(

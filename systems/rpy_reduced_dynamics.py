@@ -33,8 +33,12 @@ pitch = +-pi/2 (E is not invertible there); states with |cos(pitch)| below
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from systems.free_flying_plant import MakeFreeFlyingPlant
-from systems.reduced_dynamics import ReducedDynamics, _as_vector
+from systems.reduced_dynamics import (
+    MakeRpyBasePlant,
+    ReducedDynamics,
+    RequireRpyBase,
+    _as_vector,
+)
 from systems.reduced_model import ReducedModel
 
 __all__ = [
@@ -98,13 +102,7 @@ class RpyReducedDynamics(ReducedModel):
 
     def __init__(self, plant: MultibodyPlant):
         self._reduced = ReducedDynamics(plant)
-        base = self._reduced.base_joint()
-        if base.type_name() != "rpy_floating":
-            raise ValueError(
-                f"base joint {base.name()!r} is a {base.type_name()} joint; "
-                "RpyReducedDynamics needs an rpy_floating base (load the model "
-                "with base_joint_type='rpy')"
-            )
+        RequireRpyBase(self._reduced.base_joint(), "RpyReducedDynamics")
         self._n = self._reduced.num_reduced()
         self._meaning = (
             f"[roll, pitch, yaw of the base, {self._n - 3} arm joint angles]"
@@ -112,11 +110,8 @@ class RpyReducedDynamics(ReducedModel):
 
     @staticmethod
     def FromSdf(sdf_path: str) -> "RpyReducedDynamics":
-        """Loads the SDF or URDF file `sdf_path` with an RpyFloatingJoint base
-        and reduces it."""
-        return RpyReducedDynamics(
-            MakeFreeFlyingPlant(sdf_path, base_joint_type="rpy").plant
-        )
+        """Loads the SDF or URDF file `sdf_path` (`MakeRpyBasePlant`), reduced."""
+        return RpyReducedDynamics(MakeRpyBasePlant(sdf_path))
 
     def plant(self) -> MultibodyPlant:
         return self._reduced.plant()

@@ -32,11 +32,7 @@ from pydrake.systems.framework import (
     OutputPort,
 )
 
-from systems.arguments import (
-    ObserverEstimateVector,
-    RequireFinitePositive,
-    ValidatedArgument,
-)
+from systems.arguments import ObserverEstimateVector, RequireSamplingPeriod
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
@@ -47,7 +43,8 @@ from systems.fixed_time_laws import (
 )
 from systems.nominal_terms import EvalFiniteInput
 from systems.ports import DeclareTrackingInputs
-from systems.reduced_model import ReducedModel, RequireReducedModel
+from systems.reduced_model import ReducedModel
+from systems.robust_arguments import ValidatedRobustArguments
 from systems.small_linalg import Solve
 
 __all__ = ["ImplicitObserverStep", "SampledRobustFixedTimeController"]
@@ -116,16 +113,8 @@ class SampledRobustFixedTimeController(LeafSystem):
     .. pydrake_system::
 
         name: SampledRobustFixedTimeController
-        input_ports:
-        - q
-        - v
-        - q_d
-        - v_d
-        - a_d
-        output_ports:
-        - tau_c
-        - deltahat
-        - vhat_e
+        input_ports: [q, v, q_d, v_d, a_d]
+        output_ports: [tau_c, deltahat, vhat_e]
     """
 
     def __init__(
@@ -137,18 +126,12 @@ class SampledRobustFixedTimeController(LeafSystem):
         period: float = 1e-3,
     ):
         super().__init__()
-        RequireReducedModel("nominal", nominal)
-        RequireFinitePositive("period", period, what="a finite number of seconds > 0")
+        self._nominal, self._pd, self._observer = ValidatedRobustArguments(
+            nominal, pd_parameters, observer_parameters
+        )
+        self._period = RequireSamplingPeriod(period)
         self.set_name("sampled_robust_fixed_time_controller")
-        self._nominal = nominal
-        self._pd = ValidatedArgument(
-            "pd_parameters", pd_parameters, FixedTimePDParameters
-        )
         self._exponents = self._pd.Exponents()
-        self._observer = ValidatedArgument(
-            "observer_parameters", observer_parameters, FixedTimeObserverParameters
-        )
-        self._period = float(period)
         n = self._n = nominal.num_reduced()
         self._q, self._v, self._q_d, self._v_d, self._a_d = DeclareTrackingInputs(
             self, n
@@ -159,19 +142,18 @@ class SampledRobustFixedTimeController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             self._period, self._period, self._Sample
         )
-        self._outputs = {
-            name: self.DeclareStateOutputPort(name, self._groups[k])
-            for k, name in ((2, "tau_c"), (1, "deltahat"), (0, "vhat_e"))
-        }
+        self._tau_c = self.DeclareStateOutputPort("tau_c", self._groups[2])
+        self._deltahat = self.DeclareStateOutputPort("deltahat", self._groups[1])
+        self.DeclareStateOutputPort("vhat_e", self._groups[0])
 
     def period(self) -> float:
         return self._period
 
     def get_tau_c_output_port(self) -> OutputPort:
-        return self._outputs["tau_c"]
+        return self._tau_c
 
     def get_deltahat_output_port(self) -> OutputPort:
-        return self._outputs["deltahat"]
+        return self._deltahat
 
     def get_q_input_port(self) -> InputPort:
         return self._q

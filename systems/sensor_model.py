@@ -23,22 +23,15 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import (
-    Context,
-    DiscreteValues,
-    EventStatus,
-    InputPort,
-    LeafSystem,
-    OutputPort,
-)
+from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
 from systems.arguments import (
     IsFiniteNumber,
-    RequireFinitePositive,
     RequireNumberList,
-    RequirePerCoordinate,
+    RequireSampledModelArguments,
 )
 from systems.last_value import LastValue
+from systems.ports import DeclareSampledState
 
 __all__ = [
     "DelaySamples",
@@ -174,17 +167,14 @@ class SensorModel(LeafSystem):
 
     def __init__(self, *, size: int, period: float, parameters: SensorParameters):
         super().__init__()
-        if not (isinstance(size, int) and not isinstance(size, bool) and size > 0):
-            raise ValueError(f"size={size!r} must be a positive integer")
-        RequireFinitePositive("period", period, what="a finite number of seconds > 0")
         p = self._parameters = dataclasses.replace(parameters)
-        n = self._n = size
-        RequirePerCoordinate(
-            n, q_noise_std=p.q_noise_std, v_noise_std=p.v_noise_std,
+        self._period = RequireSampledModelArguments(
+            size=size, period=period,
+            q_noise_std=p.q_noise_std, v_noise_std=p.v_noise_std,
             q_quantization=p.q_quantization, v_quantization=p.v_quantization,
         )  # fmt: skip
+        n = self._n = size
         self.set_name("sensor_model")
-        self._period = float(period)
         self._delay = DelaySamples(p.delay, self._period)
         zeros = [0.0] * n
         self._std = np.asarray((p.q_noise_std or zeros) + (p.v_noise_std or zeros))
@@ -198,11 +188,10 @@ class SensorModel(LeafSystem):
         self._v = self.DeclareVectorInputPort("v", n)
         self._fifo = None
         if self._delay > 0:
-            self._fifo = self.DeclareDiscreteState(2 * n * self._delay + 1)
-            self.DeclareInitializationDiscreteUpdateEvent(self._Fill)
-            self.DeclarePeriodicDiscreteUpdateEvent(
-                self._period, self._period, self._Shift
-            )
+            self._fifo = DeclareSampledState(
+                self, size=2 * n * self._delay + 1, period=self._period,
+                initial=self._Filled, update=self._Shifted,
+            )  # fmt: skip
         self._outputs = {
             name: self.DeclareVectorOutputPort(
                 name, n, lambda context, out, k=k: out.SetFromVector(
@@ -262,14 +251,9 @@ class SensorModel(LeafSystem):
                 x[block] = quantum * np.round(x[block] / quantum)
         return x
 
-    def _Fill(self, context: Context, discrete_state: DiscreteValues):
-        values = np.concatenate([np.tile(self._Current(context), self._delay), [1.0]])
-        discrete_state.set_value(int(self._fifo), values)
-        return EventStatus.Succeeded()
+    def _Filled(self, context: Context) -> np.ndarray:
+        return np.concatenate([np.tile(self._Current(context), self._delay), [1.0]])
 
-    def _Shift(self, context: Context, discrete_state: DiscreteValues):
-        values = context.get_discrete_state(self._fifo).value()
+    def _Shifted(self, context: Context, values: np.ndarray) -> np.ndarray:
         m = 2 * self._n
-        shifted = np.concatenate([self._Current(context), values[: -1 - m], [1.0]])
-        discrete_state.set_value(int(self._fifo), shifted)
-        return EventStatus.Succeeded()
+        return np.concatenate([self._Current(context), values[: -1 - m], [1.0]])

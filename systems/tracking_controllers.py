@@ -110,15 +110,8 @@ class FixedTimePDController(_ComputedTorqueController):
     .. pydrake_system::
 
         name: FixedTimePDController
-        input_ports:
-        - q
-        - v
-        - q_d
-        - v_d
-        - a_d
-        - deltahat
-        output_ports:
-        - tau
+        input_ports: [q, v, q_d, v_d, a_d, deltahat]
+        output_ports: [tau]
     """
 
     def __init__(
@@ -153,14 +146,8 @@ class SlidingModeController(_ComputedTorqueController):
     .. pydrake_system::
 
         name: SlidingModeController
-        input_ports:
-        - q
-        - v
-        - q_d
-        - v_d
-        - a_d
-        output_ports:
-        - tau
+        input_ports: [q, v, q_d, v_d, a_d]
+        output_ports: [tau]
     """
 
     def __init__(self, *, nominal: ReducedModel, parameters: SlidingModeParameters):
