@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
-from reference_equations import sig
+from reference_equations import (
+    PAPER_OBSERVER_GAINS,
+    PAPER_PD_GAINS,
+    ObserverRates,
+    PdLikeTorque,
+    RobustTorque,
+)
 
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
@@ -47,26 +53,11 @@ OBSERVER = FixedTimeObserverParameters()
 INPUTS = ("q", "v", "q_d", "v_d", "a_d")
 
 
-def _law(q_e, v_e):
-    return -(
-        0.4 * sig(q_e, 1 / 3)
-        + 0.8 * sig(v_e, 1 / 2)
-        + 0.1 * sig(q_e, 5 / 3)
-        + 0.2 * sig(v_e, 5 / 4)
+def _robust_torque(M, bias, q_e, v_e, a_d, deltahat):
+    """tau_c of (30) with the paper's gains."""
+    return RobustTorque(
+        M, PdLikeTorque(PAPER_PD_GAINS, M, bias, q_e, v_e, a_d), deltahat
     )
-
-
-def _observer_rates(M, bias, tau_c, vhat_e, deltahat, v_e, a_d):
-    """[vhat_e'; deltahat'] of (27) with the paper's gains, sgn taken directly."""
-    e = vhat_e - v_e
-    vhat_e_dot = (
-        np.linalg.solve(M, tau_c - bias)
-        + deltahat
-        - a_d
-        - 18 * (sig(e, 0.5) + sig(e, 1.5))
-    )
-    deltahat_dot = -27 * (0.5 * np.sign(e) + 2 * e + 1.5 * sig(e, 2))
-    return np.concatenate([vhat_e_dot, deltahat_dot])
 
 
 def _random_inputs(rng):
@@ -96,14 +87,16 @@ def test_robust_diagram_outputs_and_derivatives_are_equations_30_and_27():
             REFERENCE.CalcMassMatrix(x["q"]),
             REFERENCE.CalcBiasTerm(x["q"], x["v"]),
         )
-        tau_c = M @ (_law(q_e, v_e) + x["a_d"]) + bias - M @ deltahat
+        tau_c = _robust_torque(M, bias, q_e, v_e, x["a_d"], deltahat)
         np.testing.assert_allclose(
             dut.GetOutputPort("tau_c").Eval(context), tau_c, rtol=1e-10, atol=1e-12
         )
         # The observer is driven by tau_c itself.
         np.testing.assert_allclose(
             dut.EvalTimeDerivatives(context).CopyToVector(),
-            _observer_rates(M, bias, tau_c, vhat_e, deltahat, v_e, x["a_d"]),
+            ObserverRates(
+                PAPER_OBSERVER_GAINS, M, bias, tau_c, vhat_e, deltahat, v_e, x["a_d"]
+            ),
             rtol=1e-9,
             atol=1e-12,
         )
@@ -159,7 +152,7 @@ def test_hybrid_controller_in_free_mode_is_equations_30_and_27():
             REFERENCE.CalcMassMatrix(x["q"]),
             REFERENCE.CalcBiasTerm(x["q"], x["v"]),
         )
-        tau_c = M @ (_law(q_e, v_e) + x["a_d"]) + bias - M @ deltahat
+        tau_c = _robust_torque(M, bias, q_e, v_e, x["a_d"], deltahat)
         np.testing.assert_allclose(
             dut.GetOutputPort("tau_c").Eval(context), tau_c, rtol=1e-10, atol=1e-12
         )
@@ -169,7 +162,9 @@ def test_hybrid_controller_in_free_mode_is_equations_30_and_27():
         np.testing.assert_array_equal(dut.GetOutputPort("vhat_e").Eval(context), vhat_e)
         np.testing.assert_allclose(
             dut.EvalTimeDerivatives(context).CopyToVector(),
-            _observer_rates(M, bias, tau_c, vhat_e, deltahat, v_e, x["a_d"]),
+            ObserverRates(
+                PAPER_OBSERVER_GAINS, M, bias, tau_c, vhat_e, deltahat, v_e, x["a_d"]
+            ),
             rtol=1e-9,
             atol=1e-12,
         )

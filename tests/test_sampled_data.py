@@ -5,7 +5,10 @@ closed loop at 1 kHz against the continuous-time controller."""
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from reference_equations import sig
+from reference_equations import (
+    ObserverDisturbanceInjection,
+    ObserverVelocityInjection,
+)
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import Scenario
@@ -32,13 +35,13 @@ def test_implicit_step_solves_the_backward_euler_inclusion():
         e = vhat_next - v_e
         np.testing.assert_allclose(
             vhat_next,
-            vhat + T * (drift + dhat_next - 18 * (sig(e, 0.5) + sig(e, 1.5))),
+            vhat + T * (drift + dhat_next - ObserverVelocityInjection(P, e)),
             rtol=0,
             atol=1e-13,
         )
         np.testing.assert_allclose(
             dhat_next,
-            dhat - T * 27 * (0.5 * s + 2 * e + 1.5 * sig(e, 2)),
+            dhat - ObserverDisturbanceInjection(P, e, s, scale=T),
             rtol=0,
             atol=1e-15,
         )

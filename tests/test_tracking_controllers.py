@@ -3,7 +3,7 @@
 
 import numpy as np
 import pytest
-from reference_equations import sig
+from reference_equations import PAPER_PD_GAINS, PdLikeTorque, RobustTorque
 
 from models import PLANAR_NOMINAL_SDF
 from models.parameters import NOMINAL_PARAMETERS
@@ -50,13 +50,8 @@ def test_pd_controller_output_is_equation_17():
         x = _fix_random_inputs(dut, context, rng)
         q_e, v_e = x["q"] - x["q_d"], x["v"] - x["v_d"]
         M = REFERENCE.CalcMassMatrix(x["q"])
-        bracket = (
-            0.4 * sig(q_e, 1 / 3)
-            + 0.8 * sig(v_e, 1 / 2)
-            + 0.1 * sig(q_e, 5 / 3)
-            + 0.2 * sig(v_e, 5 / 4)
-        )
-        expected = -M @ bracket + M @ x["a_d"] + REFERENCE.CalcBiasTerm(x["q"], x["v"])
+        bias = REFERENCE.CalcBiasTerm(x["q"], x["v"])
+        expected = PdLikeTorque(PAPER_PD_GAINS, M, bias, q_e, v_e, x["a_d"])
         np.testing.assert_allclose(
             dut.get_output_port().Eval(context), expected, rtol=1e-10, atol=1e-12
         )
@@ -76,8 +71,10 @@ def test_compensated_pd_controller_is_equation_30():
             plain.GetInputPort(name).FixValue(plain_context, value)
         deltahat = rng.uniform(-1, 1, 3)
         dut.get_deltahat_input_port().FixValue(context, deltahat)
-        expected = plain.get_output_port().Eval(plain_context) - (
-            REFERENCE.CalcMassMatrix(x["q"]) @ deltahat
+        expected = RobustTorque(
+            REFERENCE.CalcMassMatrix(x["q"]),
+            plain.get_output_port().Eval(plain_context),
+            deltahat,
         )
         np.testing.assert_allclose(
             dut.get_output_port().Eval(context), expected, rtol=1e-10, atol=1e-12
