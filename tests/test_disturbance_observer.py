@@ -15,7 +15,11 @@ from pydrake.systems.primitives import (
     Multiplexer,
     Sine,
 )
-from reference_equations import sig
+from reference_equations import (
+    ObserverDisturbanceInjection,
+    ObserverRates,
+    ObserverVelocityInjection,
+)
 from scipy.integrate import solve_ivp
 
 from models import PLANAR_NOMINAL_SDF
@@ -65,15 +69,9 @@ def test_derivatives_are_equation_27_and_outputs_are_the_state():
         ):
             dut.GetInputPort(name).FixValue(context, value)
         dut.SetInitialEstimate(context, vhat_e=vhat_e, deltahat=deltahat)
-        e = vhat_e - (v - v_d)
         M, bias = REFERENCE.CalcMassMatrix(q), REFERENCE.CalcBiasTerm(q, v)
-        vhat_e_dot = (
-            np.linalg.solve(M, tau - bias)
-            + deltahat
-            - a_d
-            - 18.0 * (sig(e, 0.5) + sig(e, 1.5))
-        )
-        deltahat_dot = -27.0 * (0.5 * np.sign(e) + 2.0 * e + 1.5 * sig(e, 2.0))
+        rates = ObserverRates(PARAMETERS, M, bias, tau, vhat_e, deltahat, v - v_d, a_d)
+        vhat_e_dot, deltahat_dot = rates[:3], rates[3:]
         derivatives = dut.EvalTimeDerivatives(context).CopyToVector()
         np.testing.assert_allclose(derivatives[:3], vhat_e_dot, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(derivatives[3:], deltahat_dot, rtol=1e-12)
@@ -208,14 +206,13 @@ def _reference_arrival(t0, sign, *, deltatilde0=0.0, delta_rate=None, t_max=1.0)
     """Integrates (28) with sgn(vtilde) held at `sign` from (vtilde, deltatilde)
     = (0, deltatilde0) at t0 (SciPy DOP853, tolerances 1e-12) until the arrival
     sign * deltatilde -> 0; returns its time."""
-    mu1, mu2, g = PARAMETERS.mu1, PARAMETERS.mu2, PARAMETERS.gamma
 
     def rhs(t, x):
         e, d = x
         rate = 0.0 if delta_rate is None else delta_rate(t)
         return [
-            -mu1 * (sig(e, 0.5) + g * sig(e, 1.5)) + d,
-            -mu2 * (0.5 * sign + 2 * g * e + 1.5 * g * g * sig(e, 2.0)) - rate,
+            -ObserverVelocityInjection(PARAMETERS, e) + d,
+            -ObserverDisturbanceInjection(PARAMETERS, e, sign) - rate,
         ]
 
     def arrival(t, x):

@@ -6,6 +6,11 @@ TrackingMetrics derivatives."""
 import numpy as np
 import pytest
 from pydrake.systems.framework import BasicVector
+from reference_equations import (
+    ObserverDisturbanceInjection,
+    ObserverVelocityInjection,
+    PdLikeErrorAcceleration,
+)
 
 from models import PLANAR_NOMINAL_SDF, SPATIAL_NOMINAL_SDF
 from systems.fixed_time_laws import (
@@ -68,13 +73,11 @@ def test_memo_is_keyed_on_the_values_not_the_array_objects():
 def test_laws_are_the_elementwise_sig_expressions_bit_for_bit():
     rng = np.random.default_rng(1)
     pd, observer = FixedTimePDParameters(), FixedTimeObserverParameters()
-    a1, a2, b1, b2 = pd.Exponents()
-    g = observer.gamma
+    exponents = pd.Exponents()
     for _ in range(500):
         scale = 10.0 ** rng.uniform(-12, 1)
         q_e, v_e = rng.standard_normal(3) * scale, rng.standard_normal(3) * scale
-        expected = -(pd.k1 * sig(q_e, a1) + pd.k2 * sig(v_e, a2)
-                     + pd.h1 * sig(q_e, b1) + pd.h2 * sig(v_e, b2))  # fmt: skip
+        expected = PdLikeErrorAcceleration(pd, q_e, v_e, exponents=exponents, sig=sig)
         np.testing.assert_array_equal(
             CalcFixedTimePDAcceleration(pd, q_e, v_e), expected
         )
@@ -83,12 +86,11 @@ def test_laws_are_the_elementwise_sig_expressions_bit_for_bit():
             s = np.sign(v_e) if sign is None else sign
             np.testing.assert_array_equal(
                 velocity,
-                (period * observer.mu1) * (sig(v_e, 0.5) + g * sig(v_e, 1.5)),
+                ObserverVelocityInjection(observer, v_e, scale=period, sig=sig),
             )
             np.testing.assert_array_equal(
                 disturbance,
-                (period * observer.mu2)
-                * (0.5 * s + 2 * g * v_e + 1.5 * g * g * sig(v_e, 2.0)),
+                ObserverDisturbanceInjection(observer, v_e, s, scale=period, sig=sig),
             )
             np.testing.assert_array_equal(
                 CalcObserverDisturbanceInjection(observer, v_e, sign, period),

@@ -20,7 +20,13 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import EventStatus
-from reference_equations import sgn, sig
+from reference_equations import (
+    ObserverDisturbanceInjection,
+    ObserverVelocityInjection,
+    PdLikeErrorAcceleration,
+    TheoremOneExponents,
+    sgn,
+)
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import DesiredTrajectory, ExternalDisturbance, Scenario
@@ -99,8 +105,7 @@ def _BruteForce(scenario: Scenario, duration: float, step: float = STEP):
     nominal = _TrigonometricModel(NOMINAL_PARAMETERS)
     assert max(actual.fit_residual, nominal.fit_residual) < 1e-11
     pd, ob = scenario.fixed_time_pd, scenario.observer
-    a1 = pd.alpha1
-    a2, b1, b2 = 2 * a1 / (a1 + 1), 2 * a1 + 1, (2 * a1 + 1) / (a1 + 1)
+    exponents = TheoremOneExponents(pd.alpha1)
     dist, des = scenario.disturbance, scenario.desired.Resized(3)
 
     def Desired(t, i):
@@ -119,8 +124,7 @@ def _BruteForce(scenario: Scenario, duration: float, step: float = STEP):
             q_d, v_d, a_d[i] = Desired(t, i)
             q_e[i], v_e[i] = q[i] - q_d, v[i] - v_d
             d[i] = dist.amplitude[i] * math.cos(dist.frequency[i] * t) + dist.offset[i]
-            u[i] = -(pd.k1 * sig(q_e[i], a1) + pd.k2 * sig(v_e[i], a2)
-                     + pd.h1 * sig(q_e[i], b1) + pd.h2 * sig(v_e[i], b2))  # fmt: skip
+            u[i] = PdLikeErrorAcceleration(pd, q_e[i], v_e[i], exponents=exponents)
         Mn, Cn = nominal.Terms(q, v)
         Ma, Ca = actual.Terms(q, v)
         # tau_c = M* (u + a_d) + C* v - M* deltahat  (17), (30)
@@ -131,15 +135,12 @@ def _BruteForce(scenario: Scenario, duration: float, step: float = STEP):
         # (27), with M*^-1 (tau_c - C* v) solved from the nominal model
         drift = _Solve3(Mn, [tau_c[i] - Cn[i] for i in range(3)])
         f = [0.0] * 12
-        g = ob.gamma
         for i in range(3):
             vt = vhat_e[i] - v_e[i]
             f[i], f[3 + i] = v[i], vdot[i]
             f[6 + i] = (drift[i] + deltahat[i] - a_d[i]
-                        - ob.mu1 * (sig(vt, 0.5) + g * sig(vt, 1.5)))  # fmt: skip
-            f[9 + i] = -ob.mu2 * (
-                0.5 * sgn(vt) + 2 * g * vt + 1.5 * g * g * vt * abs(vt)
-            )
+                        - ObserverVelocityInjection(ob, vt))  # fmt: skip
+            f[9 + i] = -ObserverDisturbanceInjection(ob, vt, sgn(vt))
         return f
 
     steps = int(round(duration / step))
