@@ -3,10 +3,13 @@
 Records, through the project's commands only (so that any two revisions can be
 compared however their code is arranged), the main job's runs (Section 4, the
 sampled-data and the spatial runs), the moving-reference runs of three
-controllers and two Monte Carlo rows of each loop, and compares two such
-recordings: every array of every run with ``np.array_equal``, every number of
-its metrics (integrator counts included) and of the Monte Carlo rows for
-equality. Wall and CPU times, paths and the code's own hash are left out.
+controllers and two Monte Carlo rows of each of its two controllers, and
+compares two such recordings: every array of every run with ``np.array_equal``,
+every number of its metrics (integrator counts included) and of the Monte Carlo
+rows for equality. Wall and CPU times, paths and the code's own hash are left
+out. The Monte Carlo controller is chosen with the option the tree has
+(--controller sampled_robust|robust, or --loop realistic|ideal before it), and
+a `loop` column compares with the `controller` column of its value.
 
     python tests/bit_identity.py --base REV    # REV's runs against this tree's
     python tests/bit_identity.py record DIR    # this tree's runs into DIR
@@ -37,12 +40,13 @@ COMMANDS = (
         ["-m", "studies.run", "--scenario", "moving_reference", "--controller"]
         + ["robust", "pd_like", "sliding_mode", "--quiet"],
     ),
-    ("mc_realistic", ["-m", "studies.monte_carlo", "--runs", "2", "--seed", "1"]),
-    (
-        "mc_ideal",
-        ["-m", "studies.monte_carlo", "--loop", "ideal", "--runs", "2", "--seed", "1"],
-    ),
 )
+#: (folder, controller) of the Monte Carlo rows: the sampled-data robust law with
+#: the actuator, sensor and fault models, and the exact event-driven loop.
+MONTE_CARLO = (("mc_realistic", "sampled_robust"), ("mc_ideal", "robust"))
+#: The controller of each value of --loop, the option of the trees from before
+#: --controller (and the `loop` column of their rows).
+LOOP_CONTROLLERS = {"realistic": "sampled_robust", "ideal": "robust"}
 #: The Monte Carlo rows at the short horizon, in this process.
 MONTE_CARLO_OPTIONS = ["--quick", "--workers", "1", "--quiet"]
 
@@ -65,13 +69,37 @@ UNCOMPARED = {
 }
 
 
+def _MonteCarloCommands(source: Path, environment: dict) -> list:
+    """The (folder, command) of the Monte Carlo rows, with the option the tree
+    at ``source`` has: --controller, or --loop in the trees from before it."""
+    usage = subprocess.run(
+        [sys.executable, "-m", "studies.monte_carlo", "--help"],
+        cwd=source,
+        env=environment,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    loops = {controller: loop for loop, controller in LOOP_CONTROLLERS.items()}
+    commands = []
+    for folder, controller in MONTE_CARLO:
+        if "--controller" in usage:
+            option = ["--controller", controller]
+        else:
+            option = ["--loop", loops[controller]]
+        command = ["-m", "studies.monte_carlo", *option, "--runs", "2", "--seed", "1"]
+        commands.append((folder, command))
+    return commands
+
+
 def Record(out: Path, *, source: Path = ROOT) -> None:
     """Runs the recording's commands with the code of ``source`` into ``out``."""
-    for folder, command in COMMANDS:
+    environment = dict(os.environ, PYTHONPATH=str(source), MPLBACKEND="Agg")
+    commands = [*COMMANDS, *_MonteCarloCommands(source, environment)]
+    for folder, command in commands:
         extra = MONTE_CARLO_OPTIONS if folder.startswith("mc_") else []
         arguments = [sys.executable, *command, *extra, "--out", str(out / folder)]
         print(f"[{source}] {' '.join(arguments[1:])}", file=sys.stderr, flush=True)
-        environment = dict(os.environ, PYTHONPATH=str(source), MPLBACKEND="Agg")
         subprocess.run(
             arguments,
             cwd=source,
@@ -130,8 +158,15 @@ def _CompareRuns(a: Path, b: Path, differences: list[str]) -> int:
 
 
 def _Rows(path: Path) -> list[dict]:
+    """The rows of a runs.csv, a `loop` column (the trees from before
+    --controller) as the `controller` column of its value."""
     with path.open(newline="") as file:
-        return list(csv.DictReader(file))
+        rows = list(csv.DictReader(file))
+    for row in rows:
+        if "loop" in row:
+            loop = row.pop("loop")
+            row["controller"] = LOOP_CONTROLLERS.get(loop, loop)
+    return rows
 
 
 def _CompareRows(a: Path, b: Path, differences: list[str]) -> int:
@@ -161,7 +196,7 @@ def Compare(a: Path, b: Path) -> list[str]:
         _CompareRows(
             a / folder / "monte_carlo", b / folder / "monte_carlo", differences
         )
-        for folder in ("mc_realistic", "mc_ideal")
+        for folder, _ in MONTE_CARLO
     )
     print(
         f"compared {arrays} run arrays and {values} Monte Carlo values", file=sys.stderr

@@ -1,7 +1,8 @@
-"""The Monte Carlo study (studies.monte_carlo): sampling, determinism over
+"""The Monte Carlo study (studies.beyond.monte_carlo): sampling, determinism over
 worker counts and a Dask cluster, failed runs kept, the failure-rate interval."""
 
 import copy
+import importlib
 import json
 import math
 import sys
@@ -9,7 +10,24 @@ import sys
 import numpy as np
 import pytest
 
-from studies import monte_carlo as mc
+from studies.beyond.monte_carlo import main, run
+from studies.beyond.monte_carlo.configuration import (
+    FAULT_KINDS,
+    LAYOUT,
+    LoadConfig,
+    ParseConfig,
+)
+from studies.beyond.monte_carlo.distributions import (
+    ConfigError,
+    NormalQuantile,
+    ParseDistribution,
+)
+from studies.beyond.monte_carlo.metrics import MovingAverage, ObserverConvergenceTime
+from studies.beyond.monte_carlo.rows import TIMING_COLUMNS
+from studies.beyond.monte_carlo.run_one import RUN_FUNCTION, RunOne, RunTask
+from studies.beyond.monte_carlo.sampling import FlatInputs, SampleInputs
+from studies.beyond.monte_carlo.study import MakeExecutor
+from studies.beyond.monte_carlo.summary import Summarize, WilsonInterval
 
 SEED = 7
 RUNS = 3
@@ -18,27 +36,27 @@ DURATION = 0.5
 
 def _Inputs(rows):
     """The rows without the machine-dependent columns."""
-    drop = (*mc.TIMING_COLUMNS, "reused")
+    drop = (*TIMING_COLUMNS, "reused")
     return [{k: v for k, v in row.items() if k not in drop} for row in rows]
 
 
 @pytest.fixture(scope="module")
 def config():
-    return mc.LoadConfig()
+    return LoadConfig()
 
 
 @pytest.fixture(scope="module")
 def serial(config, tmp_path_factory):
     out = tmp_path_factory.mktemp("serial")
-    return out, mc.run(runs=RUNS, seed=SEED, out=out, config=config,
-                       duration=DURATION, workers=1, progress=False,
-                       worst=1)  # fmt: skip
+    return out, run(runs=RUNS, seed=SEED, out=out, config=config,
+                    duration=DURATION, workers=1, progress=False,
+                    worst=1)  # fmt: skip
 
 
 def test_sampled_inputs_follow_the_distributions(config):
-    draws = [mc.SampleInputs(config, seed=SEED, index=k) for k in range(300)]
+    draws = [SampleInputs(config, seed=SEED, index=k) for k in range(300)]
     bounds = {name: config.sections["plant"][name].Bounds() for name in
-              mc._LAYOUT["plant"]}  # fmt: skip
+              LAYOUT["plant"]}  # fmt: skip
     for draw in draws:
         for name, (low, high) in bounds.items():
             assert low <= draw["plant"][name] <= high, name
@@ -49,7 +67,7 @@ def test_sampled_inputs_follow_the_distributions(config):
         assert 0.0 <= draw["disturbance"]["amplitude"][2] <= 0.2
         assert draw["sensor"]["delay_samples"] in (0, 1, 2)
         assert draw["sensor"]["q_quantization"][0] in (0.0, 6.0e-6, 9.6e-5)
-        assert draw["fault"]["kind"] in mc.FAULT_KINDS
+        assert draw["fault"]["kind"] in FAULT_KINDS
         assert 15.0 <= draw["actuator"]["torque_limit"][2] <= 60.0
     # The probabilities: 0.5, 0.3 and 0.2, within 4 standard deviations.
     n = len(draws)
@@ -61,26 +79,26 @@ def test_sampled_inputs_follow_the_distributions(config):
     # The coordinates of a per-coordinate input are drawn independently.
     assert len({draws[0]["initial"]["q0"][i] for i in range(3)}) == 3
     # Reproducible from (seed, index) alone; another index or seed differs.
-    again = mc.SampleInputs(mc.LoadConfig(), seed=SEED, index=5)
+    again = SampleInputs(LoadConfig(), seed=SEED, index=5)
     assert json.dumps(again) == json.dumps(draws[5])
     assert draws[6]["plant"] != draws[5]["plant"]
-    assert mc.SampleInputs(config, seed=SEED + 1, index=5)["plant"] != draws[5]["plant"]
+    assert SampleInputs(config, seed=SEED + 1, index=5)["plant"] != draws[5]["plant"]
 
 
 def test_distribution_kinds():
     rng = np.random.default_rng(0)
-    normal = mc.ParseDistribution("x", {"normal": [2.0, 0.5]})
+    normal = ParseDistribution("x", {"normal": [2.0, 0.5]})
     values = np.array([normal.Sample(rng) for _ in range(4000)])
     assert abs(values.mean() - 2.0) < 4 * 0.5 / math.sqrt(4000)
     assert abs(values.std() - 0.5) < 0.03
     # The inverse CDF against Phi^-1(0.975) and Phi^-1(1e-4) (closed values).
-    assert mc._NormalQuantile(0.975) == pytest.approx(1.959963984540054, abs=1e-12)
-    assert mc._NormalQuantile(1e-4) == pytest.approx(-3.719016485455709, abs=1e-10)
-    log = mc.ParseDistribution("x", {"log_uniform": [1e-6, 1e-2]})
+    assert NormalQuantile(0.975) == pytest.approx(1.959963984540054, abs=1e-12)
+    assert NormalQuantile(1e-4) == pytest.approx(-3.719016485455709, abs=1e-10)
+    log = ParseDistribution("x", {"log_uniform": [1e-6, 1e-2]})
     exponents = np.log10([log.Sample(rng) for _ in range(4000)])
     assert exponents.min() >= -6 and exponents.max() <= -2
     assert abs(exponents.mean() + 4.0) < 4 * (4 / math.sqrt(12)) / math.sqrt(4000)
-    choice = mc.ParseDistribution("x", {"choice": ["a", "b"], "weights": [3, 1]})
+    choice = ParseDistribution("x", {"choice": ["a", "b"], "weights": [3, 1]})
     share = np.mean([choice.Sample(rng) == "a" for _ in range(4000)])
     assert abs(share - 0.75) < 4 * math.sqrt(0.75 * 0.25 / 4000)
 
@@ -100,8 +118,8 @@ def test_distribution_kinds():
 def test_bad_distributions_are_refused(config, section, key, value, message):
     document = copy.deepcopy(config.document)
     document[section][key] = value
-    with pytest.raises(mc.ConfigError) as caught:
-        mc.ParseConfig(document, source="bad.yaml")
+    with pytest.raises(ConfigError) as caught:
+        ParseConfig(document, source="bad.yaml")
     assert message in str(caught.value) and "bad.yaml" in str(caught.value)
 
 
@@ -115,7 +133,7 @@ def test_wilson_interval_against_a_hand_computation():
         {"status": "diverged", "settled": False, "reason": "x", "plant_mt": 1.0},
         {"status": "failed", "settled": False, "reason": "y", "plant_mt": 1.0},
     ]
-    summary = mc.Summarize(rows)
+    summary = Summarize(rows)
     k, n, z = 3, 20, 1.959963984540054
     # (k + z^2/2 +- z sqrt(k (n - k) / n + z^2 / 4)) / (n + z^2)
     half = z * math.sqrt(k * (n - k) / n + z * z / 4)
@@ -126,15 +144,15 @@ def test_wilson_interval_against_a_hand_computation():
     assert expected == pytest.approx((0.05236, 0.36040), abs=1e-4)
     assert summary["status"] == {"ok": 18, "diverged": 1, "failed": 1}
     assert summary["settling_time_1e-3"]["p50"] == 5.0
-    assert mc.WilsonInterval(0, 10)[0] == 0.0
+    assert WilsonInterval(0, 10)[0] == 0.0
 
 
 @pytest.mark.slow
 def test_rows_are_the_same_for_one_and_two_workers(serial, config, tmp_path):
     out, study = serial
-    parallel = mc.run(runs=RUNS, seed=SEED, out=tmp_path, config=config,
-                      duration=DURATION, workers=2, progress=False,
-                      figures=False)  # fmt: skip
+    parallel = run(runs=RUNS, seed=SEED, out=tmp_path, config=config,
+                   duration=DURATION, workers=2, progress=False,
+                   figures=False)  # fmt: skip
     assert _Inputs(study["rows"]) == _Inputs(parallel["rows"])
     rows = study["rows"]
     assert [row["run_index"] for row in rows] == list(range(RUNS))
@@ -156,12 +174,12 @@ def test_rows_are_the_same_for_one_and_two_workers(serial, config, tmp_path):
         assert (folder / name).is_file(), name
     assert len((folder / "runs.csv").read_text().splitlines()) == RUNS + 1
     # A row is reproduced alone from (seed, index).
-    row = mc.main(["--runs", "1", "--seed", str(SEED), "--only-run", "1",
-                   "--duration", str(DURATION), "--out", str(tmp_path)])  # fmt: skip
+    row = main(["--runs", "1", "--seed", str(SEED), "--only-run", "1",
+                "--duration", str(DURATION), "--out", str(tmp_path)])  # fmt: skip
     assert _Inputs([row]) == _Inputs([rows[1]])
     # A second call reuses the stored records.
-    again = mc.run(runs=RUNS, seed=SEED, out=out, config=config, duration=DURATION,
-                   workers=1, progress=False, figures=False)  # fmt: skip
+    again = run(runs=RUNS, seed=SEED, out=out, config=config, duration=DURATION,
+                workers=1, progress=False, figures=False)  # fmt: skip
     assert all(row["reused"] for row in again["rows"])
     assert _Inputs(again["rows"]) == _Inputs(rows)
 
@@ -174,10 +192,10 @@ def test_a_dask_cluster_gives_the_same_rows(serial, tmp_path):
     with distributed.LocalCluster(
         n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
     ) as cluster:
-        remote = mc.main(["--runs", str(RUNS), "--seed", str(SEED),
-                          "--duration", str(DURATION), "--out", str(tmp_path),
-                          "--scheduler", cluster.scheduler_address,
-                          "--quiet"])  # fmt: skip
+        remote = main(["--runs", str(RUNS), "--seed", str(SEED),
+                       "--duration", str(DURATION), "--out", str(tmp_path),
+                       "--scheduler", cluster.scheduler_address,
+                       "--quiet"])  # fmt: skip
     assert _Inputs(remote["rows"]) == _Inputs(serial[1]["rows"])
 
 
@@ -185,20 +203,20 @@ def test_the_scheduler_needs_distributed(monkeypatch):
     # None in sys.modules makes `import distributed` raise ImportError.
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(RuntimeError, match=r"montecarlo\]"):
-        mc.MakeExecutor("tcp://127.0.0.1:1")
+        MakeExecutor("tcp://127.0.0.1:1")
 
 
 def test_failing_runs_are_recorded_and_the_others_kept(config, tmp_path):
     document = copy.deepcopy(config.document)
     # A negative base mass, which the model refuses, in some of the runs.
     document["plant"]["m0"] = {"choice": [1.0, -1.0]}
-    bad = mc.ParseConfig(document)
+    bad = ParseConfig(document)
     runs = 4
-    expected = [mc.SampleInputs(bad, seed=2, index=k)["plant"]["m0"] < 0
+    expected = [SampleInputs(bad, seed=2, index=k)["plant"]["m0"] < 0
                 for k in range(runs)]  # fmt: skip
     assert any(expected) and not all(expected)  # the test is not vacuous
-    study = mc.run(runs=runs, seed=2, out=tmp_path, config=bad, duration=0.3,
-                   workers=1, progress=False, figures=False)  # fmt: skip
+    study = run(runs=runs, seed=2, out=tmp_path, config=bad, duration=0.3,
+                workers=1, progress=False, figures=False)  # fmt: skip
     rows = study["rows"]
     assert len(rows) == runs
     for row, fails in zip(rows, expected, strict=True):
@@ -208,8 +226,8 @@ def test_failing_runs_are_recorded_and_the_others_kept(config, tmp_path):
             assert row["settled"] is False
     assert study["summary"]["failure"]["k"] >= sum(expected)
     # A wall limit of ~0 s stops the run: failed, with the reason.
-    row = mc.RunOne(3, 0, config=config, duration=0.3,
-                    models=tmp_path / "models", max_wall=1e-9)  # fmt: skip
+    row = RunOne(3, 0, config=config, duration=0.3,
+                 models=tmp_path / "models", max_wall=1e-9)  # fmt: skip
     assert row["status"] == "failed" and row["reason"].startswith("wall limit")
 
 
@@ -221,10 +239,10 @@ def test_a_diverging_run_is_stopped_at_the_bound_and_recorded(config, tmp_path):
     document["metrics"]["divergence_bound"] = bound
     document["initial"]["q0"] = [0.04, 0.0, 0.0]
     document["initial"]["v0"] = [0.5, 0.0, 0.0]  # rad/s: past 0.05 in ~0.02 s
-    tight = mc.ParseConfig(document)
+    tight = ParseConfig(document)
     duration = 2.0
-    row = mc.RunOne(4, 0, config=tight, duration=duration, models=tmp_path,
-                    keep_arrays=True)  # fmt: skip
+    row = RunOne(4, 0, config=tight, duration=duration, models=tmp_path,
+                 keep_arrays=True)  # fmt: skip
     assert row["status"] == "diverged" and row["settled"] is False
     assert "stopped there" in row["reason"] and f"> {bound:g}" in row["reason"]
     arrays = row["arrays"]
@@ -234,7 +252,7 @@ def test_a_diverging_run_is_stopped_at_the_bound_and_recorded(config, tmp_path):
     assert row["simulated_seconds"] < 0.2 * duration
     assert row["final_error"] == pytest.approx(q_e[-1], rel=1e-12)
     # The same run with the default bound (3.14 rad) goes on to its horizon.
-    row = mc.RunOne(4, 0, config=mc.ParseConfig(
+    row = RunOne(4, 0, config=ParseConfig(
         copy.deepcopy(document) | {"metrics": config.document["metrics"]}),
         duration=0.2, models=tmp_path)  # fmt: skip
     assert row["status"] == "ok" and row["simulated_seconds"] == pytest.approx(0.2)
@@ -245,15 +263,46 @@ def test_observer_convergence_time_against_closed_forms():
     deltahat = np.column_stack([np.exp(-t), 0.5 * np.exp(-2 * t)])
     delta = np.zeros_like(deltahat)
     # max_i |error| = e^-t falls below 0.05 at t = ln 20 and stays there.
-    found = mc.ObserverConvergenceTime(t, delta, deltahat, 0.05)
+    found = ObserverConvergenceTime(t, delta, deltahat, 0.05)
     assert found == pytest.approx(math.log(20.0), abs=1e-3)
     # A chattering error of amplitude 0.2 around 0 averages out over 0.1 s
     # (20 periods of 5 ms): converged after the window has filled.
     chatter = 0.2 * np.sign(np.sin(2 * np.pi * t / 0.005 + 0.1))[:, None]
-    assert mc.ObserverConvergenceTime(t, 0 * chatter, chatter, 0.05) is None
-    averaged = mc.ObserverConvergenceTime(t, 0 * chatter, chatter, 0.05, window=0.1)
+    assert ObserverConvergenceTime(t, 0 * chatter, chatter, 0.05) is None
+    averaged = ObserverConvergenceTime(t, 0 * chatter, chatter, 0.05, window=0.1)
     assert averaged is not None and averaged <= 0.1 + 1e-3
     # The moving average of x = t over w is t - w/2 once t >= w (trapezoids
     # are exact on a line).
-    mean = mc.MovingAverage(t, t[:, None], 0.5)
+    mean = MovingAverage(t, t[:, None], 0.5)
     assert np.allclose(mean[t >= 0.5, 0], t[t >= 0.5] - 0.25, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "loop, replacement", [("ideal", "robust"), ("realistic", "sampled_robust")]
+)
+def test_the_former_loop_option_names_its_replacement(capsys, loop, replacement):
+    with pytest.raises(SystemExit) as exited:
+        main(["--runs", "1", "--seed", "1", "--loop", loop])
+    assert exited.value.code == 2
+    error = capsys.readouterr().err
+    assert f"--loop {loop} is now --controller {replacement}" in error
+
+
+def test_the_robust_controller_applies_no_actuator_sensor_or_fault(config):
+    inputs = SampleInputs(config, seed=SEED, index=0)
+    inputs["actuator"]["saturated"] = inputs["fault"]["faulted"] = True
+    robust = FlatInputs(inputs, controller="robust")
+    sampled = FlatInputs(inputs, controller="sampled_robust")
+    assert not robust["saturated"] and robust["fault_kind"] == "none"
+    assert robust["sensor_seed"] is None and robust["torque_limit_0"] is None
+    assert sampled["saturated"] and sampled["fault_kind"] == inputs["fault"]["kind"]
+    assert sampled["sensor_seed"] == inputs["sensor"]["seed"]
+    # The plant, initial state and disturbance columns are the same for both.
+    assert {k: v for k, v in robust.items() if k.startswith(("plant_", "q0_"))} == {
+        k: v for k, v in sampled.items() if k.startswith(("plant_", "q0_"))
+    }
+
+
+def test_the_engine_finds_the_task_by_its_path():
+    module, _, name = RUN_FUNCTION.partition(":")
+    assert getattr(importlib.import_module(module), name) is RunTask

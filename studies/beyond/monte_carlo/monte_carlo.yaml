@@ -5,9 +5,9 @@
 # {choice: [value, ...]} (optionally with weights: [w, ...]). A per-coordinate
 # input takes a list of one distribution per reduced coordinate (base attitude,
 # joint 1, joint 2), or one distribution drawn independently for each
-# coordinate. Every run draws every input in
-# the same order (studies.monte_carlo.SampleInputs), whether or not it is used,
-# so that changing one probability does not move the other inputs' draws.
+# coordinate. Every run draws every input in the same order
+# (studies.beyond.monte_carlo.sampling.SampleInputs), whether or not it is
+# used, so that changing one probability does not move the other inputs' draws.
 
 # Scenario overrides (YAML keys of diagrams.scenario.Scenario) applied to the
 # defaults (the paper's) before sampling, e.g. gains or integrator settings.
@@ -52,7 +52,7 @@ disturbance:
   frequency: {log_uniform: [0.4, 2.4]}
   offset: {uniform: [-0.2, 0.2]}
 
-# Actuators (realistic loop only). With probability saturation_probability a
+# Actuators (sampled_robust only). With probability saturation_probability a
 # run has torque limits (N m), drawn around case 1's peak torques (93, 68 and
 # 39 N m): from well below (saturated for most of the transient) to above
 # (never reached); with rate_limit_probability a rate limit (N m/s).
@@ -62,7 +62,7 @@ actuator:
   rate_limit_probability: 0.3
   rate_limit: {log_uniform: [200.0, 5000.0]}
 
-# Sensors (realistic loop only): white noise std (rad, rad/s) of an
+# Sensors (sampled_robust only): white noise std (rad, rad/s) of an
 # encoder/star-tracker grade measurement; quanta, one draw for every
 # coordinate (0: none; 9.6e-5 rad and 6.0e-6 rad are 16- and 20-bit encoders);
 # a delay of whole 1 ms samples.
@@ -73,7 +73,7 @@ sensor:
   v_quantization: {choice: [0.0, 1.0e-5, 1.0e-4]}
   delay_samples: {choice: [0, 1, 2]}
 
-# Actuator faults (realistic loop only): with probability `probability` one
+# Actuator faults (sampled_robust only): with probability `probability` one
 # coordinate's actuator fails at start_time (s): it loses effectiveness (keeps
 # a fraction of its torque), gains a bias (N m) or sticks (holds its torque of
 # start_time).

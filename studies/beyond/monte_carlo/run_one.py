@@ -1,0 +1,118 @@
+"""One Monte Carlo run: its row from (seed, index) alone (RunOne), and the run
+engine's task that computes it in a worker (RunTask, registered by its path
+RUN_FUNCTION)."""
+
+import hashlib
+import time
+import traceback
+import warnings
+from pathlib import Path
+
+from studies.beyond.monte_carlo.configuration import N, ParseConfig, StudyConfig
+from studies.beyond.monte_carlo.metrics import DivergenceMonitor, RunMetrics
+from studies.beyond.monte_carlo.sampling import FlatInputs, SampleInputs
+from studies.beyond.monte_carlo.scenario import RunScenario
+
+__all__ = [
+    "RUN_FUNCTION",
+    "StudyCodeHash",
+    "RunOne",
+    "RunTask",
+]
+
+#: The run function the engine imports in its workers.
+RUN_FUNCTION = "studies.beyond.monte_carlo.run_one:RunTask"
+
+
+def StudyCodeHash() -> str:
+    """sha256 of the study's modules (this package's *.py). The engine hashes
+    the task's own module only; a task argument, this makes a change to any
+    module of the study (sampling, scenario, metrics) a new run identity."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _Simulate(scenario, config: StudyConfig, max_wall: float):
+    """(result, warnings, divergence reason or None) of one run."""
+    from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        loop = MakeClosedLoop(scenario)
+        monitor = DivergenceMonitor(
+            loop,
+            bound=config.sections["metrics"]["divergence_bound"],
+            duration=scenario.duration,
+            max_wall=max_wall,
+        )
+        result = SimulateClosedLoop(loop, monitor=monitor)
+    return result, [str(w.message) for w in caught], monitor.reason
+
+
+def RunOne(
+    seed: int,
+    index: int,
+    *,
+    config: StudyConfig,
+    controller: str = "sampled_robust",
+    duration: float,
+    models: Path,
+    max_wall: float | None = None,
+    keep_arrays: bool = False,
+) -> dict:
+    """Row `index` of study `seed`: its inputs (drawn from
+    default_rng([seed, index])) and metrics. A run that fails (a parameter the
+    model refuses, a Drake error, the wall limit) or diverges is a row with its
+    status and reason, never an exception. With keep_arrays, the row also has
+    "arrays" (t, q, q_d, tau: for figures; not JSON-able)."""
+    start, cpu = time.perf_counter(), time.process_time()
+    inputs = SampleInputs(config, seed=seed, index=index)
+    row = {"run_index": index, "seed": seed, "controller": controller,
+           "duration": duration}  # fmt: skip
+    row |= FlatInputs(inputs, controller=controller)
+    max_wall = config.document["max_wall"] if max_wall is None else max_wall
+    arrays = None
+    try:
+        scenario = RunScenario(config, inputs, controller=controller,
+                               duration=duration, models=models)  # fmt: skip
+        row["plant_model"] = Path(scenario.plant_model).name
+        result, messages, diverged = _Simulate(scenario, config, max_wall)
+        row |= RunMetrics(result, config, diverged)
+        # Whether a limit was active: the command went beyond it at some time.
+        row["saturation_reached"] = bool(row["saturated"]) and any(
+            row[f"max_abs_tau_{i}"] > row[f"torque_limit_{i}"] for i in range(N)
+        )
+        row["warnings"] = " | ".join(sorted(set(messages)))
+        if keep_arrays:
+            arrays = {"t": result.t} | {
+                k: result.signals[k] for k in ("q", "q_d", "tau")
+            }
+    except Exception as error:
+        reason = f"{type(error).__name__}: {error}".splitlines()[0]
+        row |= {"status": "failed", "settled": False, "reason": reason}
+        row["traceback"] = "".join(traceback.format_exception(error)[-3:])
+    row["wall_seconds"] = time.perf_counter() - start
+    row["cpu_seconds"] = time.process_time() - cpu
+    if keep_arrays:
+        row["arrays"] = arrays
+    return row
+
+
+def RunTask(
+    *, seed, index, config, controller, duration, models, max_wall, study_code
+) -> dict:
+    """The engine's task: RunOne from JSON arguments (`config` the parsed
+    distributions document; `study_code`, StudyCodeHash, only makes the run's
+    identity)."""
+    return RunOne(
+        seed,
+        index,
+        config=ParseConfig(config),
+        controller=controller,
+        duration=duration,
+        models=Path(models),
+        max_wall=max_wall,
+    )
