@@ -233,7 +233,7 @@ def test_the_headline_is_built_from_the_runs_metrics(tmp_path):
 
 def test_the_convergence_overview_is_built_from_the_studys_summary(tmp_path):
     from diagrams.scenario import Scenario
-    from studies import convergence
+    from studies.beyond import convergence
     from studies.common import RunOptions
 
     out = tmp_path / "out"

@@ -17,8 +17,8 @@ from diagrams.analysis import (
 )
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import Scenario
-from studies import convergence
 from studies import run as run_study
+from studies.beyond import convergence
 from studies.common import DETAIL, CaseScenario, ReportExpected, RunOptions
 
 

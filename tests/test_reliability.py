@@ -19,7 +19,9 @@ import pytest
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import ExternalDisturbance, Scenario
 from models import MODELS_DIR, PLANAR_ACTUAL_SDF, ResolveModelPath
-from studies import common, comparison, convergence, run_store
+from studies import common, comparison, run_store
+from studies.beyond import convergence
+from studies.beyond.convergence import simulations as convergence_simulations
 from studies.common import RunOptions
 
 QUIET = RunOptions(progress=False)
@@ -377,7 +379,7 @@ def test_the_convergence_study_resumes(tmp_path, monkeypatch, capfd):
     def no_simulation(*args, **kwargs):
         raise AssertionError("simulated again")
 
-    monkeypatch.setattr(convergence, "Simulate", no_simulation)
+    monkeypatch.setattr(convergence_simulations, "Simulate", no_simulation)
     assert convergence.run(**arguments) == first
     # The index, unreadable, is rebuilt from the engine's store of records.
     folder = tmp_path / "convergence"

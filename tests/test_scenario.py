@@ -25,7 +25,7 @@ def _Config(**settings) -> SimulatorConfig:
 
 
 def test_an_accuracy_looser_than_the_convergence_study_checks_is_refused():
-    from studies import convergence
+    from studies.beyond import convergence
 
     loosest = scenario_module.LOOSEST_SUPPORTED_ACCURACY
     assert loosest == max(convergence.ACCURACIES) == 1e-3

@@ -1,4 +1,4 @@
-"""The closed-loop settling study (studies.settling_closed_loop): its task
+"""The closed-loop settling study (studies.beyond.settling.closed_loop): its task
 function against docs/section4.md's case 1, the far observer start, the task list and
 the summary."""
 
@@ -6,7 +6,11 @@ import numpy as np
 import pytest
 
 from diagrams.scenario import PAPER_CASES
-from studies import settling_closed_loop as study
+from studies.beyond.settling import closed_loop as study
+from studies.beyond.settling.closed_loop_report import (
+    MarkdownTable,
+    SummarizeClosedLoop,
+)
 
 CASE1 = [*PAPER_CASES["case1"][0], *PAPER_CASES["case1"][1]]
 
@@ -122,7 +126,7 @@ def test_summary_maxima_on_synthetic_records():
         "d": _Record("far_p10", 1.0, "x", 9.5, 1.0),
         "e": _Record("paper", 1.0, "y", 0.0, 0.0, status="failed"),
     }
-    summary = study.SummarizeClosedLoop(records, t1=2.0, t2=9.0)
+    summary = SummarizeClosedLoop(records, t1=2.0, t2=9.0)
     assert summary["failed"] == ["e"] and summary["runs"] == 4
     assert summary["maxima"]["T"] == 9.5
     assert summary["maxima"]["t_obs"] == 1.0
@@ -139,7 +143,7 @@ def test_summary_maxima_on_synthetic_records():
     assert theorem["within_sum"] and not theorem["within_max"]
     supremum = summary["groups"]["planar/paper"]["supremum"]["settling_time_1e-4"]
     assert supremum["value"] == 8.0 and not supremum["bounded_in_sweep"]
-    assert "| planar/paper | 0.1 | 2 | 6 |" in study.MarkdownTable(summary)
+    assert "| planar/paper | 0.1 | 2 | 6 |" in MarkdownTable(summary)
 
 
 def test_summary_flags_unsettled_runs():
@@ -150,7 +154,7 @@ def test_summary_flags_unsettled_runs():
     }
     # Settled, but its arrival flags never stay set: listed, not unsettled.
     records["c"]["result"]["arrival_time"] = None
-    summary = study.SummarizeClosedLoop(records)
+    summary = SummarizeClosedLoop(records)
     assert summary["unsettled"] == ["b"]
     assert summary["arrival_not_detected"] == ["c"]
     assert summary["maxima"]["T"] is None  # at least the horizon
@@ -164,4 +168,4 @@ def test_summary_flags_unsettled_runs():
         summary["groups"]["planar/paper"]["supremum"]["settling_time_1e-4"]["value"]
         is None
     )
-    assert ">= 40 (unsettled)" in study.MarkdownTable(summary)
+    assert ">= 40 (unsettled)" in MarkdownTable(summary)

@@ -1,7 +1,7 @@
 """The settling-time study: the computed observer bound and the Drake
 simulations of the scalar error dynamics against independent scipy
 integrations, the finite-time/fixed-time contrast, and a tiny run of
-python -m studies.settling_time."""
+python -m studies.settling_time (studies.beyond.settling)."""
 
 import json
 import math
@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from studies import settling_theory as theory
-from studies.settling_time import SweepSize, run
+from studies.beyond.settling import SweepSize, observer_bound, run, theory
 from systems.fixed_time_laws import (
     CalcObserverDisturbanceInjection,
     CalcObserverRates,
@@ -35,9 +34,9 @@ def test_observer_rates_are_the_papers_16():
     np.testing.assert_allclose(rates[1], delta_rate, rtol=1e-14)
     # phi' phi is the second injection of (27) (central difference of phi).
     h = 1e-7 * np.abs(x1)
-    dphi = (theory.Phi(P, x1 + h) - theory.Phi(P, x1 - h)) / (2 * h)
+    dphi = (observer_bound.Phi(P, x1 + h) - observer_bound.Phi(P, x1 - h)) / (2 * h)
     np.testing.assert_allclose(
-        dphi * theory.Phi(P, x1),
+        dphi * observer_bound.Phi(P, x1),
         CalcObserverDisturbanceInjection(P, x1) / P.mu2,
         rtol=1e-6,
     )
@@ -45,8 +44,8 @@ def test_observer_rates_are_the_papers_16():
 
 def test_phi_inverse_root():
     y = np.concatenate([-np.logspace(-12, 30, 50), np.logspace(-12, 30, 50)])
-    s = theory.PhiInverseRoot(P, y)
-    np.testing.assert_allclose(theory.Phi(P, np.sign(y) * s * s), y, rtol=1e-12)
+    s = observer_bound.PhiInverseRoot(P, y)
+    np.testing.assert_allclose(observer_bound.Phi(P, np.sign(y) * s * s), y, rtol=1e-12)
 
 
 def _ObserverArrivalBySolveIvp(x0, radius=1e-6):
@@ -74,7 +73,7 @@ def _ObserverArrivalBySolveIvp(x0, radius=1e-6):
     "x0", [(1.0, 0.0), (-0.3, 2.0), (0.02, -0.5), (6e5, -8e5), (-1e6, 3e3)]
 )
 def test_computed_bound_against_independent_simulation(x0):
-    computed = theory.CalcObserverSettlingTime(theory.ObserverZeta(x0))
+    computed = observer_bound.CalcObserverSettlingTime(observer_bound.ObserverZeta(x0))
     simulated = _ObserverArrivalBySolveIvp(np.array(x0, float))
     # The ball's remaining time (<= ~1.2e-6 s) plus integration error.
     assert abs(computed - simulated) < 5e-6, (computed, simulated)
@@ -83,7 +82,7 @@ def test_computed_bound_against_independent_simulation(x0):
 def test_drake_observer_arrival_matches_computed_bound():
     x0 = np.array([6e5, -8e5])
     result = theory.SimulateSettling(theory.ScalarLaw("observer"), x0, accuracy=1e-7)
-    computed = theory.CalcObserverSettlingTime(theory.ObserverZeta(x0))
+    computed = observer_bound.CalcObserverSettlingTime(observer_bound.ObserverZeta(x0))
     assert abs(result["arrival"] - computed) < 1e-6
     assert abs(result["measured_ratio"] - 0.1) < 1e-3
 
@@ -100,12 +99,16 @@ def test_observer_crosses_zero_once_without_sliding():
     signs = np.sign(run_["x"][0])
     assert np.count_nonzero(np.diff(signs[signs != 0])) == 1
     result = theory.SettlingTimes(law, run_, kind="observer")
-    computed = theory.CalcObserverSettlingTime(theory.ObserverZeta([1.0, 0.0]))
+    computed = observer_bound.CalcObserverSettlingTime(
+        observer_bound.ObserverZeta([1.0, 0.0])
+    )
     assert abs(result["arrival"] - computed) < 1e-7
 
 
 def test_observer_bound_converges_with_radius():
-    bound = theory.ObserverBound(radii=[1e20, 1e30, 1e40], angles=24, refinements=20)
+    bound = observer_bound.ObserverBound(
+        radii=[1e20, 1e30, 1e40], angles=24, refinements=20
+    )
     values = [row["bound"] for row in bound["rows"]]
     assert values[0] < values[1] < values[2] < bound["extrapolated_limit"]
     # T_sup(R) = T_inf - c R^(-1/3): the increments shrink by 10^(-10/3).

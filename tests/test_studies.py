@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from diagrams.scenario import Scenario
-from studies import common, comparison, convergence, fixed_time, spatial
+from studies import common, comparison, fixed_time, spatial
+from studies.beyond import convergence
 from studies.common import RunOptions
 from studies.run_engine import RunTasks
 
