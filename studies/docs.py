@@ -215,9 +215,9 @@ def BuildConvergenceOverview(out: Path) -> str:
 
 def BuildClosedLoopSettling(out: Path) -> str:
     """The closed-loop part of the settling-time study, as
-    studies.settling_closed_loop.MarkdownTable formats it, from
+    studies.beyond.settling.closed_loop_report.MarkdownTable formats it, from
     OUT/settling_time/summary.json."""
-    from studies.settling_closed_loop import MarkdownTable
+    from studies.beyond.settling.closed_loop_report import MarkdownTable
 
     relative = "settling_time/summary.json"
     closed_loop = _Json(out, relative).get("closed_loop", {})
