@@ -304,8 +304,8 @@ def _GrowthPerDecade(radii, values) -> float | None:
     return float(np.polyfit(r[last], np.log10(t[last]), 1)[0])
 
 
-def Summarize(*, size, calibration, sweep, bound_records, convergence, closed_loop):
-    """The study's summary.json document."""
+def _ObserverBoundSummary(size: SweepSize, bound_records: dict) -> dict:
+    """The computed observer bound per zeta-radius, its limit and supremum."""
     rows = sorted(
         (r["result"] for k, r in bound_records.items() if r["status"] == "ok"),
         key=lambda r: r["radius"],
@@ -327,6 +327,12 @@ def Summarize(*, size, calibration, sweep, bound_records, convergence, closed_lo
             "limit R -> inf by Richardson in R^(-1/3)"
         ),
     }
+    return observer_bound
+
+
+def Summarize(*, size, calibration, sweep, bound_records, convergence, closed_loop):
+    """The study's summary.json document."""
+    observer_bound = _ObserverBoundSummary(size, bound_records)
     fixed = sweep.get("nominal.fixed_time")
     if fixed:
         for notion in ("settling", "arrival"):
