@@ -22,6 +22,9 @@ from models import PLANAR_NOMINAL_SDF
 from models.parameters import NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
 from systems.disturbance_observer import FixedTimeDisturbanceObserver
+from systems.event_driven.exact_sliding_observer import (
+    ExactSlidingDisturbanceObserver,
+)
 from systems.fixed_time_laws import FixedTimeObserverParameters
 from systems.reduced_dynamics import ReducedDynamics
 
@@ -41,9 +44,7 @@ def test_ports_and_no_direct_feedthrough():
     for i in range(dut.num_input_ports()):
         for j in range(dut.num_output_ports()):
             assert not dut.HasDirectFeedthrough(i, j)
-    exact = FixedTimeDisturbanceObserver(
-        nominal=NOMINAL, parameters=PARAMETERS, exact_sliding=True
-    )
+    exact = ExactSlidingDisturbanceObserver(nominal=NOMINAL, parameters=PARAMETERS)
     assert exact.GetInputPort("delta").size() == 3
     assert exact.GetInputPort("delta_rate").size() == 3
     assert exact.GetOutputPort("sliding").size() == 3
@@ -110,11 +111,8 @@ def _simulate_open_loop(delta_source, *, exact, duration, accuracy, max_step_siz
     `delta_source(builder)` returns the (delta, delta_rate) output ports.
     Returns the per-step log of deltahat, delta and (exact only) sliding."""
     builder = DiagramBuilder()
-    dut = builder.AddSystem(
-        FixedTimeDisturbanceObserver(
-            nominal=NOMINAL, parameters=PARAMETERS, exact_sliding=exact
-        )
-    )
+    kind = ExactSlidingDisturbanceObserver if exact else FixedTimeDisturbanceObserver
+    dut = builder.AddSystem(kind(nominal=NOMINAL, parameters=PARAMETERS))
     delta, delta_rate = delta_source(builder)
     tau = builder.AddSystem(MatrixGain(-NOMINAL.CalcMassMatrix(Q)))
     builder.Connect(delta, tau.get_input_port())

@@ -24,6 +24,9 @@ from systems.event_driven.arrival_modes import (
     VelocityErrorCrossingTransition,
     WithinArrivalBands,
 )
+from systems.event_driven.exact_sliding_observer import (
+    ExactSlidingDisturbanceObserver,
+)
 from systems.event_driven.integration import (
     MAX_ARRIVAL_POSITION_BAND,
     EventDrivenIntegration,
@@ -196,10 +199,8 @@ def test_standalone_observer_lists_its_active_events():
     nominal = ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)
     parameters = FixedTimeObserverParameters()
     plain = FixedTimeDisturbanceObserver(nominal=nominal, parameters=parameters)
-    assert plain.ActiveEvents(plain.CreateDefaultContext()) == []
-    dut = FixedTimeDisturbanceObserver(
-        nominal=nominal, parameters=parameters, exact_sliding=True
-    )
+    assert plain.GetWitnessFunctions(plain.CreateDefaultContext()) == []
+    dut = ExactSlidingDisturbanceObserver(nominal=nominal, parameters=parameters)
     context = dut.CreateDefaultContext()
     modes = dut.GetModes(context).Copy()
     modes.sliding[1] = True

@@ -186,7 +186,7 @@ def test_a_crossing_no_witness_can_see_is_handled_at_the_next_step(monkeypatch):
     from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
     from diagrams.scenario import Scenario
     from studies.common import DETAIL, CaseScenario
-    from systems.event_driven.observer_modes import ObserverModeLogic
+    from systems.event_driven.observer_events import ObserverModeLogic
 
     caught = []
     missed_crossings = ObserverModeLogic.MissedCrossings

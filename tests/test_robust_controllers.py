@@ -24,17 +24,17 @@ from systems.event_driven.integration import (
     EventDrivenIntegration,
 )
 from systems.event_driven.observer_modes import ExitTransition, ObserverEvent
+from systems.event_driven.plant_acceleration_model import (
+    AffineAcceleration,
+    AffineAccelerationRate,
+    PlantAccelerationModel,
+)
 from systems.event_driven.robust_loop import EventDrivenLoopModes, EventDrivenRobustLoop
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
 )
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
-from systems.plant_acceleration_model import (
-    AffineAcceleration,
-    AffineAccelerationRate,
-    PlantAccelerationModel,
-)
 from systems.reduced_dynamics import ReducedDynamics
 from systems.robust_controller import RobustFixedTimeController
 

@@ -581,9 +581,9 @@ def test_replaying_the_exact_arithmetic_follows_the_same_trajectory():
     from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
     from studies import benchmark
     from systems.event_driven import observer_modes
+    from systems.event_driven.plant_acceleration_model import PlantAccelerationModel
     from systems.event_driven.robust_loop import EventDrivenRobustLoop
     from systems.lumped_disturbance import LumpedDisturbanceMonitor
-    from systems.plant_acceleration_model import PlantAccelerationModel
 
     scenario = dataclasses.replace(
         common.CaseScenario(Scenario(), "case1", "robust"), duration=0.3

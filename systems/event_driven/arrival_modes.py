@@ -23,12 +23,14 @@ import enum
 
 import numpy as np
 from pydrake.systems.framework import (
+    EventStatus,
     UnrestrictedUpdateEvent,
     WitnessFunctionDirection,
 )
 
 from systems.event_driven.integration import (
     MAX_ARRIVAL_POSITION_BAND,
+    ContextAccuracy,
     EventDrivenIntegration,
 )
 from systems.fixed_time_laws import FixedTimePDParameters
@@ -251,14 +253,16 @@ def PerStepArrivalTransition(
 
 
 class ArrivalModeLogic:
-    """The arrival logic declared on a LeafSystem `system`: for every coordinate
-    i and every `ArrivalEvent` one witness function (its guard and its handler),
-    and the per-step arrival check.
+    """The arrival logic declared on the loop `system`: for every coordinate i
+    and every `ArrivalEvent` one witness function (its guard and its handler),
+    and the per-step arrival check `CheckArrivals`.
 
-    The host supplies callables of its context: `modes` (the ArrivalModes in
-    force), `errors` ((q_e, v_e)) and `bands` (`ArrivalBands` at the context's
-    accuracy); `handlers`, one per event, called as handler(context, state, i);
-    and `check_arrivals`, the per-step handler (context, state) -> EventStatus.
+    The loop declares `CheckArrivals` as a per-step event (after the
+    observer's). It passes what they read: the index of its abstract state `modes`
+    (an `EventDrivenLoopModes`: the observer's sliding set decides arrivals),
+    its cache entry `solution` (q_e, v_e and vdot at a context, a
+    `FilippovSolution`) and its input port `a_d`; the bands follow from `pd`,
+    `settings` and the context's accuracy (`ArrivalBands`).
 
     Arrivals are checked at every step start, not located by a witness:
     q_e = q - q_d carries the round-off of q and q_d, so a witness on the band
@@ -269,15 +273,30 @@ class ArrivalModeLogic:
     an arrival are far shorter than the band is wide."""
 
     def __init__(
-        self, system, *, n: int, modes, errors, bands, handlers: dict, check_arrivals
+        self,
+        system,
+        *,
+        n: int,
+        pd: FixedTimePDParameters,
+        settings: EventDrivenIntegration,
+        modes: int,
+        solution,
+        a_d,
     ):
+        self._pd = pd
+        self._settings = settings
         self._modes = modes
-        self._errors = errors
-        self._bands = bands
+        self._solution = solution
+        self._a_d = a_d
         guards = {
             ArrivalEvent.ERROR_CROSSING: self.ErrorCrossingGuard,
             ArrivalEvent.VELOCITY_ERROR_CROSSING: self.VelocityErrorCrossingGuard,
             ArrivalEvent.DEPARTURE: self.DepartureGuard,
+        }
+        handlers = {
+            ArrivalEvent.ERROR_CROSSING: self.OnErrorCrossing,
+            ArrivalEvent.VELOCITY_ERROR_CROSSING: self.OnVelocityErrorCrossing,
+            ArrivalEvent.DEPARTURE: self.OnDeparture,
         }
         # Every witness is positive while its mode lasts, but the departure
         # (leaving the arrival bands), which rises through zero.
@@ -301,20 +320,85 @@ class ArrivalModeLogic:
                         )
                     ),
                 )
-        system.DeclarePerStepUnrestrictedUpdateEvent(check_arrivals)
-
-    def ErrorCrossingGuard(self, context, i: int) -> float:
-        return ErrorCrossingWitness(self._modes(context), self._errors(context)[0], i)
-
-    def VelocityErrorCrossingGuard(self, context, i: int) -> float:
-        return VelocityErrorCrossingWitness(
-            self._modes(context), self._errors(context)[1], i
-        )
-
-    def DepartureGuard(self, context, i: int) -> float:
-        q_e, v_e = self._errors(context)
-        return DepartureWitness(q_e, v_e, i, self._bands(context))
 
     def Witness(self, event: ArrivalEvent, i: int):
         """The witness function of `event` for coordinate i."""
         return self._witnesses[event, i]
+
+    def Bands(self, context) -> tuple[float, float]:
+        """(position, velocity) bands of an arrival at the context's accuracy
+        (`ArrivalBands`)."""
+        return ArrivalBands(self._pd, self._settings, ContextAccuracy(context))
+
+    def HasArrived(self, context, i: int) -> bool:
+        """q_e,i and v_e,i are within the arrival bands (`WithinArrivalBands`)."""
+        solution = self._solution.Eval(context)
+        return WithinArrivalBands(solution.q_e[i], solution.v_e[i], self.Bands(context))
+
+    def ErrorSignInputs(self, context, i: int) -> dict:
+        """q_e,i, v_e,i and v_e,i' (for `SyncErrorSigns`)."""
+        solution = self._solution.Eval(context)
+        v_e_rate = solution.vdot[i] - self._a_d.Eval(context)[i]
+        return dict(q_e_i=solution.q_e[i], v_e_i=solution.v_e[i], v_e_rate_i=v_e_rate)
+
+    # The guards.
+
+    def ErrorCrossingGuard(self, context, i: int) -> float:
+        modes = context.get_abstract_state(self._modes).get_value().arrival
+        return ErrorCrossingWitness(modes, self._solution.Eval(context).q_e, i)
+
+    def VelocityErrorCrossingGuard(self, context, i: int) -> float:
+        modes = context.get_abstract_state(self._modes).get_value().arrival
+        return VelocityErrorCrossingWitness(modes, self._solution.Eval(context).v_e, i)
+
+    def DepartureGuard(self, context, i: int) -> float:
+        solution = self._solution.Eval(context)
+        return DepartureWitness(solution.q_e, solution.v_e, i, self.Bands(context))
+
+    # The handlers, each applying its transition to a copy of the modes of the
+    # event's state (with the changes of the events handled before it).
+
+    def _SetArrival(self, state, modes, arrival: ArrivalModes):
+        modes.arrival = arrival
+        state.get_mutable_abstract_state(self._modes).set_value(modes)
+        return EventStatus.Succeeded()
+
+    def _StateModes(self, state):
+        return state.get_abstract_state(self._modes).get_value().Copy()
+
+    def OnErrorCrossing(self, context, state, i: int):
+        modes = self._StateModes(state)
+        arrives = modes.observer.sliding[i] and self.HasArrived(context, i)
+        return self._SetArrival(
+            state,
+            modes,
+            ErrorCrossingTransition(modes.arrival, i, arrives=arrives),
+        )
+
+    def OnVelocityErrorCrossing(self, context, state, i: int):
+        modes = self._StateModes(state)
+        return self._SetArrival(
+            state, modes, VelocityErrorCrossingTransition(modes.arrival, i)
+        )
+
+    def OnDeparture(self, context, state, i: int):
+        modes = self._StateModes(state)
+        return self._SetArrival(
+            state,
+            modes,
+            DepartureTransition(modes.arrival, i, **self.ErrorSignInputs(context, i)),
+        )
+
+    def CheckArrivals(self, context, state):
+        """Per-step update: the coordinates of the law whose observer coordinate
+        slides and whose errors are within the arrival bands have arrived."""
+        modes = context.get_abstract_state(self._modes).get_value()
+        arriving = [
+            i
+            for i in ArrivalCandidates(modes.arrival, modes.observer.sliding)
+            if self.HasArrived(context, i)
+        ]
+        arrival = PerStepArrivalTransition(modes.arrival, arriving)
+        if arrival is None:
+            return EventStatus.DidNothing()
+        return self._SetArrival(state, modes.Copy(), arrival)

@@ -1,6 +1,7 @@
 """Event-driven integration of the discontinuous observer (27) and of the
-observer's modes: the mode logic shared by
-`FixedTimeDisturbanceObserver(exact_sliding=True)` and `EventDrivenRobustLoop`.
+observer's modes: the modes, guards and transitions shared by
+`ExactSlidingDisturbanceObserver` and `EventDrivenRobustLoop` (declared on
+them by observer_events.py).
 
 Why: sgn(vtilde) in (27) jumps by mu2 at every zero crossing, and on the
 sliding set {vtilde_i = 0, deltatilde_i = 0} the exact (Filippov) solution
@@ -33,14 +34,9 @@ import dataclasses
 import enum
 
 import numpy as np
-from pydrake.systems.framework import (
-    EventStatus,
-    UnrestrictedUpdateEvent,
-    WitnessFunctionDirection,
-)
+from pydrake.systems.framework import State
 
 from systems.event_driven.integration import (
-    ContextAccuracy,
     EventDrivenIntegration,
     RequireSupportedAccuracy,
 )
@@ -48,6 +44,8 @@ from systems.fixed_time_laws import CalcObserverRates, FixedTimeObserverParamete
 
 __all__ = [
     "ObserverModes",
+    "ObserverErrors",
+    "SlidingRateLimit",
     "CalcFreeObserverRates",
     "InitialObserverModes",
     "HandledAtThisStepStart",
@@ -63,7 +61,8 @@ __all__ = [
     "CrossingTransition",
     "ApproachTransition",
     "ExitTransition",
-    "ObserverModeLogic",
+    "ResetToSlidingSet",
+    "ApplyTransition",
 ]
 
 
@@ -86,6 +85,24 @@ class ObserverModes:
         # copying the two arrays directly is the same copy, without deepcopy's
         # generic walk.
         return self.Copy()
+
+
+@dataclasses.dataclass
+class ObserverErrors:
+    """(vtilde, deltatilde) of the observer state (not of its outputs) and the
+    values v_e, delta it takes on the sliding set."""
+
+    vtilde: np.ndarray
+    deltatilde: np.ndarray
+    v_e: np.ndarray
+    delta: np.ndarray
+
+
+def SlidingRateLimit(p: FixedTimeObserverParameters) -> float:
+    """mu2 / 2: the largest |d delta_i / dt| a sliding coordinate i can follow,
+    its equivalent sgn -2 (d delta_i / dt) / mu2 being in [-1, 1] (the
+    observer's condition)."""
+    return 0.5 * p.mu2
 
 
 def CalcFreeObserverRates(
@@ -115,7 +132,7 @@ def InitialObserverModes(
             modes.sign[i] = np.sign(vtilde[i])
         elif deltatilde[i] != 0.0:
             modes.sign[i] = np.sign(deltatilde[i])
-        elif abs(delta_rate[i]) < 0.5 * p.mu2:
+        elif abs(delta_rate[i]) < SlidingRateLimit(p):
             modes.sliding[i] = True
         else:
             modes.sign[i] = -np.sign(delta_rate[i])
@@ -177,7 +194,7 @@ def ExitWitness(
     p: FixedTimeObserverParameters, delta_rate: np.ndarray, i: int
 ) -> float:
     """mu2 / 2 - |d delta_i / dt|: positive while the equivalent sgn is in [-1, 1]."""
-    return float(0.5 * p.mu2 - abs(delta_rate[i]))
+    return float(SlidingRateLimit(p) - abs(delta_rate[i]))
 
 
 def OnSlidingSet(
@@ -213,7 +230,7 @@ def CanSlide(
     mu2 / 2, with `delta_rate` the rate of delta along the motion WITH coordinate
     i sliding (where delta depends on deltahat, the rate with it free differs)."""
     on_set = OnSlidingSet(p, settings, vtilde, deltatilde, i, accuracy=accuracy)
-    return bool(on_set and abs(delta_rate[i]) < 0.5 * p.mu2)
+    return bool(on_set and abs(delta_rate[i]) < SlidingRateLimit(p))
 
 
 # The events: each has one guard (a witness function, positive while the mode
@@ -314,128 +331,21 @@ def ExitTransition(
     return ObserverTransition(new, True)
 
 
-class ObserverModeLogic:
-    """The observer's mode logic declared on a LeafSystem `system` (the standalone
-    observer or the event-driven loop): for every coordinate i and every
-    `ObserverEvent` one witness function, its guard and its handler.
+def ResetToSlidingSet(state: State, i: int, values) -> None:
+    """Writes coordinate i's sliding-set values (vhat_e,i = v_e,i, deltahat_i =
+    delta_i, from `values`' v_e and delta) into the observer state [vhat_e;
+    deltahat] of an event's `state`."""
+    x = state.get_mutable_continuous_state().get_mutable_vector()
+    x.SetAtIndex(i, values.v_e[i])
+    x.SetAtIndex(len(values.v_e) + i, values.delta[i])
 
-    The host supplies callables of its context: `modes` (the ObserverModes in
-    force), `errors` ((vtilde, deltatilde) of the observer state) and
-    `delta_rate` (d delta / dt, for the exit guard); `state_modes`, the
-    ObserverModes of an event's state; and the two ways it applies a transition
-    to its state when coordinate i's witness triggers:
-    end_of_free(transition, context, state, i) with `transition` the
-    event's (CROSSING: `CrossingTransition`, APPROACH: `ApproachTransition`),
-    and on_exit(context, state, i) (EXIT: `ExitTransition`). A per-step event
-    handles the crossings no witness can see (`MissedCrossings`)."""
 
-    def __init__(
-        self,
-        system,
-        *,
-        n: int,
-        parameters: FixedTimeObserverParameters,
-        settings: EventDrivenIntegration,
-        modes,
-        state_modes,
-        errors,
-        delta_rate,
-        end_of_free,
-        on_exit,
-        name: str,
-    ):
-        self._parameters = parameters
-        self._settings = settings
-        self._modes = modes
-        self._state_modes = state_modes
-        self._errors = errors
-        self._delta_rate = delta_rate
-        guards = {
-            ObserverEvent.CROSSING: self.CrossingGuard,
-            ObserverEvent.APPROACH: self.ApproachGuard,
-            ObserverEvent.EXIT: self.ExitGuard,
-        }
-        handlers = {
-            ObserverEvent.CROSSING: lambda context, state, i: self._OnEndOfFree(
-                CrossingTransition, context, state, i
-            ),
-            ObserverEvent.APPROACH: lambda context, state, i: self._OnEndOfFree(
-                ApproachTransition, context, state, i
-            ),
-            ObserverEvent.EXIT: on_exit,
-        }
-        self._end_of_free = end_of_free
-        # Every witness is positive while its mode lasts.
-        falls = WitnessFunctionDirection.kPositiveThenNonPositive
-        self._witnesses = {}
-        for event in ObserverEvent:
-            for i in range(n):
-                self._witnesses[event, i] = system.MakeWitnessFunction(
-                    f"{name}{event.value} {i}",
-                    falls,
-                    lambda context, guard=guards[event], i=i: guard(context, i),
-                    UnrestrictedUpdateEvent(
-                        lambda context, _, state, handler=handlers[event], i=i: handler(
-                            context, state, i
-                        )
-                    ),
-                )
-
-        system.DeclarePerStepUnrestrictedUpdateEvent(self._OnMissedCrossings)
-
-    def MissedCrossings(self, context) -> list[int]:
-        """The free coordinates whose `CrossingWitness` is already negative at
-        `context`: vtilde_i is on the other side of the held sign with
-        deltatilde_i not pointing back. A free mode starts with its witness
-        positive, or zero on the sliding set (an exit, or a contact that leaves
-        at once); a coarse step can carry vtilde_i across before the witness
-        is ever positive, and Drake's witness, which fires only on a fall from
-        positive, never sees that crossing: the coordinate would stay free, its
-        sign held on the wrong side, deltahat_i drifting at mu2 / 2 (RK5 at
-        1e-3 on case 3). Checked at every step start, so that such a crossing
-        is handled one step late, as a crossing."""
-        modes = self._modes(context)
-        free = np.flatnonzero(~modes.sliding)
-        if free.size == 0:
-            return []
-        vtilde, deltatilde = self._errors(context)
-        return [
-            int(i)
-            for i in free
-            if CrossingWitness(modes, vtilde, deltatilde, int(i)) < 0.0
-        ]
-
-    def _OnEndOfFree(self, transition, context, state, i: int):
-        # A witness event of a coordinate that the per-step check (run by Drake
-        # before the witnessed events) already ended at this step start.
-        if HandledAtThisStepStart(self._modes(context), self._state_modes(state), i):
-            return EventStatus.Succeeded()
-        return self._end_of_free(transition, context, state, i)
-
-    def _OnMissedCrossings(self, context, state):
-        missed = self.MissedCrossings(context)
-        for i in missed:
-            self._end_of_free(CrossingTransition, context, state, i)
-        return EventStatus.Succeeded() if missed else EventStatus.DidNothing()
-
-    def CrossingGuard(self, context, i: int) -> float:
-        vtilde, deltatilde = self._errors(context)
-        return CrossingWitness(self._modes(context), vtilde, deltatilde, i)
-
-    def ApproachGuard(self, context, i: int) -> float:
-        deltatilde = self._errors(context)[1]
-        return ApproachWitness(
-            self._modes(context),
-            deltatilde,
-            i,
-            entry_tolerance=EntryTolerance(
-                self._parameters, self._settings, ContextAccuracy(context)
-            ),
-        )
-
-    def ExitGuard(self, context, i: int) -> float:
-        return ExitWitness(self._parameters, self._delta_rate(context), i)
-
-    def Witness(self, event: ObserverEvent, i: int):
-        """The witness function of `event` for coordinate i."""
-        return self._witnesses[event, i]
+def ApplyTransition(
+    state: State, i: int, transition: ObserverTransition, values
+) -> ObserverModes:
+    """Applies `transition` of coordinate i to the observer state of an event's
+    `state` (`ResetToSlidingSet` with `values` if it asks for it) and returns its
+    modes, for the host to store."""
+    if transition.reset_to_sliding_set:
+        ResetToSlidingSet(state, i, values)
+    return transition.modes

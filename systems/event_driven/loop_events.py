@@ -1,0 +1,285 @@
+"""The event-driven loop's modes and its observer events: where the observer's
+transitions (observer_events.py) meet the closed loop, whose lumped disturbance
+depends on deltahat through the torque (filippov_solve.py) and whose law's
+arrivals follow the observer's sliding (arrival_modes.py)."""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, EventStatus, InputPort, LeafSystem, State
+
+from systems.event_driven import arrival_modes, observer_modes
+from systems.event_driven.filippov_solve import (
+    CalcDeltaRate,
+    CalcObserverCondition,
+    CalcSlidingRate,
+    ClosedLoopLaw,
+    FilippovSolution,
+    FlowInputs,
+    LoopInputs,
+    LoopState,
+    SolveAt,
+)
+from systems.event_driven.integration import ContextAccuracy
+from systems.event_driven.observer_events import ObserverModeLogic
+from systems.event_driven.observer_modes import (
+    ApplyTransition,
+    CanSlide,
+    ExitTransition,
+    InitialObserverModes,
+    OnSlidingSet,
+    SlidingRateLimit,
+)
+from systems.event_driven.plant_acceleration_model import (
+    AffineAcceleration,
+    AffineAccelerationRate,
+)
+from systems.nominal_terms import EvalFiniteInput
+from systems.ports import DeclareTrackingInputs
+
+__all__ = [
+    "EventDrivenLoopModes",
+    "ActiveLoopEvents",
+    "LoopReadings",
+    "LoopObserverModeLogic",
+]
+
+
+@dataclasses.dataclass
+class EventDrivenLoopModes:
+    """The observer's modes (observer_modes.py) and the law's arrival modes
+    (arrival_modes.py)."""
+
+    observer: observer_modes.ObserverModes
+    arrival: arrival_modes.ArrivalModes
+
+    @staticmethod
+    def Initial(n: int) -> "EventDrivenLoopModes":
+        return EventDrivenLoopModes(
+            observer_modes.ObserverModes.AllFree(n),
+            arrival_modes.ArrivalModes.AllMoving(n),
+        )
+
+    def Copy(self) -> "EventDrivenLoopModes":
+        return EventDrivenLoopModes(self.observer.Copy(), self.arrival.Copy())
+
+    def __deepcopy__(self, memo) -> "EventDrivenLoopModes":
+        # Drake clones the abstract state at every step (Value.Clone is a
+        # deepcopy): the same copy, without deepcopy's generic walk.
+        return self.Copy()
+
+
+def ActiveLoopEvents(
+    modes: EventDrivenLoopModes,
+) -> list[tuple[observer_modes.ObserverEvent | arrival_modes.ArrivalEvent, int]]:
+    """The (event, coordinate) pairs whose witnesses are active in `modes`."""
+    return [
+        (event, i)
+        for i in range(len(modes.observer.sliding))
+        for event in observer_modes.ActiveObserverEvents(modes.observer, i)
+        + arrival_modes.ActiveArrivalEvents(modes.arrival, i)
+    ]
+
+
+@dataclasses.dataclass
+class LoopReadings:
+    """The loop's input ports and state read at a context as the values the
+    Filippov solve takes, and the solve (filippov_solve.py, with `law`) at them
+    (at the context's observer state, or at `x`, an event's)."""
+
+    system: LeafSystem
+    law: ClosedLoopLaw
+    q: InputPort
+    v: InputPort
+    q_d: InputPort
+    v_d: InputPort
+    a_d: InputPort
+    j_d: InputPort
+    model: InputPort
+    model_rate: InputPort
+
+    @staticmethod
+    def Declare(system: LeafSystem, law: ClosedLoopLaw, n: int) -> "LoopReadings":
+        """Declares the loop's input ports on `system`: q, v, q_d, v_d, a_d
+        (`DeclareTrackingInputs`), j_d, acceleration_model and
+        acceleration_model_rate."""
+        tracking = DeclareTrackingInputs(system, n)
+        j_d = system.DeclareVectorInputPort("j_d", n)
+        zero = AffineAcceleration(np.zeros(n), np.eye(n))
+        model = system.DeclareAbstractInputPort(
+            "acceleration_model", AbstractValue.Make(zero)
+        )
+        model_rate = system.DeclareAbstractInputPort(
+            "acceleration_model_rate",
+            AbstractValue.Make(AffineAccelerationRate(zero, zero, 1.0)),
+        )
+        return LoopReadings(system, law, *tracking, j_d, model, model_rate)
+
+    def Inputs(self, context: Context) -> LoopInputs:
+        return LoopInputs(
+            EvalFiniteInput(self.system, self.q, context),
+            EvalFiniteInput(self.system, self.v, context),
+            self.q_d.Eval(context),
+            self.v_d.Eval(context),
+            self.a_d.Eval(context),
+            self.model.Eval(context),
+        )
+
+    def Flow(self, context: Context) -> FlowInputs:
+        return FlowInputs(self.j_d.Eval(context), self.model_rate.Eval(context))
+
+    def State(self, context: Context, x=None) -> LoopState:
+        if x is None:
+            x = context.get_continuous_state_vector().value()
+        n = len(x) // 2
+        return LoopState(x[:n], x[n:])
+
+    def Solve(self, context: Context, modes, x=None) -> FilippovSolution:
+        """`SolveAt` in `modes`."""
+        return SolveAt(self.law, self.Inputs(context), self.State(context, x), modes)
+
+    def DeltaRate(self, context: Context, modes, solution, x=None) -> np.ndarray:
+        """`CalcDeltaRate` in `modes`, with `solution` the solution there."""
+        return CalcDeltaRate(self.law, self.Inputs(context), self.Flow(context),
+                             self.State(context, x), modes, solution)  # fmt: skip
+
+    def SlidingRate(self, context: Context, modes, i: int):
+        """`CalcSlidingRate` of coordinate i."""
+        return CalcSlidingRate(self.law, self.Inputs(context), self.Flow(context),
+                               self.State(context), modes, i)  # fmt: skip
+
+    def ObserverCondition(self, context: Context, modes, delta_rate) -> np.ndarray:
+        """`CalcObserverCondition` in `modes` with their `delta_rate`."""
+        return CalcObserverCondition(self.law, self.Inputs(context),
+                                     self.Flow(context), self.State(context), modes,
+                                     delta_rate)  # fmt: skip
+
+
+class LoopObserverModeLogic(ObserverModeLogic):
+    """`ObserverModeLogic` on the loop: a coordinate may slide when the
+    equivalent sgn is admissible on the motion WITH it sliding (delta depends on
+    deltahat through tau_c), its entries and exits change the law's arrival
+    modes, and every transition ends the sliding of the coordinates it made
+    inadmissible (`LeaveInadmissible`). `readings`, the loop's cache
+    entry `solution`, its `arrival` logic and the index `loop_modes` of its
+    EventDrivenLoopModes are what the handlers read; the other arguments are
+    ObserverModeLogic's."""
+
+    def __init__(
+        self,
+        system: LeafSystem,
+        *,
+        readings: LoopReadings,
+        solution,
+        arrival: arrival_modes.ArrivalModeLogic,
+        loop_modes: int,
+        **observer_logic,
+    ):
+        super().__init__(system, **observer_logic)
+        self._readings = readings
+        self._solution = solution
+        self._arrival = arrival
+        self._loop_modes = loop_modes
+
+    def _LoopModes(self, state: State) -> EventDrivenLoopModes:
+        """A copy of the loop's modes in an event's `state`."""
+        return state.get_abstract_state(self._loop_modes).get_value().Copy()
+
+    def _SetLoopModes(self, state: State, modes: EventDrivenLoopModes):
+        state.get_mutable_abstract_state(self._loop_modes).set_value(modes)
+        return EventStatus.Succeeded()
+
+    def Exit(self, context: Context, state: State, i: int):
+        modes = self._LoopModes(state)
+        delta_rate = self._delta_rate.Eval(context)
+        result = ExitTransition(modes.observer, i, delta_rate=delta_rate)
+        modes.arrival = arrival_modes.ObserverExitArrivalTransition(modes.arrival, i)
+        modes.observer = ApplyTransition(state, i, result, self._solution.Eval(context))
+        self.LeaveInadmissible(context, state, modes)
+        return self._SetLoopModes(state, modes)
+
+    def EndOfFree(self, transition, context: Context, state: State, i: int):
+        """A crossing or an approach of free observer coordinate i."""
+        modes = self._LoopModes(state)
+        errors = self._errors.Eval(context)
+        vtilde, deltatilde = errors.vtilde, errors.deltatilde
+        accuracy = ContextAccuracy(context)
+        p, settings = self._parameters, self._settings
+        on_set = OnSlidingSet(p, settings, vtilde, deltatilde, i, accuracy=accuracy)
+        can_slide, leave_sign = on_set, None
+        if on_set:
+            # Admissible with the rate of delta_i on the sliding motion, not
+            # the free one: deltahat_i' changes from -sigma_i mu2 / 2 to the
+            # equivalent value, and delta depends on deltahat through tau_c.
+            rate = np.zeros(len(vtilde))
+            rate[i], on_set_solution = self._readings.SlidingRate(context, modes, i)
+            can_slide = CanSlide(p, settings, vtilde, deltatilde, rate, i,
+                                 accuracy=accuracy)  # fmt: skip
+            if not can_slide:
+                # On the sliding set where the equivalent sgn is not admissible
+                # (the observer's condition fails): the exact solution touches
+                # the set and leaves it at once, to the side -sgn(d delta_i / dt).
+                leave_sign = -np.sign(rate[i])
+        result = transition(modes.observer, i, vtilde=vtilde, deltatilde=deltatilde,
+                            can_slide=can_slide, leave_sign=leave_sign)  # fmt: skip
+        if leave_sign is not None:
+            modes.observer = ApplyTransition(state, i, result, on_set_solution)
+        else:
+            solution = self._solution.Eval(context)
+            modes.observer = ApplyTransition(state, i, result, solution)
+            if result.reset_to_sliding_set:  # coordinate i slides
+                modes.arrival = arrival_modes.ObserverEntryArrivalTransition(
+                    modes.arrival, i, within_bands=self._arrival.HasArrived(context, i)
+                )
+                # The entry changes the other sliding coordinates' rates.
+                self.LeaveInadmissible(context, state, modes)
+        return self._SetLoopModes(state, modes)
+
+    def LeaveInadmissible(
+        self, context: Context, state: State, modes: EventDrivenLoopModes
+    ) -> None:
+        """Ends the sliding of every coordinate whose equivalent sgn is outside
+        [-1, 1] in `modes` (|d delta_i / dt| >= mu2 / 2 on the sliding motion),
+        the largest violation first: each exit changes the others' rates. The
+        Drake exit witnesses cannot do it, as they fire only on a sign change
+        within a step, not on a violation already present when a mode starts."""
+        limit = SlidingRateLimit(self._parameters)
+        # The event's state: the coordinates that left have fresh values there.
+        x = state.get_continuous_state().get_vector().value()
+        while modes.observer.sliding.any():
+            solution = self._readings.Solve(context, modes, x)
+            rate = self._readings.DeltaRate(context, modes, solution, x)
+            excess = np.where(modes.observer.sliding, np.abs(rate) - limit, -1.0)
+            j = int(np.argmax(excess))
+            if excess[j] < 0.0:
+                return
+            result = ExitTransition(modes.observer, j, delta_rate=rate)
+            modes.arrival = arrival_modes.ObserverExitArrivalTransition(
+                modes.arrival, j
+            )
+            modes.observer = ApplyTransition(state, j, result, solution)
+            x = state.get_continuous_state().get_vector().value()
+
+    def Initialize(self, context: Context, state: State):
+        errors = self._errors.Eval(context)
+        n = len(errors.vtilde)
+        modes = EventDrivenLoopModes.Initial(n)
+        # The rate on the sliding motion of the coordinates on the sliding set.
+        modes.observer = InitialObserverModes(
+            self._parameters, errors.vtilde, errors.deltatilde, np.zeros(n)
+        )
+        readings = self._readings
+        rate = readings.DeltaRate(context, modes, readings.Solve(context, modes))
+        modes.observer = self.InitialModes(context, state, rate)
+        arrival = self._arrival
+        for i in range(n):
+            modes.arrival = arrival_modes.SyncErrorSigns(
+                modes.arrival, i, **arrival.ErrorSignInputs(context, i)
+            )
+            if modes.observer.sliding[i]:
+                modes.arrival = arrival_modes.ObserverEntryArrivalTransition(
+                    modes.arrival, i, within_bands=arrival.HasArrived(context, i)
+                )
+        self.LeaveInadmissible(context, state, modes)
+        return self._SetLoopModes(state, modes)
