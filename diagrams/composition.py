@@ -64,7 +64,7 @@ from diagrams.sources import (
     DisturbancePorts,
 )
 from systems.arguments import RequireInstance
-from systems.plant_acceleration_model import PlantAccelerationModel
+from systems.event_driven.plant_acceleration_model import PlantAccelerationModel
 from systems.reduced_model import ReducedModel, RequireReducedModel
 from systems.reduced_model_factory import LoadReducedModel, MakeReducedModel
 from systems.reduced_plant_interface import (

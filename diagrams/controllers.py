@@ -37,13 +37,13 @@ from diagrams.scenario import CONTROLLERS, ROBUST_INTEGRATIONS, Scenario
 from diagrams.sources import DesiredTrajectoryPorts, DisturbancePorts
 from systems.arguments import RequireInstance
 from systems.event_driven.integration import EventDrivenIntegration
+from systems.event_driven.plant_acceleration_model import PlantAccelerationModel
 from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
     SlidingModeParameters,
 )
-from systems.plant_acceleration_model import PlantAccelerationModel
 from systems.reduced_model import ReducedModel
 from systems.robust_controller import RobustFixedTimeController
 from systems.sampled_robust_controller import SampledRobustFixedTimeController
