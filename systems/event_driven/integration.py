@@ -15,6 +15,7 @@ __all__ = [
     "LOOSEST_SUPPORTED_ACCURACY",
     "MAX_ARRIVAL_POSITION_BAND",
     "RequireSupportedAccuracy",
+    "RefuseLooserThanSupported",
     "ContextAccuracy",
     "ValidatedIntegration",
 ]
@@ -84,16 +85,27 @@ def RequireSupportedAccuracy(accuracy) -> float:
             f"integrator accuracy {accuracy!r} must be a finite number > 0 (the "
             "event-driven integration isolates its witness functions to it)"
         )
+    RefuseLooserThanSupported(
+        accuracy,
+        what=f"integrator accuracy {accuracy!r}",
+        consequence="; the event-driven integration's tolerances and arrival bands "
+        "scale with the accuracy, so a looser one would change the controller, not "
+        f"only the integration error: use accuracy <= {LOOSEST_SUPPORTED_ACCURACY:g}",
+    )
+    return float(accuracy)
+
+
+def RefuseLooserThanSupported(
+    accuracy: float, *, what: str, consequence: str, study: str = ""
+) -> None:
+    """A ValueError if `accuracy` is looser than LOOSEST_SUPPORTED_ACCURACY:
+    "<what> is looser than 0.001, the loosest accuracy the convergence
+    study<study> checks<consequence>"."""
     if accuracy > LOOSEST_SUPPORTED_ACCURACY:
         raise ValueError(
-            f"integrator accuracy {accuracy!r} is looser than "
-            f"{LOOSEST_SUPPORTED_ACCURACY:g}, the loosest accuracy the convergence "
-            "study checks; the event-driven integration's tolerances and arrival "
-            "bands scale with the accuracy, so a looser one would change the "
-            f"controller, not only the integration error: use accuracy <= "
-            f"{LOOSEST_SUPPORTED_ACCURACY:g}"
+            f"{what} is looser than {LOOSEST_SUPPORTED_ACCURACY:g}, the loosest "
+            f"accuracy the convergence study{study} checks{consequence}"
         )
-    return float(accuracy)
 
 
 def ContextAccuracy(context) -> float:
