@@ -22,6 +22,7 @@ from systems.arguments import (
 from systems.event_driven.integration import (
     LOOSEST_SUPPORTED_ACCURACY,
     EventDrivenIntegration,
+    RefuseLooserThanSupported,
 )
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
@@ -459,15 +460,14 @@ def _CheckSimulatorConfig(config: SimulatorConfig) -> None:
         )
     accuracy = config.accuracy
     RequireFinitePositive(f"{owner}.accuracy", accuracy)
-    if accuracy > LOOSEST_SUPPORTED_ACCURACY:
-        raise ValueError(
-            f"{owner}.accuracy={accuracy!r} is looser than "
-            f"{LOOSEST_SUPPORTED_ACCURACY:g}, the loosest accuracy the convergence "
-            "study (python -m studies.convergence: accuracies 1e-3 to 1e-8 against a "
-            "1e-9 reference) checks for every controller; a looser accuracy can "
-            "silently give wrong physics. Use an accuracy in "
-            f"(0, {LOOSEST_SUPPORTED_ACCURACY:g}]"
-        )
+    RefuseLooserThanSupported(
+        accuracy,
+        what=f"{owner}.accuracy={accuracy!r}",
+        study=" (python -m studies.convergence: accuracies 1e-3 to 1e-8 against a "
+        "1e-9 reference)",
+        consequence=" for every controller; a looser accuracy can silently give "
+        f"wrong physics. Use an accuracy in (0, {LOOSEST_SUPPORTED_ACCURACY:g}]",
+    )
     step = config.max_step_size
     # Infinity is Drake's "no limit"; NaN, zero and negative steps mean nothing.
     if not step > 0.0:
