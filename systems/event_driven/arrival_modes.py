@@ -22,17 +22,14 @@ import dataclasses
 import enum
 
 import numpy as np
-from pydrake.systems.framework import (
-    EventStatus,
-    UnrestrictedUpdateEvent,
-    WitnessFunctionDirection,
-)
+from pydrake.systems.framework import EventStatus, WitnessFunctionDirection
 
 from systems.event_driven.integration import (
     MAX_ARRIVAL_POSITION_BAND,
     ContextAccuracy,
     EventDrivenIntegration,
 )
+from systems.event_driven.witnesses import MakeEventWitnesses
 from systems.fixed_time_laws import FixedTimePDParameters
 
 __all__ = [
@@ -300,26 +297,11 @@ class ArrivalModeLogic:
         }
         # Every witness is positive while its mode lasts, but the departure
         # (leaving the arrival bands), which rises through zero.
-        falls = WitnessFunctionDirection.kPositiveThenNonPositive
         rises = WitnessFunctionDirection.kNegativeThenNonNegative
-        directions = {
-            ArrivalEvent.ERROR_CROSSING: falls,
-            ArrivalEvent.VELOCITY_ERROR_CROSSING: falls,
-            ArrivalEvent.DEPARTURE: rises,
-        }
-        self._witnesses = {}
-        for event in ArrivalEvent:
-            for i in range(n):
-                self._witnesses[event, i] = system.MakeWitnessFunction(
-                    f"{event.value} {i}",
-                    directions[event],
-                    lambda context, guard=guards[event], i=i: guard(context, i),
-                    UnrestrictedUpdateEvent(
-                        lambda context, _, state, handler=handlers[event], i=i: handler(
-                            context, state, i
-                        )
-                    ),
-                )
+        self._witnesses = MakeEventWitnesses(
+            system, ArrivalEvent, n, guards=guards, handlers=handlers,
+            directions={ArrivalEvent.DEPARTURE: rises},
+        )  # fmt: skip
 
     def Witness(self, event: ArrivalEvent, i: int):
         """The witness function of `event` for coordinate i."""

@@ -11,8 +11,6 @@ from pydrake.systems.framework import (
     EventStatus,
     LeafSystem,
     State,
-    UnrestrictedUpdateEvent,
-    WitnessFunctionDirection,
 )
 
 from systems.event_driven.integration import ContextAccuracy, EventDrivenIntegration
@@ -32,6 +30,7 @@ from systems.event_driven.observer_modes import (
     ObserverModes,
     ResetToSlidingSet,
 )
+from systems.event_driven.witnesses import MakeEventWitnesses
 from systems.fixed_time_laws import FixedTimeObserverParameters
 
 __all__ = ["ObserverModesSlot", "ObserverModeLogic"]
@@ -90,20 +89,9 @@ class ObserverModeLogic:
             ObserverEvent.EXIT: self.Exit,
         }
         # Every witness is positive while its mode lasts.
-        falls = WitnessFunctionDirection.kPositiveThenNonPositive
-        self._witnesses = {}
-        for event in ObserverEvent:
-            for i in range(n):
-                self._witnesses[event, i] = system.MakeWitnessFunction(
-                    f"{name}{event.value} {i}",
-                    falls,
-                    lambda context, guard=guards[event], i=i: guard(context, i),
-                    UnrestrictedUpdateEvent(
-                        lambda context, _, state, handler=handlers[event], i=i: handler(
-                            context, state, i
-                        )
-                    ),
-                )
+        self._witnesses = MakeEventWitnesses(
+            system, ObserverEvent, n, guards=guards, handlers=handlers, prefix=name
+        )
         system.DeclarePerStepUnrestrictedUpdateEvent(self._OnMissedCrossings)
 
     def Witness(self, event: ObserverEvent, i: int):

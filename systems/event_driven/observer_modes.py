@@ -144,9 +144,9 @@ def HandledAtThisStepStart(
 ) -> bool:
     """Whether free coordinate i's mode in an event's state (`state_modes`)
     already differs from the context's: an earlier handler at this step start
-    (`ObserverModeLogic.MissedCrossings`, which Drake runs before the witnessed
-    events) has ended it, so a witness event of the same coordinate must not
-    end it again."""
+    (`ObserverModeLogic.MissedCrossings` of observer_events.py, which Drake runs
+    before the witnessed events) has ended it, so a witness event of the same
+    coordinate must not end it again."""
     return bool(
         state_modes.sliding[i] != context_modes.sliding[i]
         or state_modes.sign[i] != context_modes.sign[i]
