@@ -67,6 +67,7 @@ class ExactSlidingDisturbanceObserver(FixedTimeDisturbanceObserver):
         parameters: FixedTimeObserverParameters,
         integration: EventDrivenIntegration | None = None,
     ):
+        # Read by _DeclareSources, which the base constructor calls.
         self._settings = ValidatedIntegration(integration)
         super().__init__(nominal=nominal, parameters=parameters)
         self._sliding = self.DeclareVectorOutputPort(

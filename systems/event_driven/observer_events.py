@@ -57,7 +57,8 @@ class ObserverModeLogic:
     The host passes what the guards and handlers read: where its modes are
     (`modes`, an ObserverModesSlot), its cache entry `errors` (ObserverErrors at
     a context) and `delta_rate` (an input port or cache entry: d delta / dt, for
-    the exit guard). The transitions are applied as the standalone observer
+    the exit guard); `name` prefixes its witnesses' names. The transitions are
+    applied as the standalone observer
     does, sliding when `CanSlide` with `delta_rate`; a host whose delta depends
     on deltahat (the loop) overrides `EndOfFree`, `Exit` and `Initialize`."""
 
@@ -174,14 +175,9 @@ class ObserverModeLogic:
     # The host side of the transitions (the standalone observer's).
 
     def SetModes(self, state: State, modes: ObserverModes):
-        """Stores `modes` in an event's `state` (the whole value, if the modes
-        are a part of it)."""
-        value = state.get_mutable_abstract_state(self._slot.index)
-        if self._slot.part is not None:
-            whole = value.get_value().Copy()
-            setattr(whole, self._slot.part, modes)
-            modes = whole
-        value.set_value(modes)
+        """Stores `modes` in an event's `state` (a host whose modes are a part of
+        its abstract state overrides the handlers that call it)."""
+        state.get_mutable_abstract_state(self._slot.index).set_value(modes)
         return EventStatus.Succeeded()
 
     def EndOfFree(self, transition, context: Context, state: State, i: int):

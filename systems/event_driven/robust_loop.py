@@ -178,15 +178,12 @@ class EventDrivenRobustLoop(LeafSystem):
         self._vhat_e = Declare(
             "vhat_e", self._VhatE, self.xc_ticket(), modes, solution.ticket()
         )
-        for name, flags in (("observer_sliding", lambda m: m.observer.sliding),
-                            ("arrived", lambda m: m.arrival.arrived)):  # fmt: skip
-            Declare(
-                name,
-                lambda context, flags=flags: flags(self.GetModes(context)).astype(
-                    float
-                ),
-                modes,
-            )
+
+        def Flags(of):  # 1.0 where of(the modes) holds, else 0.0
+            return lambda context: of(self.GetModes(context)).astype(float)
+
+        Declare("observer_sliding", Flags(lambda m: m.observer.sliding), modes)
+        Declare("arrived", Flags(lambda m: m.arrival.arrived), modes)
         Declare(
             "observer_condition", self._ObserverCondition, self._rate.ticket(), modes
         )
