@@ -39,7 +39,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from systems.arguments import ObserverEstimateVector, ValidatedArgument
+from systems.arguments import ObserverEstimateVector
 from systems.event_driven.arrival_modes import ArrivalEvent, ArrivalModeLogic
 from systems.event_driven.filippov_solve import (
     CalcLoopObserverDerivatives,
@@ -63,7 +63,8 @@ from systems.event_driven.observer_events import ObserverModesSlot
 from systems.event_driven.observer_modes import ObserverErrors, ObserverEvent
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 from systems.last_value import LastValue
-from systems.reduced_model import ReducedModel, RequireReducedModel
+from systems.reduced_model import ReducedModel
+from systems.robust_arguments import ValidatedRobustArguments
 
 __all__ = ["EventDrivenLoopModes", "EventDrivenRobustLoop"]
 
@@ -112,12 +113,8 @@ class EventDrivenRobustLoop(LeafSystem):
     ):
         super().__init__()
         self.set_name("event_driven_robust_loop")
-        self._nominal = RequireReducedModel("nominal", nominal)
-        self._pd = ValidatedArgument(
-            "pd_parameters", pd_parameters, FixedTimePDParameters
-        )
-        self._observer = ValidatedArgument(
-            "observer_parameters", observer_parameters, FixedTimeObserverParameters
+        self._nominal, self._pd, self._observer = ValidatedRobustArguments(
+            nominal, pd_parameters, observer_parameters
         )
         self._settings = ValidatedIntegration(integration)
         self._law = ClosedLoopLaw(
