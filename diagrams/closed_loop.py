@@ -22,8 +22,8 @@ TRUE q, v), an `ActuatorModel` between tau_c and the plant (logged as
 
 1. `AddPlant`: the plant and its reduced q, v, vdot outputs (+ nominal model);
 2. `AddSources`: the desired trajectory and the external disturbance;
-3. `AddController`: dispatched on the TYPE of `ControllerConfigFromScenario
-   (scenario)` (diagrams.controllers, one builder per controller kind);
+3. `AddController`: dispatched on the TYPE of `scenario.controller`, its
+   variant (diagrams.controllers, one named builder per variant);
 4. `AddActuation`: tau_c (through the actuator model, if any) + d -> the
    plant's generalized forces;
 5. `AddMonitors`: the lumped disturbance (13) and the tracking integrals;
@@ -53,17 +53,17 @@ from diagrams.analysis import (  # noqa: F401  (SETTLING_THRESHOLDS, re-exported
     ReadTrackingIntegrals,
     SustainedViolations,
 )
-from diagrams.composition import (
-    AddReducedAccelerationOutput,
-    AddReducedStateOutputs,
-    AddReducedTorqueInput,
-)
 from diagrams.controllers import (
     AddController,
-    ControllerConfigFromScenario,
+    ControllerGains,
     ControllerPorts,
     LoopSignals,
     SetInitialControllerState,
+)
+from diagrams.reduced_plant_ports import (
+    AddReducedAccelerationOutput,
+    AddReducedStateOutputs,
+    AddReducedTorqueInput,
 )
 from diagrams.scenario import Scenario, ValidateScenario
 from diagrams.sources import (
@@ -107,7 +107,7 @@ __all__ = [
 @dataclasses.dataclass
 class ClosedLoop:
     """Handles to the systems `AddClosedLoop` added (`diagram` once built);
-    `control` is the typed controller configuration (diagrams.controllers)."""
+    `controller` is the system `scenario.controller` (the variant) built."""
 
     scenario: Scenario
     plant: MultibodyPlant
@@ -119,7 +119,6 @@ class ClosedLoop:
     ports: dict[str, OutputPort]
     loggers: dict[str, VectorLogSink]
     diagram: Diagram | None = None
-    control: object = None
     #: The realism systems (None where the scenario sets no such option).
     sensor: SensorModel | None = None
     actuator: ActuatorModel | None = None
@@ -133,7 +132,7 @@ class ClosedLoop:
             plant_context, InitialPlantState(scenario, self.actual)
         )
         SetInitialControllerState(
-            self.control, self.controller, root_context, v0=scenario.v0,
+            scenario.controller, self.controller, root_context, v0=scenario.v0,
             v_d=self.ports["v_d"],
         )  # fmt: skip
 
@@ -263,7 +262,7 @@ def AddSensor(
     sensor = builder.AddSystem(
         SensorModel(
             size=plant.nominal.num_reduced(),
-            period=scenario.sampling_period,
+            period=scenario.controller.sampling_period,
             parameters=scenario.sensor,
         )
     )
@@ -282,7 +281,7 @@ def AddActuatorModel(
     actuator = builder.AddSystem(
         ActuatorModel(
             size=n,
-            period=scenario.sampling_period,
+            period=scenario.controller.sampling_period,
             limits=scenario.actuator,
             fault=scenario.fault,
         )
@@ -375,7 +374,6 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
     """Adds the closed loop of `scenario` to `builder`; returns the handles. The
     scenario is checked again (it may have been changed since it was built)."""
     scenario = ValidateScenario(RequireInstance("scenario", scenario, Scenario))
-    control = ControllerConfigFromScenario(scenario)
     plant = AddPlant(builder, scenario)
     n = plant.nominal.num_reduced()
     desired, disturbance = AddSources(builder, scenario, n)
@@ -389,7 +387,9 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
     )
     loop = LoopSignals(plant.actual, plant.nominal, q, v, plant.vdot,
                        desired, disturbance)  # fmt: skip
-    controller = AddController(control, builder, loop)
+    controller = AddController(
+        scenario.controller, builder, loop, ControllerGains.FromScenario(scenario)
+    )
     actuator = AddActuatorModel(builder, scenario, n, controller.tau)
     applied = (
         controller.tau if actuator is None else actuator.get_tau_applied_output_port()
@@ -410,7 +410,6 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
         metrics=monitors.tracking,
         ports=ports,
         loggers=loggers,
-        control=control,
         sensor=sensor,
         actuator=actuator,
     )
@@ -421,7 +420,7 @@ def MakeClosedLoop(scenario: Scenario) -> ClosedLoop:
     builder = DiagramBuilder()
     closed_loop = AddClosedLoop(builder, scenario)
     closed_loop.diagram = builder.Build()
-    closed_loop.diagram.set_name(f"closed_loop_{closed_loop.scenario.controller}")
+    closed_loop.diagram.set_name(f"closed_loop_{closed_loop.scenario.controller.name}")
     return closed_loop
 
 
@@ -496,6 +495,27 @@ def AdvanceInPhases(
     return stopped, step_limit
 
 
+def _IntegratorStatistics(simulator, scenario, detail, step_limit) -> dict:
+    """The integrator's settings and counts after a run (SimulationResult's
+    `integrator`)."""
+    integrator = simulator.get_integrator()
+    return {
+        "scheme": scenario.simulator_config.integration_scheme,
+        "accuracy": scenario.simulator_config.accuracy,
+        "max_step_size": scenario.simulator_config.max_step_size,
+        "detail": None if detail is None else list(detail),
+        "use_error_control": scenario.simulator_config.use_error_control,
+        "steps": integrator.get_num_steps_taken(),
+        "derivative_evaluations": integrator.get_num_derivative_evaluations(),
+        "step_size_shrinkages_from_error_control": (
+            integrator.get_num_step_shrinkages_from_error_control()
+        ),
+        "largest_step_size": integrator.get_largest_step_size_taken(),
+        "smallest_adapted_step_size": integrator.get_smallest_adapted_step_size_taken(),
+        "isolation_limited_steps": step_limit.num_limited_steps(),
+    }
+
+
 def SimulateClosedLoop(
     closed_loop: ClosedLoop,
     *,
@@ -539,22 +559,7 @@ def SimulateClosedLoop(
         monitor=monitor,
     )
     wall = time.perf_counter() - start
-    integrator = simulator.get_integrator()
-    stats = {
-        "scheme": scenario.simulator_config.integration_scheme,
-        "accuracy": scenario.simulator_config.accuracy,
-        "max_step_size": scenario.simulator_config.max_step_size,
-        "detail": None if detail is None else list(detail),
-        "use_error_control": scenario.simulator_config.use_error_control,
-        "steps": integrator.get_num_steps_taken(),
-        "derivative_evaluations": integrator.get_num_derivative_evaluations(),
-        "step_size_shrinkages_from_error_control": (
-            integrator.get_num_step_shrinkages_from_error_control()
-        ),
-        "largest_step_size": integrator.get_largest_step_size_taken(),
-        "smallest_adapted_step_size": integrator.get_smallest_adapted_step_size_taken(),
-        "isolation_limited_steps": step_limit.num_limited_steps(),
-    }
+    stats = _IntegratorStatistics(simulator, scenario, detail, step_limit)
     t, signals = ReadLogs(closed_loop, context)
     integrals = ReadTrackingIntegrals(closed_loop, context)
     metrics = AnalyzeRun(t, signals, integrals)

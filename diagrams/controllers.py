@@ -1,42 +1,49 @@
-"""The closed loop's controller, chosen by the TYPE of its configuration.
+"""The closed loop's controller, built by the TYPE of its variant.
 
-`ControllerConfigFromScenario(scenario)` reads the Scenario's two strings (`controller`,
-`robust_integration`) once, here, into one of five typed configurations:
+`AddController(controller, builder, loop, gains)` is a `functools.singledispatch`
+function over the variants of `diagrams.controller_variants` (the type of
+`Scenario.controller`), one named builder per variant, each connecting the
+controller's inputs and returning its `ControllerPorts`:
 
-================================  ========================================
-configuration                     system added by `AddController`
-================================  ========================================
-`PdLikeControl`                   FixedTimePDController, law (17)
-`SlidingModeControl`              SlidingModeController, (38)-(40)
-`RobustRawControl`                RobustFixedTimeController, (30) + (27)
-`RobustEventDrivenControl`        EventDrivenRobustLoop (+ the
-                                  PlantAccelerationModel it integrates with)
-`RobustSampledDataControl`        SampledRobustFixedTimeController
-================================  ========================================
+=====================  ===============================
+variant                builder (the system it adds)
+=====================  ===============================
+`Robust`               `AddRobustController`
+                       (EventDrivenRobustLoop, + the
+                       PlantAccelerationModel it reads)
+`RobustContinuous`     `AddRobustContinuousController`
+                       (RobustFixedTimeController)
+`SampledRobust`        `AddSampledRobustController`
+                       (SampledRobustFixedTimeController)
+`PdLike`               `AddPdLikeController`
+                       (FixedTimePDController)
+`SlidingMode`          `AddSlidingModeController`
+                       (SlidingModeController)
+=====================  ===============================
 
-`AddController(config, builder, loop)` is a `functools.singledispatch`
-function: one registered builder per configuration type, each connecting the
-controller's inputs and returning its `ControllerPorts`. `AddClosedLoop` and
-`diagrams.composition.AddTrackingController` (a user's own plant and q_d) both
-build their controller through it.
-
-Each configuration type says what it needs of the desired trajectory:
-`desired_derivatives` (2: q_d, v_d, a_d; 3: also the jerk j_d) and
-`continuous_derivatives` (the derivatives of q_d that must be continuous), and
-names itself for messages (`label`).
+The gains come from `ControllerGains` (the Scenario's shared blocks
+fixed_time_pd, observer, sliding_mode: `ControllerGains.FromScenario`).
+`AddClosedLoop` and `diagrams.composition.AddTrackingController` (a user's own
+plant and q_d) both build their controller through it.
 """
 
 import dataclasses
 import functools
-from typing import ClassVar
 
 import numpy as np
 from pydrake.systems.framework import Context, DiagramBuilder, OutputPort, System
 
-from diagrams.scenario import CONTROLLERS, ROBUST_INTEGRATIONS, Scenario
+from diagrams.controller_variants import (
+    CONTROLLER_NAMES,
+    ControllerFromName,
+    PdLike,
+    Robust,
+    RobustContinuous,
+    SampledRobust,
+    SlidingMode,
+)
 from diagrams.sources import DesiredTrajectoryPorts, DisturbancePorts
 from systems.arguments import RequireInstance
-from systems.event_driven.integration import EventDrivenIntegration
 from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
@@ -89,188 +96,70 @@ def ControllerTorqueOutput(controller: System) -> OutputPort:
 
 
 __all__ = [
-    "PdLikeControl",
-    "SlidingModeControl",
-    "RobustControl",
-    "RobustRawControl",
-    "RobustEventDrivenControl",
-    "RobustSampledDataControl",
-    "ControllerConfigFromScenario",
+    # Re-exported: the variants (diagrams.controller_variants).
+    "Robust",
+    "RobustContinuous",
+    "SampledRobust",
+    "PdLike",
+    "SlidingMode",
+    "CONTROLLER_NAMES",
+    "ControllerFromName",
+    "ControllerGains",
     "LoopSignals",
     "ControllerPorts",
     "AddController",
+    "AddRobustController",
+    "AddRobustContinuousController",
+    "AddSampledRobustController",
+    "AddPdLikeController",
+    "AddSlidingModeController",
     "CONTROLLER_INPUTS",
     "TORQUE_OUTPUTS",
     "ControllerTorqueOutput",
-    "CONTROL_CONFIGS",
-    "ControllerConfig",
     "SetInitialControllerState",
 ]
 
 
-@dataclasses.dataclass(frozen=True)
-class PdLikeControl:
-    """The nominal fixed-time PD-like law (17) alone."""
+@dataclasses.dataclass
+class ControllerGains:
+    """The gains of every controller (the Scenario's shared blocks of the same
+    names; default: Section 4.1's): (17) for Robust, RobustContinuous,
+    SampledRobust and PdLike, the observer (27) for the three robust ones, the
+    sliding mode (38)-(40) for SlidingMode."""
 
-    label: ClassVar[str] = "the PD-like controller (17) (PdLikeControl)"
-    # a_d enters the computed torque: it must be bounded (v_d continuous).
-    desired_derivatives: ClassVar[int] = 2
-    continuous_derivatives: ClassVar[int] = 1
-
-    pd_parameters: FixedTimePDParameters
-
-
-@dataclasses.dataclass(frozen=True)
-class SlidingModeControl:
-    """The conventional sliding-mode comparison (38)-(40)."""
-
-    label: ClassVar[str] = "the sliding-mode controller (38)-(40) (SlidingModeControl)"
-    desired_derivatives: ClassVar[int] = 2
-    continuous_derivatives: ClassVar[int] = 1
-
-    parameters: SlidingModeParameters
-
-
-@dataclasses.dataclass(frozen=True)
-class RobustControl:
-    """The robust law (30): (17) plus the fixed-time observer (27). Base of the
-    three ways of integrating it; a robust controller has an observer to
-    initialize and outputs deltahat, vhat_e."""
-
-    label: ClassVar[str] = "the robust controller (30)"
-    # The observer absorbs a jump of a_d (a jump of the lumped disturbance) and
-    # converges again in fixed time.
-    desired_derivatives: ClassVar[int] = 2
-    continuous_derivatives: ClassVar[int] = 1
-
-    pd_parameters: FixedTimePDParameters
-    observer_parameters: FixedTimeObserverParameters
-
-
-@dataclasses.dataclass(frozen=True)
-class RobustRawControl(RobustControl):
-    """(30) as a plain right-hand side left to the integrator."""
-
-    label: ClassVar[str] = (
-        "the continuous robust controller (30) (RobustRawControl, "
-        "RobustFixedTimeController)"
+    fixed_time_pd: FixedTimePDParameters = dataclasses.field(
+        default_factory=FixedTimePDParameters
+    )
+    observer: FixedTimeObserverParameters = dataclasses.field(
+        default_factory=FixedTimeObserverParameters
+    )
+    sliding_mode: SlidingModeParameters = dataclasses.field(
+        default_factory=SlidingModeParameters
     )
 
+    def __post_init__(self):
+        for name, kind in (("fixed_time_pd", FixedTimePDParameters),
+                           ("observer", FixedTimeObserverParameters),
+                           ("sliding_mode", SlidingModeParameters)):  # fmt: skip
+            RequireInstance(f"ControllerGains.{name}", getattr(self, name), kind)
 
-@dataclasses.dataclass(frozen=True)
-class RobustEventDrivenControl(RobustControl):
-    """(30) integrated exactly, mode by mode (needs the plant's acceleration
-    model as an input)."""
-
-    label: ClassVar[str] = (
-        "the exact event-driven robust loop (30) (RobustEventDrivenControl, "
-        "EventDrivenRobustLoop)"
-    )
-    # Its sliding observer components are solved for (deltahat_S = delta_S),
-    # the observer's solution only where delta, hence a_d, is continuous; the
-    # exit test differentiates delta along the flow, with j_d.
-    desired_derivatives: ClassVar[int] = 3
-    continuous_derivatives: ClassVar[int] = 2
-
-    integration: EventDrivenIntegration
-
-
-@dataclasses.dataclass(frozen=True)
-class RobustSampledDataControl(RobustControl):
-    """(30) with the torque held for `period` and the implicit observer."""
-
-    label: ClassVar[str] = (
-        "the sampled-data robust controller (30) (RobustSampledDataControl, "
-        "SampledRobustFixedTimeController)"
-    )
-
-    period: float
-
-
-#: Scenario.robust_integration -> the robust configuration it stands for.
-_ROBUST_INTEGRATIONS = {
-    "raw": lambda s: RobustRawControl(
-        pd_parameters=s.fixed_time_pd, observer_parameters=s.observer
-    ),
-    "event_driven": lambda s: RobustEventDrivenControl(
-        pd_parameters=s.fixed_time_pd,
-        observer_parameters=s.observer,
-        integration=s.event_driven,
-    ),
-    "sampled_data": lambda s: RobustSampledDataControl(
-        pd_parameters=s.fixed_time_pd,
-        observer_parameters=s.observer,
-        period=s.sampling_period,
-    ),
-}
-#: Scenario.controller -> the configuration it stands for.
-_CONTROLLERS = {
-    "pd_like": lambda s: PdLikeControl(pd_parameters=s.fixed_time_pd),
-    "sliding_mode": lambda s: SlidingModeControl(parameters=s.sliding_mode),
-    "robust": lambda s: _ROBUST_INTEGRATIONS[s.robust_integration](s),
-}
-
-
-def ControllerConfigFromScenario(scenario: Scenario):
-    """The typed controller configuration of `scenario` (the one place the
-    Scenario's controller strings are read)."""
-    return _CONTROLLERS[scenario.controller](scenario)
-
-
-#: The typed controller configurations.
-CONTROL_CONFIGS = (
-    PdLikeControl,
-    SlidingModeControl,
-    RobustRawControl,
-    RobustEventDrivenControl,
-    RobustSampledDataControl,
-)
-
-
-def ControllerConfig(controller, *, robust_integration: str | None = None):
-    """`controller` if it is a typed configuration (CONTROL_CONFIGS; then
-    `robust_integration` must be None), else the configuration the Scenario's
-    names stand for, with the Scenario's default (Section 4.1) parameters:
-    `controller` one of CONTROLLERS and, for "robust", `robust_integration`
-    one of ROBUST_INTEGRATIONS (default "event_driven", as in a Scenario)."""
-    if isinstance(controller, CONTROL_CONFIGS):
-        if robust_integration is not None:
-            raise ValueError(
-                f"robust_integration={robust_integration!r} goes with a controller "
-                f"name, not with a {type(controller).__name__} (its type is the "
-                "integration)"
-            )
-        return controller
-    if not isinstance(controller, str) or controller not in CONTROLLERS:
-        raise ValueError(
-            f"controller={controller!r} is neither a controller configuration ("
-            f"{', '.join(kind.__name__ for kind in CONTROL_CONFIGS)}) nor one of "
-            f"the names {CONTROLLERS}"
+    @staticmethod
+    def FromScenario(scenario) -> "ControllerGains":
+        """The gains of `scenario` (a diagrams.scenario.Scenario)."""
+        return ControllerGains(
+            fixed_time_pd=scenario.fixed_time_pd,
+            observer=scenario.observer,
+            sliding_mode=scenario.sliding_mode,
         )
-    if robust_integration is None:
-        robust_integration = Scenario.robust_integration
-    elif controller != "robust":
-        raise ValueError(
-            f"robust_integration={robust_integration!r} applies to controller "
-            f"'robust' only, not to {controller!r}"
-        )
-    if robust_integration not in ROBUST_INTEGRATIONS:
-        raise ValueError(
-            f"robust_integration={robust_integration!r} is not one of "
-            f"{ROBUST_INTEGRATIONS}"
-        )
-    return ControllerConfigFromScenario(
-        Scenario(controller=controller, robust_integration=robust_integration)
-    )
 
 
 def SetInitialControllerState(
-    config, controller: System, root_context: Context, *, v0, v_d: OutputPort
+    variant, controller: System, root_context: Context, *, v0, v_d: OutputPort
 ) -> None:
-    """Sets the observer of a robust controller (`config` a RobustControl) to
+    """Sets the observer of a robust controller (`variant` has_observer) to
     vhat_e(0) = v0 - v_d(0) (`v_d` evaluated in `root_context`), deltahat(0) = 0;
     the other controllers have no state to set."""
-    if isinstance(config, RobustControl):
+    if variant.has_observer:
         v_d0 = v_d.Eval(v_d.get_system().GetMyContextFromRoot(root_context))
         controller.SetInitialEstimate(
             controller.GetMyMutableContextFromRoot(root_context),
@@ -334,63 +223,71 @@ _OBSERVER_OUTPUTS = ("deltahat", "vhat_e")
 
 
 @functools.singledispatch
-def AddController(config, builder: DiagramBuilder, loop: LoopSignals):
-    """Adds the controller of `config` (one of this module's configurations)
+def AddController(
+    controller, builder: DiagramBuilder, loop: LoopSignals, gains: ControllerGains
+) -> ControllerPorts:
+    """Adds the controller of the variant `controller` (its gains from `gains`)
     and connects its inputs; returns its ControllerPorts."""
-    raise TypeError(f"no controller for a {type(config).__name__}")
-
-
-@AddController.register
-def _(config: PdLikeControl, builder, loop):
-    controller = FixedTimePDController(
-        nominal=loop.nominal, parameters=config.pd_parameters
+    raise TypeError(
+        f"no controller for a {type(controller).__name__}; expected one of the "
+        f"variants of the controller names {', '.join(CONTROLLER_NAMES)}"
     )
-    return _Ports(builder, builder.AddSystem(controller), loop)
 
 
 @AddController.register
-def _(config: SlidingModeControl, builder, loop):
-    controller = SlidingModeController(
-        nominal=loop.nominal, parameters=config.parameters
-    )
-    return _Ports(builder, builder.AddSystem(controller), loop)
+def AddPdLikeController(controller: PdLike, builder, loop, gains):
+    """The PD-like law (17): a FixedTimePDController."""
+    system = FixedTimePDController(nominal=loop.nominal, parameters=gains.fixed_time_pd)
+    return _Ports(builder, builder.AddSystem(system), loop)
 
 
 @AddController.register
-def _(config: RobustRawControl, builder, loop):
-    controller = RobustFixedTimeController(
+def AddSlidingModeController(controller: SlidingMode, builder, loop, gains):
+    """The sliding mode (38)-(40): a SlidingModeController."""
+    system = SlidingModeController(nominal=loop.nominal, parameters=gains.sliding_mode)
+    return _Ports(builder, builder.AddSystem(system), loop)
+
+
+@AddController.register
+def AddRobustContinuousController(controller: RobustContinuous, builder, loop, gains):
+    """(30) as plain continuous systems: a RobustFixedTimeController."""
+    system = RobustFixedTimeController(
         nominal=loop.nominal,
-        pd_parameters=config.pd_parameters,
-        observer_parameters=config.observer_parameters,
+        pd_parameters=gains.fixed_time_pd,
+        observer_parameters=gains.observer,
     )
-    return _Ports(builder, builder.AddSystem(controller), loop, _OBSERVER_OUTPUTS)
+    return _Ports(builder, builder.AddSystem(system), loop, _OBSERVER_OUTPUTS)
 
 
 @AddController.register
-def _(config: RobustSampledDataControl, builder, loop):
-    controller = SampledRobustFixedTimeController(
+def AddSampledRobustController(controller: SampledRobust, builder, loop, gains):
+    """The sampled-data law: a SampledRobustFixedTimeController."""
+    system = SampledRobustFixedTimeController(
         nominal=loop.nominal,
-        pd_parameters=config.pd_parameters,
-        observer_parameters=config.observer_parameters,
-        period=config.period,
+        pd_parameters=gains.fixed_time_pd,
+        observer_parameters=gains.observer,
+        period=controller.sampling_period,
     )
-    return _Ports(builder, builder.AddSystem(controller), loop, _OBSERVER_OUTPUTS)
+    return _Ports(builder, builder.AddSystem(system), loop, _OBSERVER_OUTPUTS)
 
 
 @AddController.register
-def _(config: RobustEventDrivenControl, builder, loop):
-    controller = builder.AddSystem(
+def AddRobustController(controller: Robust, builder, loop, gains):
+    """(30) integrated exactly: an EventDrivenRobustLoop and the
+    PlantAccelerationModel of the simulated plant it reads."""
+    integration = controller.event_driven
+    system = builder.AddSystem(
         EventDrivenRobustLoop(
             nominal=loop.nominal,
-            pd_parameters=config.pd_parameters,
-            observer_parameters=config.observer_parameters,
-            integration=config.integration,
+            pd_parameters=gains.fixed_time_pd,
+            observer_parameters=gains.observer,
+            integration=integration,
         )
     )
     # The exact integration needs the simulated plant's acceleration map.
     plant_model = builder.AddSystem(
         PlantAccelerationModel(
-            plant_dynamics=loop.actual, time_step=config.integration.rate_time_step
+            plant_dynamics=loop.actual, time_step=integration.rate_time_step
         )
     )
     for name, port in (
@@ -401,12 +298,12 @@ def _(config: RobustEventDrivenControl, builder, loop):
         ("vdot", loop.vdot),
     ):
         builder.Connect(port, plant_model.GetInputPort(name))
-    builder.Connect(loop.desired.j_d, controller.GetInputPort("j_d"))
+    builder.Connect(loop.desired.j_d, system.GetInputPort("j_d"))
     for name in ("acceleration_model", "acceleration_model_rate"):
-        builder.Connect(plant_model.GetOutputPort(name), controller.GetInputPort(name))
+        builder.Connect(plant_model.GetOutputPort(name), system.GetInputPort(name))
     return _Ports(
         builder,
-        controller,
+        system,
         loop,
         _OBSERVER_OUTPUTS + ("observer_sliding", "arrived", "observer_condition"),
         plant_model,

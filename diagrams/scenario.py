@@ -3,8 +3,6 @@ needs, as a dataclass that loads from YAML (`LoadScenario`)."""
 
 import copy
 import dataclasses
-import types
-import typing
 import warnings
 from pathlib import Path
 
@@ -12,6 +10,28 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from diagrams.controller_variants import (
+    CONTROLLER_NAMES,
+    CONTROLLER_VARIANTS,
+    PAPER_CONTROLLERS,
+    ControllerFromName,
+    ControllerVariant,
+    ControllerVariantOf,
+    PdLike,
+    Robust,
+    RobustContinuous,
+    SampledRobust,
+    SlidingMode,
+)
+from diagrams.yaml_checks import (
+    CheckYamlMapping,
+    DuplicateKeyError,
+    MergeMappings,
+    ScenarioError,
+    TaggedDumper,
+    TaggedMapping,
+    UniqueKeyLoader,
+)
 from systems.actuator_model import ActuatorFaultParameters, ActuatorParameters
 from systems.arguments import (
     IsFiniteNumber,
@@ -19,10 +39,7 @@ from systems.arguments import (
     RequireInstance,
     RequireNumberList,
 )
-from systems.event_driven.integration import (
-    LOOSEST_SUPPORTED_ACCURACY,
-    EventDrivenIntegration,
-)
+from systems.event_driven.integration import LOOSEST_SUPPORTED_ACCURACY
 from systems.fixed_time_laws import (
     FixedTimeObserverParameters,
     FixedTimePDParameters,
@@ -33,8 +50,6 @@ from systems.reduced_model_factory import BASE_JOINTS, CheckModeAndBaseJoint
 from systems.sensor_model import DelaySamples, SensorParameters
 
 __all__ = [
-    "CONTROLLERS",
-    "ROBUST_INTEGRATIONS",
     "PAPER_CASES",
     "ExternalDisturbance",
     "DesiredTrajectory",
@@ -49,6 +64,14 @@ __all__ = [
     "DumpScenario",
     "OverrideScenario",
     # Re-exported: a Scenario's field types and its mode checks.
+    "Robust",
+    "RobustContinuous",
+    "SampledRobust",
+    "PdLike",
+    "SlidingMode",
+    "CONTROLLER_NAMES",
+    "PAPER_CONTROLLERS",
+    "ControllerFromName",
     "ActuatorFaultParameters",
     "ActuatorParameters",
     "SensorParameters",
@@ -57,8 +80,8 @@ __all__ = [
     "CheckModeAndBaseJoint",
 ]
 
-CONTROLLERS = ("robust", "pd_like", "sliding_mode")
-ROBUST_INTEGRATIONS = ("event_driven", "raw", "sampled_data")
+#: studies.common reads its named scenarios with the Scenario's loader.
+_UniqueKeyLoader = UniqueKeyLoader
 
 # LOOSEST_SUPPORTED_ACCURACY (systems.event_driven.integration) is the loosest
 # integrator accuracy the convergence study (python -m studies.convergence: 1e-3 to 1e-8
@@ -252,39 +275,28 @@ class Scenario:
     # default): the zero pose. Must be empty in the free-flying mode (there q0
     # holds the attitude and the centre of mass starts at the origin).
     base_pose0: list[float] = dataclasses.field(default_factory=list)
-    # The control law, one of CONTROLLERS: "robust" (30), fixed-time PD plus
-    # observer; "pd_like" (17), the nominal law alone; "sliding_mode" (39)-(40),
-    # the conventional comparison. Default "robust", the paper's proposal.
-    controller: str = "robust"
-    # How the "robust" controller is integrated (ignored by the others), one of
-    # ROBUST_INTEGRATIONS: "event_driven" (EventDrivenRobustLoop,
-    # exact and fast, tolerances in `event_driven`); "raw"
-    # (RobustFixedTimeController, the plain right-hand side left to the
-    # integrator); "sampled_data" (SampledRobustFixedTimeController, torque
-    # held for `sampling_period`, implicit observer: what a flight computer
-    # runs). Default "event_driven", the cheapest exact one.
-    robust_integration: str = "event_driven"
-    # Tolerances of the event-driven integration (see EventDrivenIntegration
-    # for each one's unit and meaning). Default: far below the studies' error
-    # levels.
-    event_driven: EventDrivenIntegration = dataclasses.field(
-        default_factory=EventDrivenIntegration
-    )
-    # Sampling period (s) of robust_integration "sampled_data"; a finite
-    # number > 0. Default 1e-3 s (1 kHz).
-    sampling_period: float = 1e-3
-    # Gains and exponents of the fixed-time PD-like law (17), used by
-    # "robust" and "pd_like" (see FixedTimePDParameters). Default: Section 4.1.
+    # The controller, one of the variants (diagrams.controller_variants; in
+    # YAML a tagged mapping): !Robust (30), fixed-time PD plus observer,
+    # integrated exactly by the event-driven loop (its tolerances in
+    # `event_driven`); !RobustContinuous (30) as plain continuous systems;
+    # !SampledRobust, the sampled-data robust law (torque held for
+    # `sampling_period`, implicit observer: what a flight computer runs);
+    # !PdLike (17), the nominal law alone; !SlidingMode (39)-(40), the
+    # conventional comparison. Default Robust(), the paper's proposal.
+    controller: ControllerVariant = dataclasses.field(default_factory=Robust)
+    # Gains and exponents of the fixed-time PD-like law (17), used by the three
+    # robust controllers and PdLike (see FixedTimePDParameters). Default:
+    # Section 4.1.
     fixed_time_pd: FixedTimePDParameters = dataclasses.field(
         default_factory=FixedTimePDParameters
     )
-    # Gains mu1, mu2, gamma of the fixed-time observer (27), used by "robust"
-    # (see FixedTimeObserverParameters). Default: Section 4.1.
+    # Gains mu1, mu2, gamma of the fixed-time observer (27), used by the three
+    # robust controllers (see FixedTimeObserverParameters). Default: Section 4.1.
     observer: FixedTimeObserverParameters = dataclasses.field(
         default_factory=FixedTimeObserverParameters
     )
-    # Gains of the sliding-mode controller (38)-(40), used by "sliding_mode"
-    # (see SlidingModeParameters). Default: Section 4.1.
+    # Gains of the sliding-mode controller (38)-(40), used by SlidingMode (see
+    # SlidingModeParameters). Default: Section 4.1.
     sliding_mode: SlidingModeParameters = dataclasses.field(
         default_factory=SlidingModeParameters
     )
@@ -305,8 +317,8 @@ class Scenario:
     desired: DesiredTrajectory = dataclasses.field(default_factory=DesiredTrajectory)
     # Actuator limits: torque_limit and rate_limit, per coordinate (see
     # ActuatorParameters, systems.actuator_model). Default: none (ideal).
-    # Any realism option (actuator, sensor, fault) needs controller "robust"
-    # with robust_integration "sampled_data".
+    # Any realism option (actuator, sensor, fault) needs the SampledRobust
+    # controller.
     actuator: ActuatorParameters = dataclasses.field(default_factory=ActuatorParameters)
     # Sensor noise, quantization and delay of the measured q, v (see
     # SensorParameters, systems.sensor_model). Default: none (ideal).
@@ -333,19 +345,10 @@ class Scenario:
     )
 
     def __post_init__(self):
-        if self.controller not in CONTROLLERS:
-            raise ValueError(
-                f"Scenario.controller={self.controller!r} is not one of {CONTROLLERS}"
-            )
-        if self.robust_integration not in ROBUST_INTEGRATIONS:
-            raise ValueError(
-                f"Scenario.robust_integration={self.robust_integration!r} is not one "
-                f"of {ROBUST_INTEGRATIONS}"
-            )
+        _CheckController(self.controller)
         for name, kind in (("fixed_time_pd", FixedTimePDParameters),
                            ("observer", FixedTimeObserverParameters),
                            ("sliding_mode", SlidingModeParameters),
-                           ("event_driven", EventDrivenIntegration),
                            ("disturbance", ExternalDisturbance),
                            ("desired", DesiredTrajectory),
                            ("actuator", ActuatorParameters),
@@ -375,8 +378,6 @@ class Scenario:
             raise ValueError(
                 f"Scenario.q0 has {len(self.q0)} entries but v0 has {len(self.v0)}"
             )
-        period = self.sampling_period
-        RequireFinitePositive("Scenario.sampling_period", period)
         for name, low in (("logging_period", 0.0), ("duration", None)):
             value = getattr(self, name)
             if not IsFiniteNumber(value) or (
@@ -388,6 +389,16 @@ class Scenario:
                 )
         _CheckSimulatorConfig(self.simulator_config)
         _CheckRealism(self)
+
+    def WithController(self, controller) -> "Scenario":
+        """This scenario with `controller`: a variant, or a name of
+        CONTROLLER_NAMES, which keeps this scenario's own variant (its
+        tolerances, its sampling period) if it is the one named and is that
+        variant's defaults otherwise."""
+        variant = ControllerVariantOf(controller)
+        if isinstance(controller, str) and type(self.controller) is type(variant):
+            variant = self.controller
+        return dataclasses.replace(self, controller=variant)
 
     def IsIdealLoop(self) -> bool:
         """True when no actuator, sensor or fault option is set (the closed
@@ -425,6 +436,21 @@ def RealismSummary(scenario: "Scenario") -> dict:
     return summary
 
 
+def _CheckController(controller) -> None:
+    if isinstance(controller, str):
+        raise TypeError(
+            f"Scenario.controller={controller!r} is a name; the field is a variant "
+            f"(e.g. ControllerFromName({controller!r}), or one of "
+            f"{', '.join(variant.__name__ for variant in CONTROLLER_VARIANTS)})"
+        )
+    if not isinstance(controller, CONTROLLER_VARIANTS):
+        raise TypeError(
+            f"Scenario.controller must be one of the variants "
+            f"{', '.join(variant.__name__ for variant in CONTROLLER_VARIANTS)}, got "
+            f"{type(controller).__name__}"
+        )
+
+
 def _CheckRealism(scenario: "Scenario") -> None:
     """The realism options need the sampled-data robust controller (a flight
     computer samples; the other integrations are continuous-time); the delay
@@ -432,19 +458,15 @@ def _CheckRealism(scenario: "Scenario") -> None:
     options = RealismOptions(scenario)
     if not options:
         return
-    if scenario.controller != "robust" or scenario.robust_integration != "sampled_data":
-        loop = (
-            f"controller {scenario.controller!r}"
-            if scenario.controller != "robust"
-            else f"robust_integration {scenario.robust_integration!r}"
-        )
+    if not isinstance(scenario.controller, SampledRobust):
         raise ValueError(
             f"Scenario {', '.join(options)} (actuator, sensor and fault options act "
-            f"at the sampling instants) cannot be used with {loop}; use controller "
-            "'robust' with robust_integration 'sampled_data'"
+            "at the sampling instants) cannot be used with the controller "
+            f"{type(scenario.controller).__name__} ({scenario.controller.name!r}); "
+            "use SampledRobust ('sampled_robust')"
         )
     try:
-        DelaySamples(scenario.sensor.delay, scenario.sampling_period)
+        DelaySamples(scenario.sensor.delay, scenario.controller.sampling_period)
     except ValueError as error:
         raise ValueError(f"Scenario.sensor.{error}") from None
 
@@ -520,119 +542,36 @@ def ValidateScenario(scenario: Scenario) -> Scenario:
     return Revalidate(copy.deepcopy(scenario))
 
 
-class ScenarioError(ValueError, RuntimeError):
-    """A scenario file or string that cannot be loaded; the message starts with
-    the file name (when loading a file), names the key and the value. It is also
-    a RuntimeError, what yaml_load_typed raised for such errors before."""
+#: The keys a Scenario had before its controller variants held them.
+_REPLACED_KEYS = {
+    "robust_integration": "the controller's variant replaced it: controller: "
+    "!Robust {} (was event_driven), !RobustContinuous {} (raw) or !SampledRobust "
+    "{} (sampled_data)",
+    "sampling_period": "it moved into the sampled-data controller: controller: "
+    "!SampledRobust {sampling_period: 0.001}",
+    "event_driven": "it moved into the robust controller: controller: !Robust "
+    "{event_driven: {...}}",
+}
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A SafeLoader that refuses a key given twice in one mapping (PyYAML keeps
-    the last one silently)."""
-
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            lines = {}
-            for key_node, _ in node.value:
-                # "<<" merges (which explicit keys may override) are no duplicates.
-                if key_node.tag == "tag:yaml.org,2002:merge":
-                    continue
-                key = self.construct_object(key_node, deep=True)
-                line = key_node.start_mark.line + 1
-                try:
-                    if key in lines:
-                        raise _DuplicateKeyError(key, line, lines[key])
-                    lines[key] = line
-                except TypeError:
-                    continue  # An unhashable key; SafeLoader itself refuses it.
-        return super().construct_mapping(node, deep=deep)
-
-
-class _DuplicateKeyError(Exception):
-    def __init__(self, key, line: int, first: int):
-        super().__init__(
-            f"duplicate key {key!r} at line {line} (first given at line {first})"
-        )
-
-
-def _SchemaFields(schema) -> dict:
-    """{name: type} of a dataclass, or of a Drake struct bound for YAML (as
-    SimulatorConfig is, with its `__fields__`)."""
-    if dataclasses.is_dataclass(schema):
-        hints = typing.get_type_hints(schema)
-        return {f.name: hints[f.name] for f in dataclasses.fields(schema) if f.init}
-    return {field.name: field.type for field in schema.__fields__}
-
-
-def _TypeName(schema) -> str:
-    if typing.get_origin(schema) is list:
-        return f"list of {_TypeName(typing.get_args(schema)[0])}s"
-    return {float: "number", int: "integer", bool: "boolean", str: "string"}.get(
-        schema, f"mapping of {getattr(schema, '__name__', schema)} keys"
-    )
-
-
-def _CheckYamlValue(path: str, value, schema) -> None:
-    """Raises a ScenarioError naming `path` (a dotted key path) if the parsed
-    YAML `value` cannot be read as `schema` (the conversions yaml_load_typed
-    makes are accepted: int to float, numeric strings to numbers)."""
-    if typing.get_origin(schema) in (typing.Union, types.UnionType):
-        options = [a for a in typing.get_args(schema) if a is not type(None)]
-        if value is None and len(options) < len(typing.get_args(schema)):
-            return
-        (schema,) = options
-    if value is None:
+def _CheckReplacedKeys(document) -> None:
+    """Refuses the keys of a Scenario before its controller variants, and a
+    controller given by its name, saying what replaced them."""
+    if not isinstance(document, dict):
+        return
+    for key, replacement in _REPLACED_KEYS.items():
+        if key in document:
+            raise ScenarioError(f"{key}: no longer a Scenario key; {replacement}")
+    controller = document.get("controller")
+    if isinstance(controller, str):
+        try:
+            tag = type(ControllerFromName(controller)).__name__
+        except ValueError as error:
+            raise ScenarioError(f"controller: {error}") from None
         raise ScenarioError(
-            f"{path}: null is not allowed; give a {_TypeName(schema)} or leave "
-            f"{path} out to keep its default"
+            f"controller: {controller!r} is a controller's name; in YAML the "
+            f"controller is its tagged mapping, controller: !{tag} {{}}"
         )
-    if typing.get_origin(schema) is list:
-        if not isinstance(value, list):
-            raise ScenarioError(f"{path}: {value!r} is not a {_TypeName(schema)}")
-        (item_schema,) = typing.get_args(schema)
-        for i, item in enumerate(value):
-            _CheckYamlValue(f"{path}[{i}]", item, item_schema)
-        return
-    if schema in (float, int):
-        if isinstance(value, bool) or not isinstance(value, int | float | str):
-            raise ScenarioError(f"{path}: {value!r} is not a {_TypeName(schema)}")
-        if isinstance(value, float) and schema is int and not value.is_integer():
-            raise ScenarioError(f"{path}: {value!r} is not an integer")
-        if isinstance(value, str):
-            try:
-                schema(value)
-            except ValueError:
-                raise ScenarioError(
-                    f"{path}: {value!r} is not a {_TypeName(schema)}"
-                ) from None
-        return
-    if schema is bool:
-        if not (isinstance(value, bool) or value in ("true", "false")):
-            raise ScenarioError(f"{path}: {value!r} is not a boolean (true or false)")
-        return
-    if schema is str:
-        if not isinstance(value, str):
-            raise ScenarioError(f"{path}: {value!r} is not a string")
-        return
-    _CheckYamlMapping(path, value, schema)
-
-
-def _CheckYamlMapping(path: str, value, schema) -> None:
-    fields = _SchemaFields(schema)
-    if not isinstance(value, dict):
-        what = f"{path}: {value!r} is" if path else "the document is"
-        raise ScenarioError(f"{what} not a mapping of {schema.__name__} keys")
-    for key, item in value.items():
-        # yaml_load_typed drops top-level keys starting with "_" (for anchors).
-        if not path and isinstance(key, str) and key.startswith("_"):
-            continue
-        key_path = f"{path}.{key}" if path else str(key)
-        if key not in fields:
-            raise ScenarioError(
-                f"{key_path}: unknown key; {schema.__name__} has the keys "
-                f"{', '.join(fields)}"
-            )
-        _CheckYamlValue(key_path, item, fields[key])
 
 
 def LoadScenario(*, filename: str | None = None, data: str | None = None) -> Scenario:
@@ -661,8 +600,8 @@ def LoadScenario(*, filename: str | None = None, data: str | None = None) -> Sce
 
 def _LoadScenarioText(text: str) -> Scenario:
     try:
-        document = yaml.load(text, Loader=_UniqueKeyLoader)
-    except _DuplicateKeyError as error:
+        document = yaml.load(text, Loader=UniqueKeyLoader)
+    except DuplicateKeyError as error:
         raise ScenarioError(str(error)) from None
     except yaml.YAMLError as error:
         # One line (PyYAML's own message spans several, quoting the input).
@@ -673,7 +612,8 @@ def _LoadScenarioText(text: str) -> Scenario:
         raise ScenarioError(f"invalid YAML{where}: {problem or error}") from None
     if document is None:
         raise ScenarioError("the document is empty, not a mapping of Scenario keys")
-    _CheckYamlMapping("", document, Scenario)
+    _CheckReplacedKeys(document)
+    CheckYamlMapping("", document, Scenario)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except (RuntimeError, AssertionError) as error:
@@ -688,28 +628,41 @@ def DumpScenario(scenario: Scenario) -> str:
     return yaml_dump_typed(scenario)
 
 
-def _Merge(data: dict, overrides: dict) -> dict:
-    """`data` with `overrides` merged in: mappings key by key, anything else
-    (lists included) replaced whole."""
-    merged = dict(data)
-    for key, value in overrides.items():
-        if isinstance(value, dict) and isinstance(merged.get(key), dict):
-            merged[key] = _Merge(merged[key], value)
-        else:
-            merged[key] = value
-    return merged
+def _TaggedController(value, base: TaggedMapping | None = None):
+    """The controller override `value` as a TaggedMapping variant: a controller name
+    (ControllerFromName), an untagged mapping (the keys of `base`'s variant,
+    or of the first variant) or a tagged one; anything else is left for the
+    checks to refuse."""
+    if isinstance(value, str):
+        try:
+            return TaggedMapping(type(ControllerFromName(value)).__name__, {})
+        except ValueError as error:
+            raise ScenarioError(f"controller: {error}") from None
+    if isinstance(value, dict):
+        tag = CONTROLLER_VARIANTS[0].__name__ if base is None else base.tag
+        return TaggedMapping(tag, value)
+    return value
 
 
 def OverrideScenario(base: Scenario, overrides: dict) -> Scenario:
     """`base` with `overrides` (a nested mapping of Scenario keys, as a YAML file
-    holds them) applied: nested mappings are merged key by key, lists are
-    replaced whole. The result is validated as LoadScenario validates a file,
+    holds them) applied: nested mappings are merged key by key (the controller's
+    when it stays the same variant), lists are replaced whole; the controller
+    may also be given by its name (CONTROLLER_NAMES: "pd_like" for
+    `!PdLike {}`). The result is validated as LoadScenario validates a file,
     so a ScenarioError names an unknown key or a bad value by its dotted path."""
     RequireInstance("base", base, Scenario)
     if not isinstance(overrides, dict):
         raise ScenarioError(
             f"the overrides {overrides!r} are not a mapping of Scenario keys"
         )
-    _CheckYamlMapping("", overrides, Scenario)
-    data = _Merge(yaml.safe_load(DumpScenario(base)), overrides)
-    return LoadScenario(data=yaml.safe_dump(data, sort_keys=False))
+    data = yaml.load(DumpScenario(base), Loader=UniqueKeyLoader)
+    data["controller"] = _TaggedController(data["controller"])
+    _CheckReplacedKeys({k: v for k, v in overrides.items() if k != "controller"})
+    if "controller" in overrides:
+        overrides = overrides | {
+            "controller": _TaggedController(overrides["controller"], data["controller"])
+        }
+    CheckYamlMapping("", overrides, Scenario)
+    data = MergeMappings(data, overrides)
+    return LoadScenario(data=yaml.dump(data, Dumper=TaggedDumper, sort_keys=False))

@@ -141,19 +141,10 @@ def AddDesiredTrajectory(
         builder, size, filter_rate, p, w,
         [sine.GetOutputPort(name) for name in ("y0", "y1", "y2")],
     )  # fmt: skip
-    rate, square = filter_rate * np.eye(size), filter_rate**2 * np.eye(size)
-    # j_d from [w, v_s, a_d, a_s].
-    jerk_inputs = builder.AddNamedSystem("desired_jerk_inputs", Multiplexer([size] * 4))
-    jerk = builder.AddNamedSystem(
-        "desired_jerk",
-        MatrixGain(np.hstack([-square, square - np.diag(np.square(frequency)),
-                              -2 * rate, 2 * rate])),
-    )  # fmt: skip
-    for k, port in enumerate((w.get_output_port(), sine.GetOutputPort("y1"),
-                              acceleration.get_output_port(),
-                              sine.GetOutputPort("y2"))):  # fmt: skip
-        builder.Connect(port, jerk_inputs.get_input_port(k))
-    builder.Connect(jerk_inputs.get_output_port(), jerk.get_input_port())
+    jerk = _AddDesiredJerk(builder, size, filter_rate, frequency,
+                           [w.get_output_port(), sine.GetOutputPort("y1"),
+                            acceleration.get_output_port(),
+                            sine.GetOutputPort("y2")])  # fmt: skip
     q_d = builder.AddNamedSystem("desired_position", Adder(2, size))
     builder.Connect(offset.get_output_port(), q_d.get_input_port(0))
     builder.Connect(p.get_output_port(), q_d.get_input_port(1))
@@ -163,6 +154,24 @@ def AddDesiredTrajectory(
         acceleration.get_output_port(),
         jerk.get_output_port(),
     )
+
+
+def _AddDesiredJerk(
+    builder: DiagramBuilder, size: int, filter_rate: float, frequency, inputs: list
+):
+    """The jerk j_d of the filtered sinusoid, a MatrixGain of `inputs`
+    [w, v_s, a_d, a_s] (the derivative of the filter's a_d)."""
+    rate, square = filter_rate * np.eye(size), filter_rate**2 * np.eye(size)
+    jerk_inputs = builder.AddNamedSystem("desired_jerk_inputs", Multiplexer([size] * 4))
+    jerk = builder.AddNamedSystem(
+        "desired_jerk",
+        MatrixGain(np.hstack([-square, square - np.diag(np.square(frequency)),
+                              -2 * rate, 2 * rate])),
+    )  # fmt: skip
+    for k, port in enumerate(inputs):
+        builder.Connect(port, jerk_inputs.get_input_port(k))
+    builder.Connect(jerk_inputs.get_output_port(), jerk.get_input_port())
+    return jerk
 
 
 def _AddFilteredAcceleration(

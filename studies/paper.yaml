@@ -6,15 +6,16 @@ controller_model: planar_free_flyer_nominal.sdf
 base_joint: planar
 mode: free_flying
 base_pose0: []
-controller: robust
-robust_integration: event_driven
-event_driven:
-  entry_tolerance: 1.0e-06
-  arrival_position_band: 1.0e-10
-  arrival_velocity_band: 1.0e-06
-  arrival_damping_rate: 20.0
-  rate_time_step: 1.0e-06
-sampling_period: 0.001
+# The controller, a tagged variant: !Robust (the default, integrated exactly
+# with these tolerances), !RobustContinuous {}, !SampledRobust
+# {sampling_period: 0.001}, !PdLike {} or !SlidingMode {}.
+controller: !Robust
+  event_driven:
+    entry_tolerance: 1.0e-06
+    arrival_position_band: 1.0e-10
+    arrival_velocity_band: 1.0e-06
+    arrival_damping_rate: 20.0
+    rate_time_step: 1.0e-06
 fixed_time_pd:
   k1: 0.4
   k2: 0.8

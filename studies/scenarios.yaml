@@ -36,5 +36,4 @@ moving_reference:
 
 # The robust controller as a flight computer runs it: torque held for 1 ms.
 sampled_1kHz:
-  robust_integration: sampled_data
-  sampling_period: 0.001
+  controller: !SampledRobust {sampling_period: 0.001}

@@ -7,23 +7,21 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.analysis import AnalyzeRun
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-from diagrams.controllers import (
-    AddController,
-    ControllerConfigFromScenario,
-    PdLikeControl,
-    RobustControl,
-    RobustEventDrivenControl,
-    RobustRawControl,
-    RobustSampledDataControl,
-    SlidingModeControl,
-)
+from diagrams.controllers import AddController, ControllerGains
 from diagrams.scenario import (
-    CONTROLLERS,
+    CONTROLLER_NAMES,
+    PAPER_CONTROLLERS,
+    ControllerFromName,
     DesiredTrajectory,
     DumpScenario,
     ExternalDisturbance,
     LoadScenario,
+    PdLike,
+    Robust,
+    RobustContinuous,
+    SampledRobust,
     Scenario,
+    SlidingMode,
 )
 from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.robust_controller import RobustFixedTimeController
@@ -37,24 +35,23 @@ def _config(accuracy=1e-6):
 
 
 @pytest.mark.parametrize(
-    "controller, integration, kind",
+    "controller, kind",
     [
-        ("robust", "event_driven", EventDrivenRobustLoop),
-        ("robust", "raw", RobustFixedTimeController),
-        ("pd_like", "event_driven", FixedTimePDController),
-        ("sliding_mode", "event_driven", SlidingModeController),
+        ("robust", EventDrivenRobustLoop),
+        ("robust_continuous", RobustFixedTimeController),
+        ("pd_like", FixedTimePDController),
+        ("sliding_mode", SlidingModeController),
     ],
 )
-def test_the_diagram_builds_for_every_controller(controller, integration, kind):
-    closed_loop = MakeClosedLoop(
-        Scenario(controller=controller, robust_integration=integration)
-    )
+def test_the_diagram_builds_for_every_controller(controller, kind):
+    closed_loop = MakeClosedLoop(Scenario(controller=ControllerFromName(controller)))
     assert isinstance(closed_loop.controller, kind)
+    assert closed_loop.diagram.get_name() == f"closed_loop_{controller}"
     assert closed_loop.plant.time_step() == 0.0
     expected = {"q", "v", "q_d", "v_d", "tau", "d", "delta", "base_pose"}
-    if controller == "robust":
+    if controller in ("robust", "robust_continuous"):
         expected |= {"deltahat", "vhat_e"}
-        if integration == "event_driven":
+        if controller == "robust":
             expected |= {"observer_sliding", "arrived", "observer_condition"}
     assert set(closed_loop.loggers) == expected
     context = closed_loop.diagram.CreateDefaultContext()
@@ -73,10 +70,12 @@ def test_the_diagram_builds_for_every_controller(controller, integration, kind):
 
 
 def test_bad_scenarios_fail_with_a_clear_message():
-    with pytest.raises(ValueError, match="controller='lqr' is not one of"):
+    with pytest.raises(TypeError, match="Scenario.controller='lqr' is a name"):
         Scenario(controller="lqr")
-    with pytest.raises(ValueError, match="robust_integration='rk4' is not one of"):
-        Scenario(robust_integration="rk4")
+    with pytest.raises(TypeError, match="Scenario.controller must be one of"):
+        Scenario(controller=None)
+    with pytest.raises(ValueError, match="controller 'lqr' is not one of the"):
+        ControllerFromName("lqr")
     with pytest.raises(ValueError, match="q0 has 3 entries but v0 has 2"):
         Scenario(v0=[0.0, 0.0])
     with pytest.raises(ValueError, match=r"Scenario.q0 has 2 entries; the controller"):
@@ -99,25 +98,27 @@ def test_bad_scenarios_fail_with_a_clear_message():
         Scenario(duration=0.0)
     with pytest.raises(ValueError, match="logging_period=-0.1 must be a finite number"):
         Scenario(logging_period=-0.1)
-    with pytest.raises(TypeError, match="Scenario.event_driven must be of type"):
-        Scenario(event_driven=None)
+    with pytest.raises(TypeError, match="Robust.event_driven must be of type"):
+        Scenario(controller=Robust(event_driven=None))
     with pytest.raises(TypeError, match="Scenario.simulator_config must be of type"):
         Scenario(simulator_config=None)
     with pytest.raises(ValueError, match="sampling_period='a' must be a finite number"):
-        Scenario(sampling_period="a")
+        Scenario(controller=SampledRobust(sampling_period="a"))
     with pytest.raises(ValueError, match="duration=-2.0 must be a finite number of"):
         SimulateClosedLoop(MakeClosedLoop(Scenario()), duration=-2.0)
 
 
 def test_scenario_yaml_round_trip_and_validation(tmp_path):
-    scenario = Scenario(controller="sliding_mode", q0=[0.1, 0.2, 0.3], duration=5.0)
+    scenario = Scenario(controller=SlidingMode(), q0=[0.1, 0.2, 0.3], duration=5.0)
     path = tmp_path / "scenario.yaml"
     path.write_text(DumpScenario(scenario))
     loaded = LoadScenario(filename=str(path))
     assert DumpScenario(loaded) == DumpScenario(scenario)
-    assert loaded.controller == "sliding_mode" and loaded.q0 == [0.1, 0.2, 0.3]
-    partial = LoadScenario(data="controller: pd_like\nfixed_time_pd: {alpha1: 0.5}\n")
-    assert partial.controller == "pd_like"
+    assert loaded.controller == SlidingMode() and loaded.q0 == [0.1, 0.2, 0.3]
+    partial = LoadScenario(
+        data="controller: !PdLike {}\nfixed_time_pd: {alpha1: 0.5}\n"
+    )
+    assert partial.controller == PdLike()
     assert partial.fixed_time_pd.Exponents()[1] == pytest.approx(2 / 3)
     assert partial.q0 == [0.2, -0.3, 0.4]
     with pytest.raises(RuntimeError, match="unknown"):
@@ -125,16 +126,18 @@ def test_scenario_yaml_round_trip_and_validation(tmp_path):
     # Values from YAML are validated like constructor arguments.
     with pytest.raises(ValueError, match=r"k1=-0.4 must be a finite number > 0"):
         LoadScenario(data="fixed_time_pd: {k1: -0.4}\n")
-    with pytest.raises(ValueError, match="controller='pid' is not one of"):
+    with pytest.raises(ValueError, match="controller 'pid' is not one of"):
         LoadScenario(data="controller: pid\n")
-    assert set(CONTROLLERS) == {"robust", "pd_like", "sliding_mode"}
+    assert CONTROLLER_NAMES == (
+        "robust", "robust_continuous", "sampled_robust", "pd_like", "sliding_mode"
+    )  # fmt: skip
 
 
 def test_pd_like_without_uncertainty_or_disturbance_converges():
     """Nominal = actual and d = 0: (18) holds exactly and the PD-like law drives
     the error to zero in fixed time."""
     scenario = Scenario(
-        controller="pd_like",
+        controller=PdLike(),
         plant_model="planar_free_flyer_nominal.sdf",
         disturbance=ExternalDisturbance(enabled=False),
         duration=13.0,
@@ -152,7 +155,7 @@ def test_pd_like_without_uncertainty_or_disturbance_converges():
 
 def test_pd_like_tracks_a_sinusoidal_reference_without_uncertainty():
     scenario = Scenario(
-        controller="pd_like",
+        controller=PdLike(),
         plant_model="planar_free_flyer_nominal.sdf",
         disturbance=ExternalDisturbance(enabled=False),
         desired=DesiredTrajectory(
@@ -175,9 +178,14 @@ def paper_comparison():
     """Section 4.1: case 1, the paper's uncertainty and d(t), 30 s."""
     return {
         controller: SimulateClosedLoop(
-            MakeClosedLoop(Scenario(controller=controller, simulator_config=_config()))
+            MakeClosedLoop(
+                Scenario(
+                    controller=ControllerFromName(controller),
+                    simulator_config=_config(),
+                )
+            )
         )
-        for controller in CONTROLLERS
+        for controller in PAPER_CONTROLLERS
     }
 
 
@@ -225,18 +233,20 @@ def test_raw_integration_agrees_with_the_event_driven_one():
     """The plain right-hand side, left to the integrator, approaches the
     event-driven solution (slowly: 0.3 s already needs ~3000 steps)."""
     results = {
-        integration: SimulateClosedLoop(
+        controller: SimulateClosedLoop(
             MakeClosedLoop(
                 Scenario(
-                    robust_integration=integration,
+                    controller=ControllerFromName(controller),
                     duration=0.3,
-                    simulator_config=_config(1e-3 if integration == "raw" else 1e-7),
+                    simulator_config=_config(
+                        1e-3 if controller == "robust_continuous" else 1e-7
+                    ),
                 )
             )
         )
-        for integration in ("raw", "event_driven")
+        for controller in ("robust_continuous", "robust")
     }
-    raw, exact = results["raw"], results["event_driven"]
+    raw, exact = results["robust_continuous"], results["robust"]
     np.testing.assert_allclose(raw["q"][-1], exact["q"][-1], atol=1e-4)
     np.testing.assert_allclose(raw["v"][-1], exact["v"][-1], atol=1e-3)
     assert np.abs(raw["q"][-1] - raw["q"][0]).max() > 1e-3
@@ -252,30 +262,29 @@ def test_the_committed_paper_scenario_is_the_default():
 
 
 @pytest.mark.parametrize(
-    "controller, integration, config_type",
+    "variant, builder",
     [
-        ("robust", "event_driven", RobustEventDrivenControl),
-        ("robust", "raw", RobustRawControl),
-        ("robust", "sampled_data", RobustSampledDataControl),
-        ("pd_like", "sampled_data", PdLikeControl),
-        ("sliding_mode", "raw", SlidingModeControl),
+        (Robust(), "AddRobustController"),
+        (RobustContinuous(), "AddRobustContinuousController"),
+        (SampledRobust(), "AddSampledRobustController"),
+        (PdLike(), "AddPdLikeController"),
+        (SlidingMode(), "AddSlidingModeController"),
     ],
 )
-def test_the_scenario_strings_resolve_to_one_typed_configuration(
-    controller, integration, config_type
-):
-    scenario = Scenario(controller=controller, robust_integration=integration)
-    config = ControllerConfigFromScenario(scenario)
-    assert type(config) is config_type
-    assert isinstance(config, RobustControl) == (controller == "robust")
-    assert type(MakeClosedLoop(scenario).control) is config_type
+def test_each_variant_has_its_name_and_its_named_builder(variant, builder):
+    assert ControllerFromName(variant.name) == variant
+    assert AddController.dispatch(type(variant)).__name__ == builder
+    assert CONTROLLER_NAMES.count(variant.name) == 1
+    assert variant.has_observer == isinstance(
+        variant, Robust | RobustContinuous | SampledRobust
+    )
 
 
-def test_the_controller_builder_dispatches_on_the_configuration_type():
+def test_the_controller_builder_dispatches_on_the_variant_type():
     from pydrake.systems.framework import DiagramBuilder
 
     with pytest.raises(TypeError, match="no controller for a str"):
-        AddController("robust", DiagramBuilder(), None)
+        AddController("robust", DiagramBuilder(), None, ControllerGains())
 
 
 def test_the_metrics_are_an_analysis_of_the_logs_alone():

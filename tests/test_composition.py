@@ -8,7 +8,7 @@ from pydrake.systems.primitives import ConstantVectorSource, Gain
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.composition import AddFreeFlyerController, FreeFlyerControllerPorts
-from diagrams.scenario import PAPER_CASES, ExternalDisturbance, Scenario
+from diagrams.scenario import PAPER_CASES, ExternalDisturbance, PdLike, Scenario
 from models import (
     PLANAR_ACTUAL_SDF,
     PLANAR_NOMINAL_SDF,
@@ -74,7 +74,7 @@ def test_sampled_controller_converges_in_a_users_diagram(nominal):
 
 def test_composed_pd_controller_matches_the_closed_loop(nominal):
     scenario = Scenario(
-        controller="pd_like", disturbance=ExternalDisturbance(enabled=False)
+        controller=PdLike(), disturbance=ExternalDisturbance(enabled=False)
     )
     reference = SimulateClosedLoop(MakeClosedLoop(scenario), duration=2.0)
     controller = FixedTimePDController(

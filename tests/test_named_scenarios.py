@@ -13,6 +13,8 @@ from diagrams.scenario import (
     DumpScenario,
     LoadScenario,
     OverrideScenario,
+    PdLike,
+    SampledRobust,
     Scenario,
     ScenarioError,
 )
@@ -79,15 +81,13 @@ def test_moving_reference_is_case1_tracking_a_sine():
 
 def test_sampled_1kHz_is_the_sampled_data_robust_controller():
     scenario = common.LoadNamedScenario("sampled_1kHz")
-    assert scenario.controller == "robust"
-    assert scenario.robust_integration == "sampled_data"
-    assert scenario.sampling_period == 0.001
+    assert scenario.controller == SampledRobust(sampling_period=0.001)
 
 
 def test_a_named_scenario_applies_to_a_base():
-    base = Scenario(duration=2.0, controller="pd_like")
+    base = Scenario(duration=2.0, controller=PdLike())
     scenario = common.LoadNamedScenario("case3", base=base)
-    assert (scenario.duration, scenario.controller) == (2.0, "pd_like")
+    assert (scenario.duration, scenario.controller) == (2.0, PdLike())
     assert scenario.q0 == PAPER_CASES["case3"][0]
 
 
@@ -113,7 +113,7 @@ def test_set_overrides_apply_nested():
     assert (scenario.observer.mu1, scenario.observer.mu2) == (18.0, 30.0)
     assert scenario.q0 == [0.1, 0.2, 0.3]
     assert scenario.v0 == PAPER_CASES["case1"][1]
-    assert scenario.controller == "pd_like"
+    assert scenario.controller == PdLike()
 
 
 def test_the_order_is_file_then_name_then_set_then_duration(tmp_path):
@@ -238,5 +238,5 @@ def test_verify_checks_the_scenario_the_command_line_names(tmp_path, monkeypatch
     verify.main(["--scenario", "sampled_1kHz", "--set", "q0=[0.1, 0.2, 0.3]",
                  "--seconds", "0.01", "--out", str(tmp_path)])  # fmt: skip
     (scenario,) = checked
-    assert scenario.robust_integration == "sampled_data"
+    assert isinstance(scenario.controller, SampledRobust)
     assert scenario.q0 == [0.1, 0.2, 0.3]

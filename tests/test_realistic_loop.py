@@ -21,10 +21,15 @@ from diagrams.scenario import (
     ActuatorParameters,
     DumpScenario,
     LoadScenario,
+    PdLike,
     RealismSummary,
+    Robust,
+    RobustContinuous,
+    SampledRobust,
     Scenario,
     ScenarioError,
     SensorParameters,
+    SlidingMode,
     ValidateScenario,
 )
 from systems.actuator_model import ActuatorModel
@@ -34,7 +39,7 @@ T = 1e-3
 
 
 def _Run(duration: float = 2.0, **fields):
-    scenario = Scenario(robust_integration="sampled_data", duration=duration, **fields)
+    scenario = Scenario(controller=SampledRobust(), duration=duration, **fields)
     return SimulateClosedLoop(MakeClosedLoop(scenario))
 
 
@@ -191,9 +196,7 @@ def test_delay_in_the_loop_changes_the_run_and_is_refused_off_the_grid():
     np.testing.assert_array_equal(delayed["tau"][0], ideal["tau"][0])
     assert not np.allclose(delayed["tau"][-1], ideal["tau"][-1], rtol=0, atol=1e-9)
     with pytest.raises(ValueError, match=r"delay=0\.0015.*sampling_period=0\.001"):
-        Scenario(
-            robust_integration="sampled_data", sensor=SensorParameters(delay=1.5e-3)
-        )
+        Scenario(controller=SampledRobust(), sensor=SensorParameters(delay=1.5e-3))
 
 
 def test_noise_in_the_loop_is_reproducible_from_the_seed():
@@ -254,23 +257,23 @@ OPTIONS = {
 @pytest.mark.parametrize(
     "loop",
     [
-        dict(robust_integration="event_driven"),
-        dict(robust_integration="raw"),
-        dict(controller="pd_like"),
-        dict(controller="sliding_mode"),
+        dict(controller=Robust()),
+        dict(controller=RobustContinuous()),
+        dict(controller=PdLike()),
+        dict(controller=SlidingMode()),
     ],
 )
 def test_continuous_time_loops_refuse_every_option_naming_it(option, loop):
-    with pytest.raises(ValueError, match=rf"{option}.*use .*'sampled_data'"):
+    with pytest.raises(ValueError, match=rf"{option}.*use SampledRobust"):
         Scenario(**loop, **OPTIONS[option])
 
 
 def test_a_scenario_changed_after_construction_is_refused_when_built():
     scenario = Scenario()  # event-driven
     scenario.fault.bias = [0.1, 0.1, 0.1]
-    with pytest.raises(ValueError, match=r"fault\.bias.*sampled_data"):
+    with pytest.raises(ValueError, match=r"fault\.bias.*sampled_robust"):
         ValidateScenario(scenario)
-    with pytest.raises(ValueError, match=r"fault\.bias.*sampled_data"):
+    with pytest.raises(ValueError, match=r"fault\.bias.*sampled_robust"):
         MakeClosedLoop(scenario)
 
 
@@ -299,7 +302,7 @@ def test_bad_values_are_refused_naming_them(section, values, message):
 
 def test_a_list_of_the_wrong_size_is_refused_naming_the_coordinates():
     scenario = Scenario(
-        robust_integration="sampled_data",
+        controller=SampledRobust(),
         actuator=ActuatorParameters(torque_limit=[1.0, 2.0]),
     )
     with pytest.raises(ValueError, match=r"actuator\.torque_limit has 2 .* 3 reduced"):
@@ -309,7 +312,7 @@ def test_a_list_of_the_wrong_size_is_refused_naming_the_coordinates():
 def test_the_options_load_from_yaml_and_round_trip():
     scenario = LoadScenario(
         data="""
-robust_integration: sampled_data
+controller: !SampledRobust {}
 actuator: {torque_limit: [5, 5, 5], rate_limit: [200.0, 200.0, 200.0]}
 sensor: {q_noise_std: [1.0e-4, 0, 0], delay: 0.002, seed: 3}
 fault: {start_time: 1.0, effectiveness: [0.5, 1, 1], stuck: [false, false, true]}
@@ -327,16 +330,16 @@ fault: {start_time: 1.0, effectiveness: [0.5, 1, 1], stuck: [false, false, true]
     )
     assert not scenario.IsIdealLoop()
     with pytest.raises(
-        ScenarioError, match=r"sensor\.delay.*event_driven|sampled_data"
+        ScenarioError, match=r"sensor\.delay.*Robust \('robust'\).*sampled_robust"
     ):
         LoadScenario(data="sensor: {delay: 0.002}")
 
 
 def test_the_ideal_loop_has_no_realism_system_and_runs_as_before():
-    plain = Scenario(robust_integration="sampled_data", duration=1.0)
+    plain = Scenario(controller=SampledRobust(), duration=1.0)
     empty = LoadScenario(
         data="""
-robust_integration: sampled_data
+controller: !SampledRobust {}
 duration: 1.0
 actuator: {torque_limit: [], rate_limit: []}
 sensor: {q_noise_std: [], v_noise_std: [], q_quantization: [], v_quantization: [],

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-from diagrams.scenario import ExternalDisturbance, Scenario
+from diagrams.scenario import ControllerFromName, ExternalDisturbance, Scenario
 from models import MODELS_DIR, PLANAR_ACTUAL_SDF, ResolveModelPath
 from studies import common, comparison, convergence, run_store
 from studies.common import RunOptions
@@ -27,8 +27,10 @@ PROJECT = Path(__file__).resolve().parent.parent
 SHORT = 0.05
 
 
-def _short(**changes) -> Scenario:
-    return Scenario(**{"duration": SHORT, **changes})
+def _short(controller: str = "robust", **changes) -> Scenario:
+    return Scenario(
+        **{"duration": SHORT, "controller": ControllerFromName(controller), **changes}
+    )
 
 
 class _CountingSimulate:

@@ -9,7 +9,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from diagrams.scenario import CONTROLLERS, PAPER_CASES, DumpScenario, Scenario
+from diagrams.scenario import (
+    CONTROLLER_NAMES,
+    PAPER_CASES,
+    DumpScenario,
+    LoadScenario,
+    PdLike,
+    Scenario,
+)
 from studies import run as run_study
 from studies import spatial
 from studies.common import LoadMetrics, LoadRun, RunOptions
@@ -49,7 +56,7 @@ def test_a_scenario_file_is_simulated_as_written(tmp_path, capsys):
     for name, controller in (("my_robot_robust", "robust"),
                              ("my_robot_sliding_mode", "sliding_mode")):  # fmt: skip
         record = records[name]
-        assert f"controller: {controller}" in record["scenario"]
+        assert LoadScenario(data=record["scenario"]).controller.name == controller
         run = LoadRun(out, record)
         t = run["t"]
         assert t[0] == 0.0 and t[-1] == pytest.approx(1.0)
@@ -80,7 +87,7 @@ def test_a_scenario_file_is_simulated_as_written(tmp_path, capsys):
 
 
 def test_the_controller_defaults_to_the_scenarios_own(tmp_path):
-    scenario = Scenario(controller="pd_like", q0=Q0, v0=V0, duration=0.1)
+    scenario = Scenario(controller=PdLike(), q0=Q0, v0=V0, duration=0.1)
     records = run_study.run(scenario=scenario, out=tmp_path, options=QUIET)
     assert list(records) == ["paper_pd_like"]
     np.testing.assert_allclose(LoadRun(tmp_path, records["paper_pd_like"])["q"][0], Q0)
@@ -95,10 +102,11 @@ def test_an_unknown_controller_is_refused_with_the_valid_names(tmp_path, capsys)
     assert caught.value.code == 2
     err = capsys.readouterr().err
     assert "invalid choice: 'pid'" in err
-    assert all(controller in err for controller in CONTROLLERS)
+    assert all(controller in err for controller in CONTROLLER_NAMES)
     # Called directly, before anything is simulated.
     with pytest.raises(ValueError, match=r"unknown controller 'pid'; the "
-                       r"controllers are robust, pd_like, sliding_mode"):  # fmt: skip
+                       r"controllers are robust, robust_continuous, sampled_robust, "
+                       r"pd_like, sliding_mode"):  # fmt: skip
         run_study.run(scenario=Scenario(), out=tmp_path, options=QUIET,
                       controllers=["robust", "pid"])  # fmt: skip
     assert not (tmp_path / "runs").exists()

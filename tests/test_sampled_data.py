@@ -8,7 +8,7 @@ from pydrake.systems.analysis import Simulator
 from reference_equations import sig
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-from diagrams.scenario import Scenario
+from diagrams.scenario import SampledRobust, Scenario
 from models import PLANAR_NOMINAL_SDF
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 from systems.reduced_dynamics import ReducedDynamics
@@ -90,7 +90,7 @@ def test_sampled_controller_ports_and_validation():
             period=0.0,
         )
     with pytest.raises(ValueError, match="sampling_period=-1.0 must be a finite"):
-        Scenario(sampling_period=-1.0)
+        Scenario(controller=SampledRobust(sampling_period=-1.0))
 
 
 def test_sampled_controller_refuses_non_finite_estimates_and_measurements():
@@ -118,9 +118,7 @@ def test_sampled_closed_loop_at_1khz_tracks_the_continuous_time_one():
     continuous = SimulateClosedLoop(MakeClosedLoop(Scenario(duration=10.0)))
     sampled = SimulateClosedLoop(
         MakeClosedLoop(
-            Scenario(
-                duration=10.0, robust_integration="sampled_data", sampling_period=1e-3
-            )  # fmt: skip
+            Scenario(duration=10.0, controller=SampledRobust(sampling_period=1e-3))
         )
     )
     # The torque is held between samples: the log shows the steps of 1 ms.

@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-from diagrams.scenario import DesiredTrajectory, ExternalDisturbance, Scenario
+from diagrams.scenario import (
+    ControllerFromName,
+    DesiredTrajectory,
+    ExternalDisturbance,
+    Scenario,
+)
 from models import SPATIAL_NOMINAL_SDF
 from studies import spatial
 from studies.verify import VerifyScenario
@@ -33,7 +38,7 @@ SPATIAL = dict(
 
 def _Scenario(mode: str, base_joint: str, controller: str = "pd_like") -> Scenario:
     if base_joint == "planar":
-        return Scenario(controller=controller)
+        return Scenario(controller=ControllerFromName(controller))
     return spatial.SpatialScenario(Scenario(), mode, controller)
 
 

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from diagrams.scenario import Scenario
+from diagrams.scenario import PdLike, Scenario
 from studies import common, comparison, convergence, fixed_time, spatial
 from studies.common import RunOptions
 from studies.run_engine import RunTasks
@@ -259,7 +259,7 @@ def test_a_study_that_fails_part_way_keeps_what_it_wrote(tmp_path, monkeypatch):
     original = common.Simulate
 
     def failing(name, scenario, *, options):
-        if scenario.controller == "pd_like":
+        if isinstance(scenario.controller, PdLike):
             raise RuntimeError("simulated failure")
         return original(name, scenario, options=options)
 

@@ -9,7 +9,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams.composition import AddTrackingController, TrackingControllerPorts
-from diagrams.controllers import PdLikeControl, RobustEventDrivenControl
+from diagrams.controllers import ControllerGains, PdLike, Robust
 from diagrams.scenario import PAPER_CASES, Scenario
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
 from systems.event_driven.isolation import WitnessIsolationStepLimit
@@ -76,7 +76,7 @@ def test_exact_loop_tracks_a_users_spline_to_round_off():
     ports, context = _Run(_RestToRest(), end=4.0, controller="robust")
     assert isinstance(ports, TrackingControllerPorts)
     assert isinstance(ports.controller, EventDrivenRobustLoop)
-    assert isinstance(ports.control, RobustEventDrivenControl)
+    assert ports.variant == Robust()
     assert _Eval(ports.outputs["arrived"], context).all()
     q_d = _Eval(ports.desired.q_d, context)
     np.testing.assert_allclose(q_d, GOAL, rtol=0, atol=1e-15)
@@ -94,9 +94,7 @@ def test_sampled_data_controller_tracks_a_plain_cubic():
     (5e-10 to 1e-9 rad at 4-6 s on the C2 spline, 8.3e-10 rad regulating case
     1 at 10 s); 1e-8 rad bounds it with margin, where a broken observer or law
     leaves the nominal model's error (PD-like alone: 4e-2 rad)."""
-    ports, context = _Run(
-        _PlainCubic(), end=4.0, controller="robust", robust_integration="sampled_data"
-    )
+    ports, context = _Run(_PlainCubic(), end=4.0, controller="sampled_robust")
     assert isinstance(ports.controller, SampledRobustFixedTimeController)
     assert ports.acceleration_model is None and ports.desired.j_d is None
     error = np.abs(_Eval(ports.q, context) - GOAL).max()
@@ -106,7 +104,7 @@ def test_sampled_data_controller_tracks_a_plain_cubic():
 
 @pytest.mark.parametrize(
     "controller",
-    [PdLikeControl(pd_parameters=Scenario().fixed_time_pd), "sliding_mode"],
+    [PdLike(), "sliding_mode"],
     ids=["pd_like", "sliding_mode"],
 )
 def test_pd_like_and_sliding_mode_converge_through_the_same_call(controller):
@@ -117,8 +115,9 @@ def test_pd_like_and_sliding_mode_converge_through_the_same_call(controller):
     at 4 s); 1e-5 rad is far below the 0.04-0.07 rad the NOMINAL model's error
     leaves."""
     ports, context = _Run(
-        _RestToRest(), end=4.0, nominal=PLANAR_ACTUAL_SDF, controller=controller
-    )
+        _RestToRest(), end=4.0, nominal=PLANAR_ACTUAL_SDF, controller=controller,
+        gains=ControllerGains.FromScenario(Scenario()),
+    )  # fmt: skip
     error = np.abs(_Eval(ports.q, context) - GOAL).max()
     assert error < 1e-5
 
@@ -171,8 +170,8 @@ def test_exact_loop_refuses_a_jump_of_a_d():
     assert len(builder.GetSystems()) == 1
     # The sampled-data controller takes both.
     AddTrackingController(
-        builder, plant=plant, desired=hermite, controller="robust",
-        robust_integration="sampled_data", nominal=PLANAR_NOMINAL_SDF,
+        builder, plant=plant, desired=hermite, controller="sampled_robust",
+        nominal=PLANAR_NOMINAL_SDF,
     )  # fmt: skip
 
 
@@ -184,13 +183,16 @@ def test_refuses_bad_arguments():
             builder, desired=PiecewisePolynomial(np.zeros((2, 1))),
             controller="pd_like", **common,
         )  # fmt: skip
-    with pytest.raises(ValueError, match=r"controller='pid' is neither"):
+    with pytest.raises(ValueError, match=r"controller 'pid' is not one of the"):
         AddTrackingController(builder, desired=_RestToRest(), controller="pid",
                               **common)  # fmt: skip
-    with pytest.raises(ValueError, match=r"applies to controller 'robust' only"):
+    with pytest.raises(TypeError, match=r"controller=3 is neither a controller"):
+        AddTrackingController(builder, desired=_RestToRest(), controller=3,
+                              **common)  # fmt: skip
+    with pytest.raises(TypeError, match=r"gains must be of type ControllerGains"):
         AddTrackingController(
             builder, desired=_RestToRest(), controller="pd_like",
-            robust_integration="sampled_data", **common,
+            gains=Scenario().fixed_time_pd, **common,
         )  # fmt: skip
     with pytest.raises(TypeError, match=r"its j_d is NoneType"):
         AddTrackingController(

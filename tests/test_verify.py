@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from diagrams.scenario import DesiredTrajectory, Scenario
+from diagrams.scenario import DesiredTrajectory, PdLike, Scenario
 from studies import verify
 
 PROJECT = Path(__file__).resolve().parent.parent
@@ -18,7 +18,7 @@ PROJECT = Path(__file__).resolve().parent.parent
     [
         Scenario(),
         Scenario(
-            controller="pd_like",
+            controller=PdLike(),
             desired=DesiredTrajectory(
                 amplitude=[0.1, 0.15, 0.2], frequency=[0.5, 0.7, 0.9]
             ),  # fmt: skip
