@@ -51,7 +51,7 @@ import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-from diagrams.scenario import Scenario
+from diagrams.scenario import RobustContinuous, Scenario
 from models import ResolveModelPath
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
@@ -555,7 +555,9 @@ def ProfileScenarios(base: Scenario, horizon: float) -> dict[str, Scenario]:
 def SampledScenario(base: Scenario) -> Scenario:
     """Case 1 with the sampled-data robust controller at 1 kHz (the named
     scenario sampled_1kHz on `base`)."""
-    return CaseScenario(LoadNamedScenario("sampled_1kHz", base=base), "case1", "robust")
+    return CaseScenario(
+        LoadNamedScenario("sampled_1kHz", base=base), "case1", "sampled_robust"
+    )
 
 
 @contextlib.contextmanager
@@ -905,7 +907,7 @@ def run(
             rows[f"naive raw, {scheme} {raw_accuracy:g}"] = _Drake(
                 dataclasses.replace(
                     short,
-                    robust_integration="raw",
+                    controller=RobustContinuous(),
                     simulator_config=_Config(scheme, raw_accuracy),
                 )
             )
