@@ -409,7 +409,9 @@ def ScenarioLabel(arguments: argparse.Namespace) -> str:
 
 def CaseScenario(base: Scenario, case: str, controller: str) -> Scenario:
     q0, v0 = PAPER_CASES[case]
-    return dataclasses.replace(base, controller=controller, q0=list(q0), v0=list(v0))
+    return dataclasses.replace(
+        base.WithController(controller), q0=list(q0), v0=list(v0)
+    )
 
 
 class ProgressReporter:
