@@ -9,7 +9,7 @@ in tables/).
 
 from pathlib import Path
 
-from diagrams.scenario import CONTROLLERS, Scenario
+from diagrams.scenario import PAPER_CONTROLLERS, Scenario
 from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
@@ -41,7 +41,7 @@ __all__ = [
     "Runs",
 ]
 
-RUNS = {f"case1_{controller}": controller for controller in CONTROLLERS}
+RUNS = {f"case1_{controller}": controller for controller in PAPER_CONTROLLERS}
 
 
 #: The comparison's figures: which -> (file stem in figures/, title).
