@@ -53,7 +53,9 @@ from diagrams.scenario import (
     DumpScenario,
     ExternalDisturbance,
     LoadScenario,
+    PdLike,
     Scenario,
+    SlidingMode,
 )
 from studies import comparison, fixed_time, run_store, spatial
 from studies.command_line import StudyParser
@@ -146,9 +148,9 @@ def _Disturbance(amplitude: float) -> ExternalDisturbance:
 BROAD_RUNS = {
     "moving_reference_robust": (dict(desired=MOVING_REFERENCE), None),
     "moving_reference_pd_like": (
-        dict(desired=MOVING_REFERENCE, controller="pd_like"), None),
+        dict(desired=MOVING_REFERENCE, controller=PdLike()), None),
     "moving_reference_sliding_mode": (
-        dict(desired=MOVING_REFERENCE, controller="sliding_mode"), None),
+        dict(desired=MOVING_REFERENCE, controller=SlidingMode()), None),
     "tiny_initial_error_robust": (
         dict(q0=[x / 100 for x in _CASE1[0]], v0=[x / 100 for x in _CASE1[1]]), None),
     "large_initial_error_robust": (
