@@ -43,11 +43,15 @@ def _Size(runs: dict[str, dict]) -> int:
 
 CONTROLLER_LABELS = {
     "robust": "robust fixed-time (30)",
+    "robust_continuous": "robust fixed-time (30), continuous",
+    "sampled_robust": "robust fixed-time (30), sampled-data",
     "pd_like": "fixed-time PD-like (17)",
     "sliding_mode": "sliding mode (39)",
 }
 CONTROLLER_STYLES = {
     "robust": dict(color="C0", linestyle="-"),
+    "robust_continuous": dict(color="C3", linestyle=":"),
+    "sampled_robust": dict(color="C4", linestyle=(0, (5, 1))),
     "pd_like": dict(color="C1", linestyle="--"),
     "sliding_mode": dict(color="C2", linestyle="-."),
 }
