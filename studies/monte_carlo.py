@@ -572,8 +572,7 @@ def RunScenario(config: StudyConfig, inputs: dict, *, loop: str, duration: float
     overrides = {
         "plant_model": str(plant_model),
         "controller_model": "planar_free_flyer_nominal.sdf",
-        "controller": "robust",
-        "robust_integration": "sampled_data" if loop == "realistic" else "event_driven",
+        "controller": "sampled_robust" if loop == "realistic" else "robust",
         "q0": [float(x) for x in inputs["initial"]["q0"]],
         "v0": [float(x) for x in inputs["initial"]["v0"]],
         "disturbance": {
@@ -591,7 +590,8 @@ def RunScenario(config: StudyConfig, inputs: dict, *, loop: str, duration: float
                 f"{', '.join(sorted(missing))}, which this version of "
                 "diagrams/scenario.py does not have; use --loop ideal"
             )
-        overrides |= _RealismOverrides(inputs, base.sampling_period)
+        period = base.WithController("sampled_robust").controller.sampling_period
+        overrides |= _RealismOverrides(inputs, period)
     return OverrideScenario(base, overrides)
 
 
