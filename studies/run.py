@@ -14,12 +14,11 @@ tables/<name>_{iae,itae} (CSV and Markdown). Planar and spatial robots alike
 (e.g. a copy of a spatial run's scenario from its metrics.json entry).
 """
 
-import dataclasses
 import functools
 import re
 from pathlib import Path
 
-from diagrams.scenario import CONTROLLERS, Scenario
+from diagrams.scenario import CONTROLLER_NAMES, Scenario
 from studies import comparison
 from studies.common import (
     DEFAULT_OPTIONS,
@@ -45,14 +44,14 @@ DEFAULT_NAME = "paper"
 
 
 def Controllers(controllers) -> tuple[str, ...]:
-    """`controllers` (names of CONTROLLERS, duplicates dropped) in their order;
+    """`controllers` (names of CONTROLLER_NAMES, duplicates dropped) in their order;
     an unknown name raises a ValueError listing the valid ones."""
     controllers = tuple(dict.fromkeys(controllers))
-    valid = ", ".join(CONTROLLERS)
+    valid = ", ".join(CONTROLLER_NAMES)
     if not controllers:
         raise ValueError(f"no controller given; the controllers are {valid}")
     for controller in controllers:
-        if controller not in CONTROLLERS:
+        if controller not in CONTROLLER_NAMES:
             raise ValueError(
                 f"unknown controller {controller!r}; the controllers are {valid}"
             )
@@ -93,14 +92,14 @@ def run(
             f"name={name!r} is not a file name of letters, digits, '_', '.' and '-'"
         )
     controllers = Controllers(
-        (scenario.controller,) if controllers is None else controllers
+        (scenario.controller.name,) if controllers is None else controllers
     )
     runs = {f"{name}_{controller}": controller for controller in controllers}
     records = {
         run_name: RunAndSave(
             out,
             run_name,
-            dataclasses.replace(scenario, controller=controller),
+            scenario.WithController(controller),
             options=options,
         )
         for run_name, controller in runs.items()
@@ -129,11 +128,11 @@ def _AddArguments(parser) -> None:
         "--controller",
         dest="controllers",
         nargs="+",
-        choices=CONTROLLERS,
+        choices=CONTROLLER_NAMES,
         default=None,
         metavar="NAME",
         help="the controllers to simulate the scenario with, one run each: "
-        f"{', '.join(CONTROLLERS)} (default: the scenario's own controller)",
+        f"{', '.join(CONTROLLER_NAMES)} (default: the scenario's own controller)",
     )
     parser.add_argument(
         "--name",
