@@ -12,7 +12,7 @@ tables/sampled_data.{csv,md}.
 import dataclasses
 from pathlib import Path
 
-from diagrams.scenario import Scenario
+from diagrams.scenario import SampledRobust, Scenario
 from studies.common import (
     DEFAULT_OPTIONS,
     CaseScenario,
@@ -57,7 +57,7 @@ def RunScenario(base: Scenario, rate: int | None) -> Scenario:
     if rate is None:
         return scenario
     return dataclasses.replace(
-        scenario, robust_integration="sampled_data", sampling_period=1.0 / rate
+        scenario, controller=SampledRobust(sampling_period=1.0 / rate)
     )
 
 
