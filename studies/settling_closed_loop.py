@@ -296,7 +296,9 @@ def ClosedLoopRun(
     observer = times["observer_time"]
     violations = metrics.get("observer_condition_violations", {})
     v_e0 = signals["v"][0] - signals["v_d"][0]
-    bands = ArrivalBands(scenario.fixed_time_pd, scenario.event_driven, config.accuracy)
+    bands = ArrivalBands(
+        scenario.fixed_time_pd, scenario.controller.event_driven, config.accuracy
+    )
     return Jsonable({
         "model": model,
         "n": n,
