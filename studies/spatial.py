@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from diagrams.scenario import (
-    CONTROLLERS,
     PAPER_CASES,
+    PAPER_CONTROLLERS,
     DesiredTrajectory,
     ExternalDisturbance,
     Scenario,
@@ -100,7 +100,7 @@ PLANAR_MODEL = "planar_free_flyer_nominal.sdf"
 RUNS = {
     f"spatial_{mode}_{controller}": (mode, controller)
     for mode in MODES
-    for controller in CONTROLLERS
+    for controller in PAPER_CONTROLLERS
 }
 
 
@@ -158,7 +158,7 @@ def SpatialScenario(base: Scenario, mode: str, controller: str) -> Scenario:
         base_joint="rpy",
         mode=mode,
         base_pose0=[],
-        controller=controller,
+        controller=base.WithController(controller).controller,
         q0=(start + q_error).tolist(),
         v0=v_error.tolist(),
         desired=DesiredTrajectory(
