@@ -1,7 +1,7 @@
 """Checks a scenario's integration against brute force: reruns its first seconds
 with the raw right-hand side (the printed equations, sgn evaluated directly: for
-the robust controller `RobustFixedTimeController`, whatever the scenario's
-robust_integration) at fixed steps, and reports the largest deviation of q and v
+the event-driven robust controller, Robust, the continuous RobustContinuous) at
+fixed steps, and reports the largest deviation of q and v
 from the scenario's own integration.
 
 A fixed-step integration of the discontinuous observer is only first-order
@@ -23,7 +23,7 @@ import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-from diagrams.scenario import Scenario
+from diagrams.scenario import Robust, RobustContinuous, Scenario
 from studies.command_line import StudyParser
 from studies.common import (
     DEFAULT_OUT,
@@ -69,10 +69,8 @@ def _BruteForce(scenario: Scenario, seconds: float, step: float) -> Scenario:
             start_time=scenario.simulator_config.start_time,
         ),
     )
-    if scenario.controller == "robust" and scenario.robust_integration != (
-        "sampled_data"
-    ):
-        changes["robust_integration"] = "raw"
+    if isinstance(scenario.controller, Robust):
+        changes["controller"] = RobustContinuous()
     with warnings.catch_warnings():
         # Fixed-step integration is what this check is for.
         warnings.simplefilter("ignore", UserWarning)
