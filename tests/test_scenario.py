@@ -10,7 +10,19 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 import diagrams.scenario as scenario_module
 import studies
-from diagrams.scenario import DumpScenario, LoadScenario, Scenario
+from diagrams.scenario import (
+    CONTROLLER_NAMES,
+    ControllerFromName,
+    DumpScenario,
+    LoadScenario,
+    PdLike,
+    Robust,
+    RobustContinuous,
+    SampledRobust,
+    Scenario,
+    SlidingMode,
+)
+from systems.event_driven.integration import EventDrivenIntegration
 
 PAPER_YAML = Path(studies.__file__).parent / "paper.yaml"
 
@@ -219,3 +231,67 @@ def test_file_errors_are_one_line_scenario_errors_starting_with_the_file_name(
         assert str(caught.value).startswith(f"{path}: "), str(caught.value)
         assert message in str(caught.value)
         assert "\n" not in str(caught.value)
+
+
+@pytest.mark.parametrize(
+    "controller",
+    [
+        Robust(event_driven=EventDrivenIntegration(entry_tolerance=1e-7)),
+        RobustContinuous(),
+        SampledRobust(sampling_period=2e-3),
+        PdLike(),
+        SlidingMode(),
+    ],
+)
+def test_every_controller_variant_round_trips_through_its_yaml_tag(controller):
+    text = DumpScenario(Scenario(controller=controller))
+    # The default variant is written untagged, the others with their tag.
+    tag = f"controller: !{type(controller).__name__}"
+    assert (tag in text) == (not isinstance(controller, Robust))
+    assert LoadScenario(data=text).controller == controller
+
+
+@pytest.mark.parametrize(
+    "data, replacement",
+    [
+        ("robust_integration: raw\n", r"replaced it: controller: !Robust \{\}"),
+        ("sampling_period: 0.002\n", r"controller: !SampledRobust \{sampling_period"),
+        ("event_driven: {entry_tolerance: 1.0e-7}\n", r"controller: !Robust \{event_"),
+        ("controller: sampled_robust\n", r"name; .* controller: !SampledRobust \{\}"),
+        ("controller: pid\n", r"controller 'pid' is not one of the controller names"),
+        ("controller: !Pid {}\n", r"!Pid is not one of the tags !Robust, "),
+        ("controller: !PdLike {sampling_period: 1}\n", r"PdLike has no keys"),
+        ("controller: !SampledRobust\n", r"tags a scalar.* !SampledRobust \{\}"),
+        ("q0: !PdLike {}\n", r"^q0: the tag !PdLike is not expected here"),
+    ],
+)
+def test_an_old_or_bad_controller_key_is_refused_saying_what_to_write(
+    data, replacement
+):
+    with pytest.raises(scenario_module.ScenarioError, match=replacement):
+        LoadScenario(data=data)
+
+
+def test_a_controller_name_overrides_keeping_the_same_variants_settings():
+    sampled = Scenario(controller=SampledRobust(sampling_period=2e-3))
+    override = scenario_module.OverrideScenario
+    kept = override(sampled, {"controller": "sampled_robust"})
+    assert DumpScenario(kept) == DumpScenario(sampled)
+    assert override(sampled, {"controller": "pd_like"}).controller == PdLike()
+    merged = override(sampled, {"controller": {"sampling_period": 5e-3}})
+    assert merged.controller == SampledRobust(sampling_period=5e-3)
+    with pytest.raises(scenario_module.ScenarioError, match="no longer a Scenario"):
+        override(sampled, {"sampling_period": 1e-3})
+    # The same rule for Scenario.WithController, which the studies use.
+    assert sampled.WithController("sampled_robust").controller is sampled.controller
+    assert sampled.WithController("robust").controller == Robust()
+    assert sampled.WithController(PdLike()).controller == PdLike()
+    with pytest.raises(ValueError, match=r"'pid' is not one of .*sliding_mode"):
+        sampled.WithController("pid")
+
+
+def test_the_paper_runs_name_the_three_laws_of_section_4():
+    assert scenario_module.PAPER_CONTROLLERS == ("robust", "pd_like", "sliding_mode")
+    assert set(scenario_module.PAPER_CONTROLLERS) < set(CONTROLLER_NAMES)
+    for name in CONTROLLER_NAMES:
+        assert ControllerFromName(name).name == name
