@@ -221,10 +221,10 @@ def test_convergence_records_do_not_depend_on_the_workers_and_resume(tmp_path):
 def test_the_broad_set_is_what_it_says():
     base = Scenario(duration=30.0)
     runs = convergence.SetScenarios(base, "broad")
-    controllers = {name: s.controller for name, s in runs.items()}
+    controllers = {name: s.controller.name for name, s in runs.items()}
     assert {"robust", "pd_like", "sliding_mode"} == set(controllers.values())
     moving = [s for s in runs.values() if not s.desired.is_constant()]
-    assert {s.controller for s in moving} == {"robust", "pd_like", "sliding_mode"}
+    assert {s.controller.name for s in moving} == {"robust", "pd_like", "sliding_mode"}
     q0 = {name: max(abs(x) for x in s.q0) for name, s in runs.items()}
     assert q0["tiny_initial_error_robust"] == pytest.approx(0.004)
     assert q0["large_initial_error_robust"] == pytest.approx(2.0)
