@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-from diagrams.scenario import ExternalDisturbance, Scenario
+from diagrams.scenario import ControllerFromName, ExternalDisturbance, Scenario
 from models import MODELS_DIR, PLANAR_ACTUAL_SDF, ResolveModelPath
 from studies import common, comparison, run_store
 from studies.beyond import convergence
@@ -29,8 +29,10 @@ PROJECT = Path(__file__).resolve().parent.parent
 SHORT = 0.05
 
 
-def _short(**changes) -> Scenario:
-    return Scenario(**{"duration": SHORT, **changes})
+def _short(controller: str = "robust", **changes) -> Scenario:
+    return Scenario(
+        **{"duration": SHORT, "controller": ControllerFromName(controller), **changes}
+    )
 
 
 class _CountingSimulate:

@@ -106,18 +106,22 @@ def RunScenario(config: StudyConfig, inputs: dict, *, controller: str,
     the sampled initial state and disturbance; for the sampled_robust
     controller the sampled-data robust law with the actuator, sensor and fault
     options, for robust the event-driven one without them."""
-    from diagrams.scenario import OverrideScenario, Scenario
+    from diagrams.scenario import (
+        ControllerFromName,
+        OverrideScenario,
+        SampledRobust,
+        Scenario,
+    )
 
     if controller not in CONTROLLERS:
         raise ValueError(f"controller={controller!r} is not one of {CONTROLLERS}")
     plant_model = WriteActualModel(ActualParameters(inputs["plant"]), models)
     base = OverrideScenario(Scenario(), copy.deepcopy(config.document["scenario"]))
-    sampled = controller == "sampled_robust"
+    sampled = isinstance(ControllerFromName(controller), SampledRobust)
     overrides = {
         "plant_model": str(plant_model),
         "controller_model": "planar_free_flyer_nominal.sdf",
-        "controller": "robust",
-        "robust_integration": "sampled_data" if sampled else "event_driven",
+        "controller": controller,
         "q0": [float(x) for x in inputs["initial"]["q0"]],
         "v0": [float(x) for x in inputs["initial"]["v0"]],
         "disturbance": {
@@ -135,5 +139,6 @@ def RunScenario(config: StudyConfig, inputs: dict, *, controller: str,
                 f"{', '.join(sorted(missing))}, which this version of "
                 "diagrams/scenario.py does not have; use --controller robust"
             )
-        overrides |= _RealismOverrides(inputs, base.sampling_period)
+        period = base.WithController("sampled_robust").controller.sampling_period
+        overrides |= _RealismOverrides(inputs, period)
     return OverrideScenario(base, overrides)
