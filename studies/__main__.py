@@ -1,6 +1,6 @@
-"""python -m studies: the main job, the paper reproduced (studies.reproduce)."""
+"""python -m studies: the main job, the paper reproduced (studies.paper.reproduce)."""
 
-from studies.reproduce import main
+from studies.paper.reproduce import main
 
 if __name__ == "__main__":
     main()

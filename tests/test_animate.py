@@ -30,8 +30,10 @@ from diagrams.visualization import (
 )
 from models import ResolveModelPath
 from models.parameters import ACTUAL_PARAMETERS
-from studies import animate, run_store
-from studies.common import Identify, RunAndSave, RunOptions
+from studies.beyond import animate
+from studies.engine import animation, run_store
+from studies.engine.common import Identify, RunAndSave
+from studies.engine.simulation import RunOptions
 from systems.reduced_model_factory import LoadReducedModel
 
 DURATION = 2.0
@@ -195,7 +197,7 @@ def test_a_busy_port_is_an_error_naming_it(tmp_path, capsys):
     record = {
         "run_file": str(run_store.RunPath(tmp_path, identity).relative_to(tmp_path))
     }
-    pages = animate.AnimateRecords(
+    pages = animation.AnimateRecords(
         tmp_path, {"synthetic": record}, params=AnimationParams(port=port)
     )
     assert pages == {}

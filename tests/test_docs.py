@@ -1,6 +1,6 @@
-"""studies.docs: the generated regions of the pages are rewritten from the
-studies' output files, regions whose source is missing are kept, and malformed
-pages are refused before anything is written."""
+"""studies.engine.docs (python -m studies.docs): the generated regions of the
+pages are rewritten from the studies' output files, regions whose source is
+missing are kept, and malformed pages are refused before anything is written."""
 
 import re
 
@@ -11,9 +11,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pytest  # noqa: E402
 
-from studies import docs  # noqa: E402
-from studies.figures import SaveFigure  # noqa: E402
-from studies.tables import WriteTable  # noqa: E402
+from studies.engine import docs  # noqa: E402
+from studies.engine.tables import WriteTable  # noqa: E402
+from studies.paper.figures import SaveFigure  # noqa: E402
 
 START = "<!-- generated: {} (python -m studies.docs) -->"
 END = "<!-- end generated -->"
@@ -197,9 +197,9 @@ def test_the_headline_is_built_from_the_runs_metrics(tmp_path):
     """Section 4's six runs on a short horizon: the headline lists each run's
     settling times, final error and peak torque as metrics.json holds them."""
     from diagrams.scenario import Scenario
-    from studies import comparison, fixed_time
-    from studies.common import RunOptions
-    from studies.run_store import LoadMetrics
+    from studies.engine.run_store import LoadMetrics
+    from studies.engine.simulation import RunOptions
+    from studies.paper import comparison, fixed_time
 
     out, quiet = tmp_path / "out", RunOptions(progress=False, warn=False)
     comparison.run(scenario=Scenario(duration=0.05), out=out, options=quiet)
@@ -234,7 +234,7 @@ def test_the_headline_is_built_from_the_runs_metrics(tmp_path):
 def test_the_convergence_overview_is_built_from_the_studys_summary(tmp_path):
     from diagrams.scenario import Scenario
     from studies import convergence
-    from studies.common import RunOptions
+    from studies.engine.simulation import RunOptions
 
     out = tmp_path / "out"
     summary = convergence.run(

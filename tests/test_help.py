@@ -8,14 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from studies import verify
-from studies.command_line import StudyProg
+from studies.beyond import verify
+from studies.engine.command_line import StudyProg
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
-#: Every script under studies/ that runs its main() (python -m studies.<name>).
+#: Every script under studies/ that runs its main(), by its module's name
+#: under studies (python -m studies.<name>; engine.overhead in a subpackage).
 SCRIPTS = sorted(
-    path.stem
-    for path in STUDIES.glob("*.py")
+    ".".join(path.relative_to(STUDIES).with_suffix("").parts)
+    for path in STUDIES.rglob("*.py")
     if '\nif __name__ == "__main__":\n    main()' in path.read_text(encoding="utf-8")
 )
 
@@ -32,7 +33,8 @@ def _Parser(monkeypatch, script: str) -> argparse.ArgumentParser:
         raise _ParsedError(parser)
 
     monkeypatch.setattr(argparse.ArgumentParser, "parse_args", Stop)
-    monkeypatch.setattr(sys, "argv", [str(STUDIES / f"{script}.py")])
+    path = STUDIES.joinpath(*script.split(".")).with_suffix(".py")
+    monkeypatch.setattr(sys, "argv", [str(path)])
     module = importlib.import_module(f"studies.{script}")
     with pytest.raises(_ParsedError) as parsed:
         module.main()
@@ -47,13 +49,15 @@ def test_the_scripts_are_found():
         "run",
         "verify",
         "monte_carlo",
+        "engine.overhead",
     } <= set(SCRIPTS)
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
 def test_help_names_the_command_and_every_options_default(monkeypatch, script):
     parser = _Parser(monkeypatch, script)
-    command = "python -m studies" + ("" if script == "__main__" else f".{script}")
+    name = script.removesuffix(".__main__")
+    command = "python -m studies" + ("" if script == "__main__" else f".{name}")
     assert parser.prog == command
     assert parser.format_help().startswith(f"usage: {command} ")
     formatter = parser._get_formatter()
@@ -67,6 +71,13 @@ def test_help_names_the_command_and_every_options_default(monkeypatch, script):
 def test_the_command_is_named_only_for_a_study_script():
     assert StudyProg("/x/studies/__main__.py") == "python -m studies"
     assert StudyProg("/x/studies/verify.py") == "python -m studies.verify"
+    assert (
+        StudyProg("/x/studies/engine/overhead.py")
+        == "python -m studies.engine.overhead"
+    )
+    assert (
+        StudyProg("/x/studies/benchmark/__main__.py") == "python -m studies.benchmark"
+    )
     assert StudyProg("/usr/bin/pytest") is None
 
 

@@ -143,7 +143,8 @@ def test_the_logged_mode_switches_of_the_closed_loop_are_converged():
 
     from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
     from diagrams.scenario import Scenario
-    from studies.common import DETAIL, CaseScenario
+    from studies.engine.scenarios import CaseScenario
+    from studies.engine.simulation import DETAIL
 
     scenario = dataclasses.replace(
         CaseScenario(Scenario(), "case1", "robust"), duration=0.2
@@ -185,7 +186,8 @@ def test_a_crossing_no_witness_can_see_is_handled_at_the_next_step(monkeypatch):
 
     from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
     from diagrams.scenario import Scenario
-    from studies.common import DETAIL, CaseScenario
+    from studies.engine.scenarios import CaseScenario
+    from studies.engine.simulation import DETAIL
     from systems.event_driven.observer_modes import ObserverModeLogic
 
     caught = []

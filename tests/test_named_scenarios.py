@@ -16,14 +16,15 @@ from diagrams.scenario import (
     Scenario,
     ScenarioError,
 )
-from studies import common, verify
+from studies.beyond import verify
+from studies.engine import command_line, scenarios
 
 PROJECT = Path(__file__).resolve().parent.parent
 
 
 def _Load(argv) -> Scenario:
-    arguments = common.ParseArguments("doc", argv)
-    return common.LoadStudyScenario(
+    arguments = command_line.ParseArguments("doc", argv)
+    return scenarios.LoadStudyScenario(
         arguments.config,
         arguments.duration,
         scenario=arguments.scenario,
@@ -37,7 +38,7 @@ def _Same(a: Scenario, b: Scenario) -> bool:
 
 
 def test_the_named_scenarios_are_the_documented_ones():
-    assert list(common.NamedScenarios()) == [
+    assert list(scenarios.NamedScenarios()) == [
         "paper",
         "case1",
         "case2",
@@ -49,26 +50,26 @@ def test_the_named_scenarios_are_the_documented_ones():
 
 
 def test_paper_is_the_defaults():
-    assert common.NamedScenarios()["paper"] == {}
-    assert _Same(common.LoadNamedScenario("paper"), Scenario())
+    assert scenarios.NamedScenarios()["paper"] == {}
+    assert _Same(scenarios.LoadNamedScenario("paper"), Scenario())
 
 
 @pytest.mark.parametrize("case", sorted(PAPER_CASES))
 def test_the_cases_agree_with_paper_cases(case):
     q0, v0 = PAPER_CASES[case]
-    assert common.NamedScenarios()[case] == {"q0": q0, "v0": v0}
-    scenario = common.LoadNamedScenario(case)
+    assert scenarios.NamedScenarios()[case] == {"q0": q0, "v0": v0}
+    scenario = scenarios.LoadNamedScenario(case)
     assert (scenario.q0, scenario.v0) == (q0, v0)
     # Nothing else changes.
     assert _Same(scenario, Scenario(q0=list(q0), v0=list(v0)))
 
 
 def test_every_paper_case_is_named():
-    assert set(PAPER_CASES) <= set(common.NamedScenarios())
+    assert set(PAPER_CASES) <= set(scenarios.NamedScenarios())
 
 
 def test_moving_reference_is_case1_tracking_a_sine():
-    scenario = common.LoadNamedScenario("moving_reference")
+    scenario = scenarios.LoadNamedScenario("moving_reference")
     q0, v0 = PAPER_CASES["case1"]
     assert (scenario.q0, scenario.v0) == (q0, v0)
     assert scenario.desired.amplitude == [0.1, 0.15, 0.2]
@@ -78,7 +79,7 @@ def test_moving_reference_is_case1_tracking_a_sine():
 
 
 def test_sampled_1kHz_is_the_sampled_data_robust_controller():
-    scenario = common.LoadNamedScenario("sampled_1kHz")
+    scenario = scenarios.LoadNamedScenario("sampled_1kHz")
     assert scenario.controller == "robust"
     assert scenario.robust_integration == "sampled_data"
     assert scenario.sampling_period == 0.001
@@ -86,14 +87,14 @@ def test_sampled_1kHz_is_the_sampled_data_robust_controller():
 
 def test_a_named_scenario_applies_to_a_base():
     base = Scenario(duration=2.0, controller="pd_like")
-    scenario = common.LoadNamedScenario("case3", base=base)
+    scenario = scenarios.LoadNamedScenario("case3", base=base)
     assert (scenario.duration, scenario.controller) == (2.0, "pd_like")
     assert scenario.q0 == PAPER_CASES["case3"][0]
 
 
 def test_an_unknown_name_is_refused_listing_the_names():
     with pytest.raises(ScenarioError, match="unknown scenario 'case5'.*case4"):
-        common.LoadNamedScenario("case5")
+        scenarios.LoadNamedScenario("case5")
     with pytest.raises(ScenarioError, match="unknown scenario 'nope'.*paper"):
         _Load(["--scenario", "nope"])
 
@@ -132,7 +133,7 @@ def test_the_order_is_file_then_name_then_set_then_duration(tmp_path):
 
 
 def test_the_nested_overrides_merge_lists_whole():
-    assert common.Overrides(
+    assert scenarios.Overrides(
         [(("observer", "mu1"), 1), (("observer", "mu2"), 2), (("q0",), [1, 2, 3])]
     ) == {"observer": {"mu1": 1, "mu2": 2}, "q0": [1, 2, 3]}
     # Changing the length of the desired lists together is one override.
@@ -167,7 +168,7 @@ def test_bad_overrides_are_refused_naming_the_key(setting, message):
 @pytest.mark.parametrize("setting", ["mu2", "=1", "observer..mu2=1", "_x=1", "a=[1"])
 def test_malformed_overrides_are_refused_by_the_parser(setting, capsys):
     with pytest.raises(SystemExit):
-        common.ParseArguments("doc", ["--set", setting])
+        command_line.ParseArguments("doc", ["--set", setting])
     error = capsys.readouterr().err.strip().splitlines()[-1]
     assert error.startswith("usage:") or "argument --set" in error
 
@@ -183,7 +184,7 @@ def test_the_study_command_line_reports_a_bad_override_on_one_line(capsys):
         raise AssertionError("not reached")
 
     with pytest.raises(SystemExit) as caught:
-        common.RunFromCommandLine(study, "doc", ["--set", "observer.mu3=1"])
+        command_line.RunFromCommandLine(study, "doc", ["--set", "observer.mu3=1"])
     assert caught.value.code == 1
     err = capsys.readouterr().err
     assert err.startswith("error: --set: observer.mu3: unknown key")
@@ -192,7 +193,7 @@ def test_the_study_command_line_reports_a_bad_override_on_one_line(capsys):
 
 def test_the_help_says_the_studies_set_controller_q0_v0(capsys):
     with pytest.raises(SystemExit):
-        common.ParseArguments("doc", ["--help"])
+        command_line.ParseArguments("doc", ["--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "--scenario NAME" in text and "--set KEY=VALUE" in text
     assert "set controller, q0 and v0 per run" in text
@@ -200,7 +201,7 @@ def test_the_help_says_the_studies_set_controller_q0_v0(capsys):
 
 def test_the_paper_yaml_round_trips_through_the_overrides():
     paper = LoadScenario(filename=str(PROJECT / "studies" / "paper.yaml"))
-    assert _Same(common.LoadNamedScenario("paper", base=paper), Scenario())
+    assert _Same(scenarios.LoadNamedScenario("paper", base=paper), Scenario())
 
 
 def test_verify_runs_the_named_scenario(tmp_path):

@@ -18,8 +18,10 @@ from diagrams.analysis import (
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import Scenario
 from studies import convergence
-from studies import run as run_study
-from studies.common import DETAIL, CaseScenario, ReportExpected, RunOptions
+from studies.beyond import run as run_study
+from studies.engine.common import ReportExpected
+from studies.engine.scenarios import CaseScenario
+from studies.engine.simulation import DETAIL, RunOptions
 
 
 def _Bump(length: float) -> dict:

@@ -19,8 +19,10 @@ import pytest
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import ExternalDisturbance, Scenario
 from models import MODELS_DIR, PLANAR_ACTUAL_SDF, ResolveModelPath
-from studies import common, comparison, convergence, run_store
-from studies.common import RunOptions
+from studies import convergence
+from studies.engine import command_line, common, run_store, simulation
+from studies.engine.simulation import RunOptions
+from studies.paper import comparison
 
 QUIET = RunOptions(progress=False)
 PROJECT = Path(__file__).resolve().parent.parent
@@ -106,14 +108,15 @@ def test_a_kill_between_the_run_file_and_its_index_entry_mixes_nothing(tmp_path)
         import os, signal, sys
         from pathlib import Path
         from diagrams.scenario import ExternalDisturbance, Scenario
-        from studies import common
+        from studies.engine import common
+        from studies.engine.simulation import RunOptions
         def killed(*args, **kwargs):
             os.kill(os.getpid(), signal.SIGKILL)
         common.UpdateMetrics = killed
         scenario = Scenario(duration=float(sys.argv[2]), disturbance=
             ExternalDisturbance(amplitude=[4.0, 2.0, 1.0]))
         common.RunAndSave(Path(sys.argv[1]), "case1_robust", scenario,
-                          options=common.RunOptions(progress=False))
+                          options=RunOptions(progress=False))
         """,
         str(out),
         str(SHORT),
@@ -238,7 +241,7 @@ def test_an_unreadable_index_is_rebuilt_without_losing_runs(
 def test_the_detail_phase_keeps_a_smaller_user_max_step_size():
     scenario = _short(controller="pd_like", duration=0.35)
     scenario.simulator_config.max_step_size = 2e-4
-    result = SimulateClosedLoop(MakeClosedLoop(scenario), detail=common.DETAIL)
+    result = SimulateClosedLoop(MakeClosedLoop(scenario), detail=simulation.DETAIL)
     assert result.integrator["largest_step_size"] <= 2e-4 * (1 + 1e-9)
     assert result.t[-1] == pytest.approx(0.35)
 
@@ -279,7 +282,7 @@ def test_max_wall_stops_a_run_keeps_it_and_says_so(tmp_path):
 
 
 def test_progress_reports_an_estimate_of_the_time_left(capfd):
-    monitor = common.ProgressReporter("run", 1.0, interval=0.0)
+    monitor = simulation.ProgressReporter("run", 1.0, interval=0.0)
 
     class Context:
         def __init__(self, t):
@@ -315,13 +318,13 @@ def test_a_bad_out_is_refused_before_simulating(tmp_path):
     not_a_folder = tmp_path / "file"
     not_a_folder.write_text("")
     with pytest.raises(SystemExit) as exit_info:
-        common.RunFromCommandLine(study, "doc", ["--out", str(not_a_folder)])
+        command_line.RunFromCommandLine(study, "doc", ["--out", str(not_a_folder)])
     assert exit_info.value.code == 1 and called == []
     if os.geteuid() != 0:  # root may write anywhere
         locked = tmp_path / "locked"
         locked.mkdir(mode=0o500)
         with pytest.raises(SystemExit):
-            common.RunFromCommandLine(study, "doc", ["--out", str(locked / "x")])
+            command_line.RunFromCommandLine(study, "doc", ["--out", str(locked / "x")])
         assert called == []
 
 
@@ -400,7 +403,7 @@ def test_a_convergence_simulation_stopped_by_max_wall_stops_the_study(tmp_path):
         sets=("paper",),
         workers=1,
     )
-    with pytest.raises(common.RunStoppedError, match="12 of 12 simulations failed"):
+    with pytest.raises(simulation.RunStoppedError, match="12 of 12 simulations failed"):
         convergence.run(**arguments, options=RunOptions(progress=False, max_wall=1e-9))
     # The stopped ones are run again (and end) without the limit.
     summary = convergence.run(**arguments, options=QUIET)
@@ -412,8 +415,8 @@ def test_figures_and_tables_are_written_atomically(tmp_path, monkeypatch):
     """A write that dies half-way keeps the previous table and figure whole."""
     import matplotlib.pyplot as plt
 
-    from studies.figures import SaveFigure
-    from studies.tables import WriteTable
+    from studies.engine.tables import WriteTable
+    from studies.paper.figures import SaveFigure
 
     WriteTable(tmp_path, "table", ["a", "b"], [[1.0, 2.0]])
     figure = plt.figure()

@@ -1,4 +1,4 @@
-"""The main job (python -m studies, studies.reproduce): every run of its four
+"""The main job (python -m studies, studies.paper.reproduce): every run of its four
 studies simulated through the run engine, then the studies' figures, tables and
 the summary."""
 
@@ -7,8 +7,9 @@ import json
 import pytest
 
 from diagrams.scenario import DumpScenario, Scenario
-from studies import comparison, fixed_time, reproduce, sampled_data, spatial
-from studies.common import RunOptions
+from studies.beyond import spatial
+from studies.engine.simulation import RunOptions
+from studies.paper import comparison, fixed_time, reproduce, sampled_data
 
 
 def test_the_main_job_runs_each_study_run_once_with_the_studies_scenarios():

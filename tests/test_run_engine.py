@@ -1,4 +1,4 @@
-"""The run engine (studies.run_engine): determinism across workers and chunk
+"""The run engine (studies.engine.run_engine): determinism across workers and chunk
 sizes, failures and dead workers recorded, store and resume, validation."""
 
 import concurrent.futures
@@ -11,8 +11,9 @@ import time
 import numpy as np
 import pytest
 
-from studies import run_store
-from studies.run_engine import RunTasks, Task, _Progress
+from studies.engine import run_store
+from studies.engine.progress import TaskProgress
+from studies.engine.run_engine import RunTasks, Task
 
 
 def Strip(records):
@@ -214,7 +215,7 @@ def Record(key, wall, *, reused=False, status="ok"):
 
 def test_time_left_is_the_cost_weighted_rate_counted_down():
     costs = {"old": 10.0, "a": 1.0, "b": 3.0, "c": 6.0, "d": 6.0}
-    bar = _Progress("x", costs, parallel=2, enabled=False)
+    bar = TaskProgress("x", costs, parallel=2, enabled=False)
     assert bar.Remaining() == math.inf
     # A reused record tells nothing of the rate.
     bar.Add(Record("old", 1000.0, reused=True))
@@ -236,7 +237,7 @@ def test_time_left_is_the_cost_weighted_rate_counted_down():
 
 
 def test_the_progress_line_is_printed_while_no_run_ends(capsys):
-    bar = _Progress("x", {"a": 1.0}, parallel=1, enabled=True, heartbeat=0.1)
+    bar = TaskProgress("x", {"a": 1.0}, parallel=1, enabled=True, heartbeat=0.1)
     bar.Start()
     time.sleep(0.45)
     bar.Close()

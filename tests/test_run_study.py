@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from diagrams.scenario import CONTROLLERS, PAPER_CASES, DumpScenario, Scenario
-from studies import run as run_study
-from studies import spatial
-from studies.common import LoadMetrics, LoadRun, RunOptions
+from studies.beyond import run as run_study
+from studies.beyond import spatial
+from studies.engine.common import LoadMetrics, LoadRun
+from studies.engine.simulation import RunOptions
 
 QUIET = RunOptions(progress=False)
 

@@ -13,8 +13,8 @@ import pytest
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import DesiredTrajectory, ExternalDisturbance, Scenario
 from models import SPATIAL_NOMINAL_SDF
-from studies import spatial
-from studies.verify import VerifyScenario
+from studies.beyond import spatial
+from studies.engine.verification import VerifyScenario
 from systems.fixed_time_laws import FixedTimePDParameters
 from systems.reduced_dynamics import ReducedDynamics
 from systems.reduced_model_factory import LoadReducedModel
@@ -99,7 +99,7 @@ def test_free_flying_torque_map_preserves_power():
 def test_event_driven_spatial_run_agrees_with_brute_force(mode):
     """The first 20 ms of the robust loop (the observer's transient, its first
     events) against a fixed-step integration of the raw equations (30) + (27)
-    at steps h, 2h, 4h with Richardson extrapolation (studies.verify)."""
+    at steps h, 2h, 4h with Richardson extrapolation (studies.engine.verification)."""
     scenario = spatial.SpatialScenario(Scenario(), mode, "robust")
     result = VerifyScenario(scenario, seconds=0.02, step=2e-5)
     print(result)

@@ -11,9 +11,12 @@ import numpy as np
 import pytest
 
 from diagrams.scenario import Scenario
-from studies import common, comparison, convergence, fixed_time, spatial
-from studies.common import RunOptions
-from studies.run_engine import RunTasks
+from studies import convergence
+from studies.beyond import spatial
+from studies.engine import common, scenarios
+from studies.engine.run_engine import RunTasks
+from studies.engine.simulation import MetricsRecord, RunOptions
+from studies.paper import comparison, fixed_time
 
 QUIET = RunOptions(progress=False)
 
@@ -207,7 +210,7 @@ def test_convergence_records_do_not_depend_on_the_workers_and_resume(tmp_path):
     result = common.Simulate(
         "x", simulation.scenario, options=RunOptions(progress=False, warn=False)
     )
-    direct = json.loads(json.dumps(common.MetricsRecord(result, simulation.scenario)))
+    direct = json.loads(json.dumps(MetricsRecord(result, simulation.scenario)))
     direct.pop("wall_seconds")
     engine = dict(Metrics(parallel)[simulation.key])
     assert engine.pop("run")["name"] == simulation.run_name
@@ -586,7 +589,7 @@ def test_replaying_the_exact_arithmetic_follows_the_same_trajectory():
     from systems.plant_acceleration_model import PlantAccelerationModel
 
     scenario = dataclasses.replace(
-        common.CaseScenario(Scenario(), "case1", "robust"), duration=0.3
+        scenarios.CaseScenario(Scenario(), "case1", "robust"), duration=0.3
     )
     before = SimulateClosedLoop(MakeClosedLoop(scenario))
 

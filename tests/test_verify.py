@@ -1,4 +1,4 @@
-"""The brute-force check of a scenario's integration (studies.verify)."""
+"""The brute-force check of a scenario's integration (studies.engine.verification)."""
 
 import json
 import subprocess
@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from diagrams.scenario import DesiredTrajectory, Scenario
-from studies import verify
+from studies.engine import verification
 
 PROJECT = Path(__file__).resolve().parent.parent
 
@@ -28,7 +28,7 @@ PROJECT = Path(__file__).resolve().parent.parent
 )
 @pytest.mark.slow
 def test_a_scenario_agrees_with_brute_force(scenario):
-    result = verify.VerifyScenario(scenario, seconds=0.06, step=1e-5)
+    result = verification.VerifyScenario(scenario, seconds=0.06, step=1e-5)
     assert result["consistent"], result
     assert 0 < result["max_error"] < 1e-4
     # Within the brute force's error and the scenario's own (accuracy 1e-5).
@@ -38,7 +38,7 @@ def test_a_scenario_agrees_with_brute_force(scenario):
 
 def test_a_wrong_integration_is_reported(monkeypatch):
     """The check compares: an integration off by 1e-3 rad is not consistent."""
-    original = verify._Simulate
+    original = verification._Simulate
 
     def perturbed(scenario, **options):
         result = original(scenario, **options)
@@ -46,18 +46,18 @@ def test_a_wrong_integration_is_reported(monkeypatch):
             result.signals["q"] = result.signals["q"] + 1e-3
         return result
 
-    monkeypatch.setattr(verify, "_Simulate", perturbed)
-    result = verify.VerifyScenario(Scenario(), seconds=0.02, step=1e-5)
+    monkeypatch.setattr(verification, "_Simulate", perturbed)
+    result = verification.VerifyScenario(Scenario(), seconds=0.02, step=1e-5)
     assert not result["consistent"]
     assert max(result["max_abs_q_deviation"]) == pytest.approx(1e-3, rel=1e-2)
-    assert "NOT consistent" in verify.Describe(result)
+    assert "NOT consistent" in verification.Describe(result)
 
 
 def test_bad_arguments_are_refused():
     with pytest.raises(ValueError, match="seconds=-1"):
-        verify.VerifyScenario(Scenario(), seconds=-1)
+        verification.VerifyScenario(Scenario(), seconds=-1)
     with pytest.raises(ValueError, match="step=0.1 must be at most"):
-        verify.VerifyScenario(Scenario(), seconds=0.2, step=0.1)
+        verification.VerifyScenario(Scenario(), seconds=0.2, step=0.1)
 
 
 def test_command_line_writes_verify_json(tmp_path):

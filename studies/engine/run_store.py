@@ -65,7 +65,7 @@ __all__ = [
 #: Bumped when the layout of a run file changes (old files are then not reused).
 RUN_FORMAT = 2
 
-_PROJECT = Path(__file__).resolve().parent.parent
+_PROJECT = Path(__file__).resolve().parents[2]
 #: The packages whose code decides what a simulation computes.
 _CODE_PACKAGES = ("systems", "diagrams", "models")
 
@@ -431,7 +431,7 @@ def UpdateMetrics(folder: Path, entries: dict[str, dict]) -> Path:
 
 
 # Records without arrays (the convergence study keeps metrics only, in the run
-# engine's store: studies.run_engine).
+# engine's store: studies.engine.run_engine).
 
 
 def ReadRecordFile(path: Path) -> dict | None:

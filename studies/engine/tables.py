@@ -4,7 +4,7 @@ import csv
 import io
 from pathlib import Path
 
-from studies.run_store import WriteAtomically
+from studies.engine.run_store import WriteAtomically
 
 __all__ = ["MarkdownTable", "WriteTable"]
 

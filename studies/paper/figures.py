@@ -7,7 +7,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from studies.run_store import WriteAtomically
+from studies.engine.run_store import WriteAtomically
 
 __all__ = [
     "COORDINATES",

@@ -1,0 +1,1 @@
+"""The studies beyond the paper."""

@@ -1,0 +1,1 @@
+"""The run engine and store, and what every study shares."""
