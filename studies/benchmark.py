@@ -55,18 +55,13 @@ from diagrams.scenario import Scenario
 from models import ResolveModelPath
 from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
 from models.planar_reference import PlanarReferenceModel
-from studies import comparison, fixed_time, spatial, yardstick
-from studies.command_line import StudyParser
-from studies.common import (
-    DEFAULT_OUT,
-    DETAIL,
-    AddScenarioArguments,
-    CaseScenario,
-    Jsonable,
-    LoadNamedScenario,
-    LoadStudyScenario,
-)
-from studies.run_store import WriteAtomically
+from studies import yardstick
+from studies.beyond import spatial
+from studies.engine.command_line import DEFAULT_OUT, AddScenarioArguments, StudyParser
+from studies.engine.run_store import Jsonable, WriteAtomically
+from studies.engine.scenarios import CaseScenario, LoadNamedScenario, LoadStudyScenario
+from studies.engine.simulation import DETAIL
+from studies.paper import comparison, fixed_time
 from systems.reduced_model_factory import LoadReducedModel
 
 __all__ = [

@@ -55,27 +55,29 @@ from diagrams.scenario import (
     LoadScenario,
     Scenario,
 )
-from studies import comparison, fixed_time, run_store, spatial
-from studies.command_line import StudyParser
-from studies.common import (
-    DEFAULT_OPTIONS,
+from studies.beyond import spatial
+from studies.engine import run_store
+from studies.engine.command_line import (
     DEFAULT_OUT,
     AddScenarioArguments,
-    CaseScenario,
     CommandLineErrors,
-    Identify,
-    Jsonable,
-    LoadStudyScenario,
+    StudyParser,
+    Workers,
+)
+from studies.engine.common import Identify, Simulate
+from studies.engine.progress import FormatSeconds
+from studies.engine.run_engine import RunTasks, Task
+from studies.engine.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics
+from studies.engine.scenarios import CaseScenario, LoadStudyScenario
+from studies.engine.simulation import (
+    DEFAULT_OPTIONS,
     MetricsRecord,
-    PrepareOutputFolder,
     RunOptions,
     RunStoppedError,
-    Simulate,
-    UpdateMetrics,
 )
-from studies.figures import SaveFigure
-from studies.run_engine import FormatSeconds, RunTasks, Task
-from studies.tables import WriteTable
+from studies.engine.tables import WriteTable
+from studies.paper import comparison, fixed_time
+from studies.paper.figures import SaveFigure
 
 __all__ = [
     "SCHEMES",
@@ -680,7 +682,7 @@ def ParseArguments(argv=None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=Workers,
         default=None,
         metavar="N",
         help="simulate on N processes (default: every core; 1: serially in this "
@@ -720,8 +722,6 @@ def ParseArguments(argv=None) -> argparse.Namespace:
         "--debug", action="store_true", help="show the full traceback of an error"
     )
     arguments = parser.parse_args(argv)
-    if arguments.workers is not None and arguments.workers < 1:
-        parser.error(f"--workers {arguments.workers} must be an integer >= 1")
     return arguments
 
 

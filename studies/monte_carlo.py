@@ -40,8 +40,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from studies.command_line import StudyParser
-from studies.run_store import Dumps, PrepareOutputFolder, WriteAtomically
+from studies.engine.command_line import CommandLineErrors, StudyParser, Workers
+from studies.engine.run_store import Dumps, PrepareOutputFolder, WriteAtomically
 
 __all__ = [
     "DEFAULT_CONFIG",
@@ -737,7 +737,7 @@ class DivergenceMonitor:
     (up to 25 times in a 200-run study), saying nothing more."""
 
     def __init__(self, closed_loop, *, bound: float, duration: float, max_wall):
-        from studies.common import ProgressReporter
+        from studies.engine.simulation import ProgressReporter
 
         self._bound = bound
         self._progress = ProgressReporter(
@@ -1073,7 +1073,7 @@ def WriteFigures(folder: Path, rows: list[dict], worst: dict[int, dict]) -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from studies.figures import SaveFigure
+    from studies.paper.figures import SaveFigure
 
     figures = folder / "figures"
     duration = max(row["duration"] for row in rows)
@@ -1196,7 +1196,7 @@ def run(
     _CheckSeedAndIndex(seed, 0)
     if loop not in LOOPS:
         raise ValueError(f"loop={loop!r} is not one of {LOOPS}")
-    from studies.run_engine import RunTasks, Task
+    from studies.engine.run_engine import RunTasks, Task
 
     config = LoadConfig() if config is None else config
     duration = config.Horizon(quick=quick) if duration is None else float(duration)
@@ -1277,7 +1277,7 @@ def main(argv=None):
     parser.add_argument(
         "--seed", type=int, required=True, help="the study's seed (required)"
     )
-    parser.add_argument("--workers", type=int, default=None,
+    parser.add_argument("--workers", type=Workers, default=None,
                         help="worker processes (default: every core; 1: serially "
                         "in this process)")  # fmt: skip
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -1328,8 +1328,6 @@ def main(argv=None):
                         ("--max-wall", arguments.max_wall)):  # fmt: skip
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"{flag} {value} must be a finite number > 0")
-    from studies.common import CommandLineErrors  # loads Drake: the command only
-
     client = None
     with CommandLineErrors(
         debug=arguments.debug, interrupted="interrupted; the runs that ended are kept"

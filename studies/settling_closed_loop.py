@@ -42,10 +42,10 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from diagrams.analysis import AnalyzeRun, ReadLogs, ReadTrackingIntegrals
 from diagrams.closed_loop import AdvanceInPhases, MakeClosedLoop
 from diagrams.scenario import Scenario
-from studies.command_line import StudyParser
-from studies.common import DEFAULT_OUT, DETAIL
-from studies.run_engine import RunTasks, Task
-from studies.run_store import Dumps, Jsonable, WriteAtomically
+from studies.engine.command_line import DEFAULT_OUT, StudyParser, Workers
+from studies.engine.run_engine import RunTasks, Task
+from studies.engine.run_store import Dumps, Jsonable, WriteAtomically
+from studies.engine.simulation import DETAIL
 from systems.event_driven.arrival_modes import ArrivalBands
 
 __all__ = [
@@ -130,7 +130,7 @@ def ModelScenario(model: str) -> Scenario:
     if model == "planar":
         return Scenario()
     if model in MODELS:
-        from studies.spatial import SpatialScenario
+        from studies.beyond.spatial import SpatialScenario
 
         return SpatialScenario(Scenario(), model, "robust")
     raise ValueError(f"model={model!r} is not one of {MODELS}")
@@ -654,7 +654,7 @@ def PlotClosedLoop(records: dict[str, dict], *, out: Path) -> list[Path]:
     # Imported here: the workers import this module for ClosedLoopRun only.
     import matplotlib.pyplot as plt
 
-    from studies.figures import SaveFigure
+    from studies.paper.figures import SaveFigure
 
     results, _ = _Results(records)
     out = Path(out)
@@ -733,7 +733,7 @@ def main():
         help="a handful of runs (default: the full sweep)",
     )  # fmt: skip
     parser.add_argument(
-        "--workers", type=int, default=None,
+        "--workers", type=Workers, default=None,
         help="worker processes (default: one per core; 1: serially in this process)",
     )  # fmt: skip
     arguments = parser.parse_args()

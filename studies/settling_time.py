@@ -27,11 +27,11 @@ import numpy as np
 
 from studies import settling_closed_loop
 from studies import settling_theory as theory
-from studies.command_line import StudyParser
-from studies.figures import SaveFigure
-from studies.run_engine import RunTasks, Task
-from studies.run_store import Jsonable, PrepareOutputFolder, WriteAtomically
-from studies.tables import WriteTable
+from studies.engine.command_line import StudyParser, Workers
+from studies.engine.run_engine import RunTasks, Task
+from studies.engine.run_store import Jsonable, PrepareOutputFolder, WriteAtomically
+from studies.engine.tables import WriteTable
+from studies.paper.figures import SaveFigure
 from systems.fixed_time_laws import FixedTimeObserverParameters
 
 __all__ = [
@@ -720,7 +720,7 @@ def main():
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=Workers,
         default=None,
         help="worker processes (default: one per core)",
     )
@@ -738,8 +738,6 @@ def main():
         "(default: all parts)",
     )
     arguments = parser.parse_args()
-    if arguments.workers is not None and arguments.workers < 1:
-        parser.error(f"--workers {arguments.workers} must be >= 1")
     summary = run(
         out=arguments.out,
         quick=arguments.quick,
