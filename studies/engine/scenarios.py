@@ -100,5 +100,7 @@ def LoadStudyScenario(
 
 
 def CaseScenario(base: Scenario, case: str, controller: str) -> Scenario:
+    """`base` with `controller` from the paper's initial state `case`
+    (PAPER_CASES: case1 to case4)."""
     q0, v0 = PAPER_CASES[case]
     return dataclasses.replace(base, controller=controller, q0=list(q0), v0=list(v0))
