@@ -83,7 +83,7 @@ __all__ = [
     "CheckModeAndBaseJoint",
 ]
 
-#: studies.common reads its named scenarios with the Scenario's loader.
+#: studies.engine.scenarios reads its named scenarios with the Scenario's loader.
 _UniqueKeyLoader = UniqueKeyLoader
 
 # LOOSEST_SUPPORTED_ACCURACY (systems.event_driven.integration) is the loosest

@@ -15,7 +15,7 @@ this after `make reproduce` alone refreshes the paper's regions and keeps the
 others. An unknown NAME, a marker that does not match the form above, an
 unterminated region or an end marker without a region is refused, naming the
 file and the line, before any file is written. Every file is written
-atomically (studies.run_store.WriteAtomically), and only if it changes.
+atomically (studies.engine.run_store.WriteAtomically), and only if it changes.
 """
 
 import contextlib
@@ -28,8 +28,8 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from studies.command_line import StudyParser
-from studies.run_store import WriteAtomically
+from studies.engine.command_line import CommandLineErrors, StudyParser
+from studies.engine.run_store import WriteAtomically
 
 __all__ = [
     "ROOT",
@@ -97,7 +97,7 @@ def _Caption(relative: str, command: str) -> str:
 
 
 def _EscapePipes(text: str, path: Path) -> str:
-    """`text` (a table studies.tables.WriteTable wrote to `path`) with the
+    """`text` (a table studies.engine.tables.WriteTable wrote to `path`) with the
     pipes inside its cells (`max |tau|`) escaped, so that every row has as many
     cells as the header. The cells are read from the CSV twin, where a pipe is
     part of a cell; a text cell is written to the Markdown as it is."""
@@ -150,8 +150,8 @@ def _Seconds(value) -> str:
 def BuildHeadline(out: Path) -> str:
     """Final errors, settling times and peak torques of Section 4's six runs,
     from OUT/metrics.json."""
-    from studies import comparison, fixed_time
-    from studies.figures import CONTROLLER_LABELS
+    from studies.paper import comparison, fixed_time
+    from studies.paper.figures import CONTROLLER_LABELS
 
     index = _Json(out, "metrics.json")
     runs = dict(comparison.RUNS)  # name -> controller
@@ -215,7 +215,7 @@ def BuildConvergenceOverview(out: Path) -> str:
 
 def BuildClosedLoopSettling(out: Path) -> str:
     """The closed-loop part of the settling-time study, as
-    studies.beyond.settling.closed_loop_report.MarkdownTable formats it, from
+    studies.settling_closed_loop.MarkdownTable formats it, from
     OUT/settling_time/summary.json."""
     from studies.beyond.settling.closed_loop_report import MarkdownTable
 
@@ -243,7 +243,7 @@ def BuildEngineOverhead(out: Path) -> str:
             f"| {row['workers']} | {row['chunk_size']} | {row.get('case', 'no store')} "
             f"| {1e3 * row['seconds_per_task']:.3f} |"
         )
-    command = "python -m studies.run_engine --out OUT/engine_overhead"
+    command = "python -m studies.engine.overhead --out OUT/engine_overhead"
     return "\n".join(lines) + "\n\n" + _Caption(relative, command)
 
 
@@ -306,7 +306,7 @@ REGIONS: dict[str, Region] = {
     "benchmark": Region("benchmark/benchmark.json", "make benchmark", BuildBenchmark),
     "engine_overhead": Region(
         "engine_overhead/engine_overhead.json",
-        "python -m studies.run_engine --out OUT/engine_overhead",
+        "python -m studies.engine.overhead --out OUT/engine_overhead",
         BuildEngineOverhead,
     ),
 }
@@ -552,8 +552,6 @@ def run(
 
 
 def main(argv=None):
-    from studies.common import CommandLineErrors
-
     parser = StudyParser(__doc__)
     parser.add_argument(
         "--out",

@@ -12,23 +12,21 @@ commands: python -m studies.convergence, studies.settling_time,
 studies.monte_carlo, studies.benchmark.
 """
 
-import argparse
 import math
 import sys
 import time
 from pathlib import Path
 
 from diagrams.scenario import DumpScenario, LoadScenario, Scenario
-from studies import comparison, fixed_time, run_store, sampled_data, spatial
-from studies.common import (
-    DEFAULT_OPTIONS,
-    ObserverConditionLine,
-    RunAndSave,
-    RunFromCommandLine,
-    RunOptions,
-)
-from studies.run_engine import FormatSeconds, RunTasks, Task
-from studies.tables import MarkdownTable
+from studies.beyond import spatial
+from studies.engine import run_store
+from studies.engine.command_line import RunFromCommandLine, Workers
+from studies.engine.common import ObserverConditionLine, RunAndSave
+from studies.engine.progress import FormatSeconds
+from studies.engine.run_engine import RunTasks, Task
+from studies.engine.simulation import DEFAULT_OPTIONS, RunOptions
+from studies.engine.tables import MarkdownTable
+from studies.paper import comparison, fixed_time, sampled_data
 
 __all__ = [
     "STUDIES",
@@ -216,21 +214,11 @@ def run(
 def _AddArguments(parser) -> None:
     parser.add_argument(
         "--workers",
-        type=_Workers,
+        type=Workers,
         default=None,
         metavar="N",
         help="simulate the runs on N processes (default: one per core)",
     )
-
-
-def _Workers(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 1")
-    return value
 
 
 def main(argv=None):

@@ -7,8 +7,10 @@ import json
 import pytest
 
 from diagrams.scenario import DumpScenario, Scenario
-from studies import comparison, fixed_time, reproduce, sampled_data, spatial
-from studies.common import RunOptions
+from studies import reproduce
+from studies.beyond import spatial
+from studies.engine.simulation import RunOptions
+from studies.paper import comparison, fixed_time, sampled_data
 
 
 def test_the_main_job_runs_each_study_run_once_with_the_studies_scenarios():

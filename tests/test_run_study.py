@@ -17,9 +17,10 @@ from diagrams.scenario import (
     PdLike,
     Scenario,
 )
-from studies import run as run_study
-from studies import spatial
-from studies.common import LoadMetrics, LoadRun, RunOptions
+from studies.beyond import run as run_study
+from studies.beyond import spatial
+from studies.engine.common import LoadMetrics, LoadRun
+from studies.engine.simulation import RunOptions
 
 QUIET = RunOptions(progress=False)
 

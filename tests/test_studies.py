@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from diagrams.scenario import PdLike, Scenario
-from studies import common, comparison, fixed_time, spatial
-from studies.beyond import convergence
-from studies.common import RunOptions
-from studies.run_engine import RunTasks
+from studies.beyond import convergence, spatial
+from studies.engine import common, scenarios
+from studies.engine.run_engine import RunTasks
+from studies.engine.simulation import MetricsRecord, RunOptions
+from studies.paper import comparison, fixed_time
 
 QUIET = RunOptions(progress=False)
 
@@ -208,7 +209,7 @@ def test_convergence_records_do_not_depend_on_the_workers_and_resume(tmp_path):
     result = common.Simulate(
         "x", simulation.scenario, options=RunOptions(progress=False, warn=False)
     )
-    direct = json.loads(json.dumps(common.MetricsRecord(result, simulation.scenario)))
+    direct = json.loads(json.dumps(MetricsRecord(result, simulation.scenario)))
     direct.pop("wall_seconds")
     engine = dict(Metrics(parallel)[simulation.key])
     assert engine.pop("run")["name"] == simulation.run_name
@@ -587,7 +588,7 @@ def test_replaying_the_exact_arithmetic_follows_the_same_trajectory():
     from systems.lumped_disturbance import LumpedDisturbanceMonitor
 
     scenario = dataclasses.replace(
-        common.CaseScenario(Scenario(), "case1", "robust"), duration=0.3
+        scenarios.CaseScenario(Scenario(), "case1", "robust"), duration=0.3
     )
     before = SimulateClosedLoop(MakeClosedLoop(scenario))
 

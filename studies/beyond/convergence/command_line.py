@@ -50,8 +50,9 @@ from studies.beyond.convergence.sets import (
     SETS,
     SPATIAL_ACCURACIES,
 )
-from studies.common import RunFromCommandLine, RunOptions
-from studies.run_engine import FormatSeconds
+from studies.engine.command_line import RunFromCommandLine
+from studies.engine.progress import FormatSeconds
+from studies.engine.simulation import RunOptions
 
 __all__ = ["main"]
 

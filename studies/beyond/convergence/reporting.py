@@ -4,8 +4,8 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from studies.figures import SaveFigure
-from studies.tables import WriteTable
+from studies.engine.tables import WriteTable
+from studies.paper.figures import SaveFigure
 
 __all__ = [
     "WriteConvergenceTables",

@@ -5,7 +5,6 @@ import json
 from pathlib import Path
 
 from diagrams.scenario import Scenario
-from studies import run_store
 from studies.beyond.convergence.reporting import (
     WriteConvergenceFigure,
     WriteConvergenceTables,
@@ -21,15 +20,10 @@ from studies.beyond.convergence.sets import (
 )
 from studies.beyond.convergence.simulations import Simulations, SimulationTasks
 from studies.beyond.convergence.summary import Summarize
-from studies.common import (
-    DEFAULT_OPTIONS,
-    Jsonable,
-    PrepareOutputFolder,
-    RunOptions,
-    RunStoppedError,
-    UpdateMetrics,
-)
-from studies.run_engine import RunTasks
+from studies.engine import run_store
+from studies.engine.run_engine import RunTasks
+from studies.engine.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics
+from studies.engine.simulation import DEFAULT_OPTIONS, RunOptions, RunStoppedError
 
 __all__ = ["run"]
 

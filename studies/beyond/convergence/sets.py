@@ -11,8 +11,9 @@ from diagrams.scenario import (
     Scenario,
     SlidingMode,
 )
-from studies import comparison, fixed_time, spatial
-from studies.common import CaseScenario
+from studies.beyond import spatial
+from studies.engine.scenarios import CaseScenario
+from studies.paper import comparison, fixed_time
 
 __all__ = [
     "SCHEMES",

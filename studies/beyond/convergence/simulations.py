@@ -18,14 +18,9 @@ from studies.beyond.convergence.sets import (
     SetScenarios,
     SettingKey,
 )
-from studies.common import (
-    Identify,
-    MetricsRecord,
-    RunOptions,
-    RunStoppedError,
-    Simulate,
-)
-from studies.run_engine import Task
+from studies.engine.common import Identify, Simulate
+from studies.engine.run_engine import Task
+from studies.engine.simulation import MetricsRecord, RunOptions, RunStoppedError
 
 __all__ = [
     "TASK_FUNCTION",

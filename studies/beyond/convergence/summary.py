@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from diagrams.scenario import Scenario
-from studies import spatial
+from studies.beyond import spatial
 from studies.beyond.convergence.sets import SettingKey
 
 __all__ = [

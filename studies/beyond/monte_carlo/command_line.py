@@ -34,8 +34,8 @@ from studies.beyond.monte_carlo.configuration import CONTROLLERS, LoadConfig
 from studies.beyond.monte_carlo.run_one import RunOne
 from studies.beyond.monte_carlo.study import MakeExecutor, run
 from studies.beyond.monte_carlo.summary import SummaryMarkdown
-from studies.command_line import StudyParser
-from studies.run_store import PrepareOutputFolder
+from studies.engine.command_line import StudyParser
+from studies.engine.run_store import PrepareOutputFolder
 
 __all__ = [
     "LOOP_REPLACEMENTS",
@@ -181,7 +181,9 @@ def _RunStudy(arguments, config, duration: float) -> dict:
 
 def main(argv=None):
     arguments = _ParseArguments(argv)
-    from studies.common import CommandLineErrors  # loads Drake: the command only
+    from studies.engine.command_line import (
+        CommandLineErrors,  # loads Drake: the command only
+    )
 
     with CommandLineErrors(
         debug=arguments.debug, interrupted="interrupted; the runs that ended are kept"

@@ -123,7 +123,7 @@ def WriteFigures(folder: Path, rows: list[dict], worst: dict[int, dict]) -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from studies.figures import SaveFigure
+    from studies.paper.figures import SaveFigure
 
     figures = folder / "figures"
     duration = max(row["duration"] for row in rows)

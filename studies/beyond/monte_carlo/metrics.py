@@ -128,7 +128,7 @@ class DivergenceMonitor:
     (up to 25 times in a 200-run study), saying nothing more."""
 
     def __init__(self, closed_loop, *, bound: float, duration: float, max_wall):
-        from studies.common import ProgressReporter
+        from studies.engine.simulation import ProgressReporter
 
         self._bound = bound
         self._progress = ProgressReporter(

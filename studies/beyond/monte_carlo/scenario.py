@@ -14,7 +14,7 @@ from studies.beyond.monte_carlo.configuration import (
     N,
     StudyConfig,
 )
-from studies.run_store import WriteAtomically
+from studies.engine.run_store import WriteAtomically
 
 __all__ = [
     "ActualParameters",

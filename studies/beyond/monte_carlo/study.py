@@ -25,7 +25,7 @@ from studies.beyond.monte_carlo.sampling import (
     SampleInputs,
 )
 from studies.beyond.monte_carlo.summary import Summarize, SummaryMarkdown
-from studies.run_store import Dumps, PrepareOutputFolder, WriteAtomically
+from studies.engine.run_store import Dumps, PrepareOutputFolder, WriteAtomically
 
 __all__ = [
     "MakeExecutor",
@@ -129,7 +129,7 @@ def run(
     writes its outputs to out/monte_carlo; returns {"rows", "summary"}.
     `duration` (s) overrides the file's horizon (full, or quick with `quick`)."""
     _CheckArguments(runs, seed, controller)
-    from studies.run_engine import RunTasks, Task
+    from studies.engine.run_engine import RunTasks, Task
 
     config = LoadConfig() if config is None else config
     duration = config.Horizon(quick=quick) if duration is None else float(duration)

@@ -41,9 +41,9 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from diagrams.analysis import AnalyzeRun, ReadLogs, ReadTrackingIntegrals
 from diagrams.closed_loop import AdvanceInPhases, MakeClosedLoop
 from diagrams.scenario import Scenario
-from studies.common import DETAIL
-from studies.run_engine import Task
-from studies.run_store import Jsonable
+from studies.engine.run_engine import Task
+from studies.engine.run_store import Jsonable
+from studies.engine.simulation import DETAIL
 from systems.event_driven.arrival_modes import ArrivalBands
 
 __all__ = [
@@ -122,7 +122,7 @@ def ModelScenario(model: str) -> Scenario:
     if model == "planar":
         return Scenario()
     if model in MODELS:
-        from studies.spatial import SpatialScenario
+        from studies.beyond.spatial import SpatialScenario
 
         return SpatialScenario(Scenario(), model, "robust")
     raise ValueError(f"model={model!r} is not one of {MODELS}")

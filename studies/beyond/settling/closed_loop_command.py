@@ -10,10 +10,9 @@ from studies.beyond.settling.closed_loop_report import (
     PlotClosedLoop,
     SummarizeClosedLoop,
 )
-from studies.command_line import StudyParser
-from studies.common import DEFAULT_OUT
-from studies.run_engine import RunTasks
-from studies.run_store import Dumps, Jsonable, WriteAtomically
+from studies.engine.command_line import DEFAULT_OUT, StudyParser
+from studies.engine.run_engine import RunTasks
+from studies.engine.run_store import Dumps, Jsonable, WriteAtomically
 
 __all__ = ["run", "main"]
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from studies.figures import SaveFigure
-from studies.run_store import Jsonable
+from studies.engine.run_store import Jsonable
+from studies.paper.figures import SaveFigure
 
 __all__ = [
     "QUANTITIES",

@@ -22,8 +22,8 @@ import json
 from pathlib import Path
 
 from studies.beyond.settling.running import DEFAULT_OUT, run
-from studies.command_line import StudyParser
-from studies.run_store import Jsonable
+from studies.engine.command_line import StudyParser
+from studies.engine.run_store import Jsonable
 
 __all__ = ["main"]
 

@@ -9,8 +9,8 @@ import numpy as np
 
 from studies.beyond.settling.sweep import OBSERVER_CASES
 from studies.beyond.settling.theory import NOMINAL_LAWS
-from studies.figures import SaveFigure
-from studies.tables import WriteTable
+from studies.engine.tables import WriteTable
+from studies.paper.figures import SaveFigure
 
 __all__ = [
     "OBSERVER_LABELS",

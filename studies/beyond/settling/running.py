@@ -28,8 +28,8 @@ from studies.beyond.settling.sweep import (
     SweepSize,
     SweepTasks,
 )
-from studies.run_engine import RunTasks
-from studies.run_store import Jsonable, PrepareOutputFolder, WriteAtomically
+from studies.engine.run_engine import RunTasks
+from studies.engine.run_store import Jsonable, PrepareOutputFolder, WriteAtomically
 
 __all__ = ["DEFAULT_OUT", "run"]
 

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from studies.beyond.settling.theory import NOMINAL_LAWS, SCHEME, THRESHOLD
-from studies.run_engine import Task
+from studies.engine.run_engine import Task
 from systems.fixed_time_laws import FixedTimeObserverParameters
 
 __all__ = [
