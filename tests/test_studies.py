@@ -410,8 +410,8 @@ def test_benchmark_hand_written_baseline_agrees_with_drake():
     script = benchmark.HandWrittenSolveIvp(
         Scenario(), horizon=horizon, rtol=1e-9, wall_limit=60.0
     )
-    config = benchmark._Config("runge_kutta3", 1e-9)
-    drake = benchmark._Drake(Scenario(duration=horizon, simulator_config=config))
+    config = benchmark.ErrorControlledConfig("runge_kutta3", 1e-9)
+    drake = benchmark.TimedRun(Scenario(duration=horizon, simulator_config=config))
     assert script["finished"]
     assert benchmark.MetricError(script["metrics"], drake["metrics"]) < 1e-7
 
@@ -422,7 +422,7 @@ def test_yardstick_model_matches_the_reference_model():
     two workloads integrate the same closed loop."""
     from models.parameters import ACTUAL_PARAMETERS, NOMINAL_PARAMETERS
     from models.planar_reference import PlanarReferenceModel
-    from studies import yardstick
+    from studies.benchmark import yardstick
 
     kind, compiled = yardstick.Loop("auto")
     if kind != "c":
@@ -529,81 +529,109 @@ def test_spatial_study_smoke(tmp_path):
 
 
 @pytest.mark.slow
-def test_benchmark_floor_removes_only_the_arithmetic_and_restores_it(tmp_path, capsys):
-    """The floor's device holds the sampled controller's torque and zeroes the
-    monitor, in the same diagram, and leaves the systems as they were."""
-    from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
+def test_benchmark_floor_section(tmp_path, capsys):
+    """--only floor: each run as run and profiled, the same steps, its profiled
+    time split into the arithmetic and the floor; every function of ARITHMETIC
+    called by one of the runs."""
     from studies import benchmark
-
-    scenario = dataclasses.replace(benchmark.SampledScenario(Scenario()), duration=0.05)
-    before = SimulateClosedLoop(MakeClosedLoop(scenario))
-    with benchmark.WithoutTheSampledArithmetic():
-        bare = SimulateClosedLoop(MakeClosedLoop(scenario))
-    after = SimulateClosedLoop(MakeClosedLoop(scenario))
-    tau = before.signals["tau"]
-    assert not np.all(tau == tau[0])  # the real controller moves its torque
-    assert np.all(bare.signals["tau"] == bare.signals["tau"][0])
-    np.testing.assert_array_equal(bare.signals["tau"][0], tau[0])
-    assert np.all(bare.signals["delta"] == 0.0)
-    assert np.any(before.signals["delta"] != 0.0)
-    np.testing.assert_array_equal(bare.t[-1], before.t[-1])
-    for name in ("tau", "delta", "q"):
-        np.testing.assert_array_equal(after.signals[name], before.signals[name])
 
     summary = benchmark.run(out=tmp_path, yardstick_steps=100, full_horizon=0.2,
                             only="floor", progress=False)  # fmt: skip
     printed = capsys.readouterr().out
     assert "floor: case 1 sampled at 1 kHz" in printed
     assert "floor: Section 4, six runs" in printed
-    sampled = summary["floor"]["sampled"]
-    assert sampled["sampled_1kHz"]["horizon"] == sampled["framework_floor"]["horizon"]
-    assert sampled["floor_share"] == pytest.approx(
-        sampled["framework_floor"]["simulation_seconds"]
-        / sampled["sampled_1kHz"]["simulation_seconds"]
-    )
-    exact = summary["floor"]["exact"]
+    floor = summary["floor"]
+    exact = floor["exact"]
     assert set(exact["section4_runs"]) == {
         *comparison.RUNS, *fixed_time.RUNS
     }  # fmt: skip
-    for run in [exact["case1_robust_no_detail"], *exact["section4_runs"].values()]:
-        assert run["same_metrics"] and run["same_steps"] and run["replay_complete"]
-        assert run["replayed_results"] > 0
+    runs = [floor["sampled"], exact["case1_robust_no_detail"],
+            *exact["section4_runs"].values()]  # fmt: skip
+    for run in runs:
+        profiled = run["profiled"]["simulation_seconds"]
+        assert run["profiled"]["steps"] == run["as_run"]["steps"]
+        assert run["profiled"]["horizon"] == run["as_run"]["horizon"] == 0.2
+        assert 0 < run["arithmetic_simulation_seconds"] < profiled
+        assert run["floor_share"] == pytest.approx(
+            run["floor_simulation_seconds"] / profiled
+        )
+    for name in (benchmark.floor.ArithmeticName(*f) for f in benchmark.ARITHMETIC):
+        assert any(run["arithmetic_calls"][name] > 0 for run in runs), name
     assert exact["section4_floor_share"] == pytest.approx(
         exact["section4_floor_simulation_seconds"]
-        / exact["section4_simulation_seconds"]
+        / exact["section4_profiled_simulation_seconds"]
     )
 
 
-def test_replaying_the_exact_arithmetic_follows_the_same_trajectory():
-    """The exact floor's device: a recorded run replayed in a fresh diagram
-    takes every recorded result, in order, gives every logged signal bit for
-    bit, and the systems compute again once it exits."""
-    from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-    from studies import benchmark
-    from systems.event_driven import observer_modes
-    from systems.event_driven.robust_loop import EventDrivenRobustLoop
-    from systems.lumped_disturbance import LumpedDisturbanceMonitor
-    from systems.plant_acceleration_model import PlantAccelerationModel
+def test_the_floor_times_the_arithmetic_in_the_run_it_measures():
+    """FloorRun: the profiled run takes the run's steps and metrics; its time
+    splits into the arithmetic (the functions of ARITHMETIC the run calls) and
+    the floor; a table entry the run never calls, or that does not exist, is
+    an error naming it; the profiler is gone afterwards."""
+    from studies.benchmark import floor
 
     scenario = dataclasses.replace(
         common.CaseScenario(Scenario(), "case1", "robust"), duration=0.3
     )
-    before = SimulateClosedLoop(MakeClosedLoop(scenario))
+    run = floor.FloorRun(scenario)
+    assert sys.getprofile() is None
+    assert run["profiled"]["steps"] == run["as_run"]["steps"]
+    assert run["profiled"]["metrics"] == run["as_run"]["metrics"]
+    profiled = run["profiled"]["simulation_seconds"]
+    arithmetic = run["arithmetic_simulation_seconds"]
+    assert 0 < arithmetic < profiled
+    assert run["floor_simulation_seconds"] == pytest.approx(profiled - arithmetic)
+    assert sum(run["arithmetic_seconds_per_function"].values()) == pytest.approx(
+        arithmetic
+    )
+    # The exact run calls every function of the table but the sampled-data
+    # controller's.
+    never = [name for name, calls in run["arithmetic_calls"].items() if not calls]
+    sampled = [
+        floor.ArithmeticName(*f)
+        for f in floor.ARITHMETIC
+        if f[0] == "systems.sampled_robust_controller"
+    ]
+    assert never == sampled and len(sampled) == 1
+    assert sum(run["arithmetic_calls"].values()) > 100
+    with pytest.raises(RuntimeError, match=f"never called {sampled[0]}"):
+        floor.RequireEveryArithmeticCalled([run])
+    only_sampled = [f for f in floor.ARITHMETIC if floor.ArithmeticName(*f) in sampled]
+    with pytest.raises(RuntimeError, match="called none of"):
+        floor.FloorRun(scenario, functions=only_sampled)
+    with pytest.raises(ValueError, match="names systems.fixed_time_laws.NoSuchLaw"):
+        floor.ArithmeticTimer([("systems.fixed_time_laws", "NoSuchLaw")])
 
-    def Methods():
-        return (EventDrivenRobustLoop._Solve, PlantAccelerationModel._AffineUnchecked,
-                observer_modes.CalcFreeObserverRates,
-                LumpedDisturbanceMonitor._CalcDelta)  # fmt: skip
 
-    methods = Methods()
-    replay = benchmark.ArithmeticReplay()
-    with benchmark.ReplayingTheExactArithmetic(replay):
-        SimulateClosedLoop(MakeClosedLoop(scenario))
-        recorded = len(replay.results)
-        replay.replaying = True
-        replayed = SimulateClosedLoop(MakeClosedLoop(scenario))
-    assert Methods() == methods
-    assert recorded > 100 and replay.Complete()
-    np.testing.assert_array_equal(replayed.t, before.t)
-    for name, signal in before.signals.items():
-        np.testing.assert_array_equal(replayed.signals[name], signal, err_msg=name)
+def test_the_arithmetic_timer_counts_a_nested_call_once():
+    """A call of a timed function inside another counts as a call, its time
+    as the outer one's."""
+    from studies.benchmark.floor import ArithmeticTimer
+
+    timer = ArithmeticTimer([("json", "dumps"), ("json.encoder", "JSONEncoder.encode")])
+    timer.enable()
+    try:
+        json.dumps({"a": [1, 2, 3]})
+    finally:
+        timer.disable()
+    assert sys.getprofile() is None
+    assert timer.calls == {"json.dumps": 1, "json.encoder.JSONEncoder.encode": 1}
+    assert timer.seconds["json.encoder.JSONEncoder.encode"] == 0.0
+    assert timer.seconds["json.dumps"] == timer.Total() > 0
+    assert timer.events["inside"] > 0 and timer.events["outside"] > 0
+
+
+def test_benchmark_help_names_its_command_and_sections(monkeypatch, capsys):
+    from studies import benchmark
+
+    assert benchmark.SECTIONS == (
+        "yardstick", "section4", "short_horizon", "cost_against_n", "profile",
+        "floor",
+    )  # fmt: skip
+    assert all(s.measures and s.run and s.prints for s in benchmark.BENCHMARK_SECTIONS)
+    monkeypatch.setattr(sys, "argv", ["studies/benchmark/__main__.py", "--help"])
+    with pytest.raises(SystemExit):
+        benchmark.main()
+    text = capsys.readouterr().out
+    assert text.startswith("usage: python -m studies.benchmark ")
+    assert all(name in text for name in benchmark.SECTIONS)

@@ -7,10 +7,10 @@ loop of the paper's case 1 on the planar benchmark: the closed-form reduced
 model of `models/planar_reference.py` (actual parameters for the plant, nominal
 for the controller), the robust controller (30) = the PD-like law (17) + the
 observer (27) with sgn evaluated directly, and the paper's disturbance, with
-IAE/ITAE integrated as extra states. It is written in C (studies/yardstick.c),
-compiled on first use with the system's C compiler (`cc -O2 -shared -fPIC`)
-into a cache folder under the system's temporary directory (never into the
-source tree), and called through ctypes.
+IAE/ITAE integrated as extra states. It is written in C
+(studies/benchmark/yardstick.c), compiled on first use with the system's C
+compiler (`cc -O2 -shared -fPIC`) into a cache folder under the system's
+temporary directory (never into the source tree), and called through ctypes.
 
 Without a C compiler the yardstick is the same closed loop in pure Python
 (no NumPy) for PYTHON_STEPS steps, labelled as such: its unit is then a

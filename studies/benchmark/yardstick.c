@@ -1,7 +1,7 @@
 /* The benchmark's yardstick: a fixed workload in compiled code, a fixed-step
  * RK4 integration of the raw closed loop of the paper's case 1 on the planar
- * benchmark (studies/yardstick.py compiles it with `cc -O2 -shared -fPIC` and
- * calls it through ctypes).
+ * benchmark (studies/benchmark/yardstick.py compiles it with
+ * `cc -O2 -shared -fPIC` and calls it through ctypes).
  *
  * The model is the closed form of models/planar_reference.py. With the
  * absolute angles phi_0 = q0, phi_1 = q0 + q1, phi_2 = q0 + q1 + q2 and
