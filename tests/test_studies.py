@@ -475,6 +475,7 @@ def test_benchmark_yardstick_and_profile_smoke(tmp_path, capsys):
     )
     saved = json.loads((tmp_path / "yardstick" / "benchmark.json").read_text())
     assert set(saved) == {"default", "yardstick", "yardstick_check"}
+    assert (tmp_path / "yardstick" / "report.txt").read_text() == printed
 
     summary = benchmark.run(
         out=tmp_path / "profile",
@@ -603,9 +604,9 @@ def test_the_floor_times_the_arithmetic_in_the_run_it_measures():
         floor.ArithmeticTimer([("systems.fixed_time_laws", "NoSuchLaw")])
 
 
-def test_the_arithmetic_timer_counts_a_nested_call_once():
+def test_the_arithmetic_timer_counts_a_nested_call_as_its_own():
     """A call of a timed function inside another counts as a call, its time
-    as the outer one's."""
+    as its own, not the outer one's."""
     from studies.benchmark.floor import ArithmeticTimer
 
     timer = ArithmeticTimer([("json", "dumps"), ("json.encoder", "JSONEncoder.encode")])
@@ -616,8 +617,8 @@ def test_the_arithmetic_timer_counts_a_nested_call_once():
         timer.disable()
     assert sys.getprofile() is None
     assert timer.calls == {"json.dumps": 1, "json.encoder.JSONEncoder.encode": 1}
-    assert timer.seconds["json.encoder.JSONEncoder.encode"] == 0.0
-    assert timer.seconds["json.dumps"] == timer.Total() > 0
+    assert all(seconds > 0 for seconds in timer.seconds.values())
+    assert sum(timer.seconds.values()) == timer.Total()
     assert timer.events["inside"] > 0 and timer.events["outside"] > 0
 
 

@@ -30,6 +30,7 @@ __all__ = [
     "ARITHMETIC",
     "ArithmeticName",
     "ArithmeticCode",
+    "EVALUATIONS",
     "ArithmeticTimer",
     "FloorRun",
     "RequireEveryArithmeticCalled",
@@ -82,14 +83,23 @@ def ArithmeticCode(module: str, qualified_name: str) -> CodeType:
     return function.__code__
 
 
+#: Drake's evaluations (the pydrake methods of ports and cache entries) whose
+#: time, when the arithmetic calls them, is the framework's: the input
+#: evaluations and what Drake computes for them (a function of ARITHMETIC that
+#: runs within counts again).
+EVALUATIONS = frozenset({"Eval", "EvalVectorInput", "EvalAbstractInput"})
+
+
 class ArithmeticTimer:
     """A profiler (sys.setprofile) timing the calls of `functions` ((module,
-    qualified name) pairs) between enable() and disable(): `seconds` per
-    function and `calls` per function. A call made while another of them runs
-    counts as a call, its time as the outer one's, so the times add up to the
-    time inside the arithmetic. `events` counts the profiler's events (every
-    Python call and return, and every call into compiled code), inside and
-    outside the arithmetic: the profiler's cost grows with them."""
+    qualified name) pairs) between enable() and disable(): `calls` and
+    `seconds` per function, the seconds being its own (without the time of
+    another of `functions` it calls, which counts as that one's, and without
+    the EVALUATIONS it calls, which are the framework's), so that they add up
+    to the time inside the arithmetic (`Total`). `events` counts the
+    profiler's events (every Python call and return, and every call into
+    compiled code and its return), inside and outside the arithmetic: the
+    profiler's cost grows with them."""
 
     def __init__(self, functions=ARITHMETIC):
         self._names = {ArithmeticCode(*f): ArithmeticName(*f) for f in functions}
@@ -98,28 +108,42 @@ class ArithmeticTimer:
         self.events = {"inside": 0, "outside": 0}
 
     def _Hook(self):
-        """The profile function, and a function returning its event counts."""
+        """The profile function, and a function returning its event counts.
+        Its stack holds the active calls of `functions` (by name) and the
+        evaluations they made (the pydrake function): the arithmetic's clock
+        runs while a function's name is on top."""
         names, seconds, calls = self._names, self.seconds, self.calls
         clock = time.perf_counter
-        depth, start, outer, inside, outside = 0, 0.0, None, 0, 0
+        stack, start, counting, inside, outside = [], 0.0, False, 0, 0
 
         def Hook(frame, event, argument):
-            nonlocal depth, start, outer, inside, outside
-            if depth:
+            nonlocal start, counting, inside, outside
+            if counting:
                 inside += 1
             else:
                 outside += 1
             if event == "call":
                 name = names.get(frame.f_code)
                 if name is not None:
+                    now = clock()
+                    if counting:
+                        seconds[stack[-1]] += now - start
                     calls[name] += 1
-                    if not depth:
-                        outer, start = name, clock()
-                    depth += 1
-            elif event == "return" and depth and frame.f_code in names:
-                depth -= 1
-                if not depth:
-                    seconds[outer] += clock() - start
+                    stack.append(name)
+                    start, counting = now, True
+            elif event == "return":
+                if counting and frame.f_code in names:
+                    now = clock()
+                    seconds[stack.pop()] += now - start
+                    start, counting = now, bool(stack) and isinstance(stack[-1], str)
+            elif event == "c_call":
+                if counting and getattr(argument, "__name__", None) in EVALUATIONS:
+                    seconds[stack[-1]] += clock() - start
+                    stack.append(argument)
+                    counting = False
+            elif stack and stack[-1] is argument:  # c_return, c_exception
+                stack.pop()
+                start, counting = clock(), bool(stack) and isinstance(stack[-1], str)
 
         def Events():
             return {"inside": inside, "outside": outside}
@@ -170,6 +194,7 @@ def FloorRun(scenario: Scenario, *, detail=None, functions=ARITHMETIC) -> dict:
         "arithmetic_calls": timer.calls,
         "arithmetic_seconds_per_function": timer.seconds,
         "profiler_events": timer.events,
+        "events_inside_share": timer.events["inside"] / sum(timer.events.values()),
     }
 
 
@@ -245,7 +270,8 @@ def _AsRunAndProfiled(run: dict) -> str:
         f"simulation {full['simulation_seconds']:.2f} s "
         f"({InYardsticksText(full['simulation_yardsticks'])}) as run, "
         f"{profiled['simulation_seconds']:.2f} s profiled "
-        f"({run['profiler_overhead']:.2f} x)"
+        f"({run['profiler_overhead']:.2f} x, {run['events_inside_share']:.0%} of "
+        "its events in the arithmetic)"
     )
 
 

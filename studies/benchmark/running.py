@@ -1,8 +1,10 @@
 """The benchmark's run: the yardstick, then the sections of
 BENCHMARK_SECTIONS (or one of them), every time also in yardsticks, the report
-printed and benchmark.json written."""
+printed, and benchmark.json and the report written."""
 
+import contextlib
 import dataclasses
+import io
 import json
 import subprocess
 import sys
@@ -78,11 +80,11 @@ def run(
     **settings,
 ) -> dict:
     """Runs the benchmark's SECTIONS (or only the section `only`), prints the
-    report and writes benchmark.json into `out`. `settings` are those of
-    BenchmarkSettings (short_horizon, full_horizon: the horizon of the
-    Section 4 runs, of the cost-against-n runs and of the floor's,
-    profile_horizon: that of the profiled runs, default full_horizon, ...). The
-    yardstick is measured first, whatever the sections: `yardstick_steps`
+    report and writes benchmark.json and the report (report.txt) into `out`.
+    `settings` are those of BenchmarkSettings (short_horizon, full_horizon:
+    the horizon of the Section 4 runs, of the cost-against-n runs and of the
+    floor's, profile_horizon: that of the profiled runs, default full_horizon,
+    ...). The yardstick is measured first, whatever the sections: `yardstick_steps`
     (default yardstick.STEPS) RK4 steps, `yardstick_kind` "auto" (compiled if
     a C compiler is available, else pure Python), "c" or "python"."""
 
@@ -111,5 +113,10 @@ def run(
     WriteAtomically(
         out / "benchmark.json", json.dumps(Jsonable(summary), indent=2).encode()
     )
-    Print(summary)
+    report = io.StringIO()
+    with contextlib.redirect_stdout(report):
+        Print(summary)
+    # The report as printed, also for the docs' generated region (studies.docs).
+    WriteAtomically(out / "report.txt", report.getvalue().encode())
+    print(report.getvalue(), end="")
     return summary
