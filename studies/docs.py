@@ -21,7 +21,6 @@ atomically (studies.run_store.WriteAtomically), and only if it changes.
 import contextlib
 import csv
 import dataclasses
-import io
 import json
 import re
 import sys
@@ -248,27 +247,12 @@ def BuildEngineOverhead(out: Path) -> str:
 
 
 def BuildBenchmark(out: Path) -> str:
-    """The benchmark's report as studies.benchmark.Print prints it, from
-    OUT/benchmark/benchmark.json."""
-    from studies import benchmark
-
-    relative = "benchmark/benchmark.json"
-    summary = _Json(out, relative)
-    cost = summary.get("cost_against_n")
-    if isinstance(cost, dict) and isinstance(cost.get("rows"), dict):
-        # JSON keeps the model sizes n as strings.
-        cost["rows"] = {int(n): row for n, row in cost["rows"].items()}
-    text = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(text):
-            benchmark.Print(summary)
-    except (KeyError, TypeError, ValueError) as error:
-        raise MissingSourceError(
-            f"unreadable {out / relative} ({type(error).__name__}: {error})"
-        ) from None
+    """The benchmark's report as it printed it, from OUT/benchmark/report.txt
+    (which it writes next to benchmark.json)."""
+    relative = "benchmark/report.txt"
     return (
         "```text\n"
-        + text.getvalue().rstrip()
+        + _Read(out, relative).rstrip()
         + "\n```\n\n"
         + _Caption(relative, "make benchmark")
     )
@@ -303,7 +287,7 @@ REGIONS: dict[str, Region] = {
         "settling_time/summary.json", "make settling", BuildClosedLoopSettling
     ),
     "monte_carlo": _Table("monte_carlo/summary.md", "make monte-carlo"),
-    "benchmark": Region("benchmark/benchmark.json", "make benchmark", BuildBenchmark),
+    "benchmark": Region("benchmark/report.txt", "make benchmark", BuildBenchmark),
     "engine_overhead": Region(
         "engine_overhead/engine_overhead.json",
         "python -m studies.run_engine --out OUT/engine_overhead",
