@@ -53,7 +53,7 @@ def main():
     parser = StudyParser(__doc__, prog="python -m studies.benchmark")
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT / "benchmark", metavar="DIR",
-        help="output folder: benchmark.json",
+        help="output folder: benchmark.json, report.txt",
     )  # fmt: skip
     AddScenarioArguments(parser)
     parser.add_argument(
@@ -62,7 +62,7 @@ def main():
     )  # fmt: skip
     parser.add_argument(
         "--full-horizon", type=float, default=30.0, metavar="SECONDS",
-        help="simulated seconds of the Section 4 runs and the cost-against-n runs",
+        help="simulated seconds of the Section 4, cost-against-n and floor runs",
     )  # fmt: skip
     parser.add_argument(
         "--wall-limit",
