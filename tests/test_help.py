@@ -96,3 +96,17 @@ def test_verify_reports_each_phase_with_the_time_left(tmp_path, capsys):
     assert "  step 2e-05 s: t = " in err  # the progress within a phase
     verify.main([*arguments, "--quiet"])
     assert capsys.readouterr().err == ""
+
+
+def test_only_the_studies_that_keep_their_runs_offer_verify_and_animate(monkeypatch):
+    """The convergence study's runs keep only their metrics: no --verify or
+    --animate there; the comparison study keeps its runs and offers both."""
+
+    def Options(script):
+        parser = _Parser(monkeypatch, script)
+        return {
+            option for action in parser._actions for option in action.option_strings
+        }
+
+    assert not {"--verify", "--animate"} & Options("convergence")
+    assert {"--verify", "--animate"} <= Options("comparison")

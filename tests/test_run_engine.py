@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from studies.engine import run_store
+from studies.engine import run_engine, run_store
 from studies.engine.progress import TaskProgress
 from studies.engine.run_engine import RunTasks, Task
 
@@ -301,3 +301,22 @@ def test_bad_calls_are_refused(tmp_path):
     # With a store, the identity needs the module's source: refused at the call.
     with pytest.raises(ValueError, match="no_such_module"):
         RunTasks([missing], store=tmp_path, workers=1, progress=False)
+
+
+def test_a_task_identity_covers_every_module_of_its_package(tmp_path, monkeypatch):
+    """A study split into modules: editing any module of the task function's
+    package (not only the one that holds the function) is a new identity."""
+    package = tmp_path / "split_study"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "task.py").write_text(
+        "from split_study.law import Law\n\ndef Run(*, x):\n    return {'y': Law(x)}\n"
+    )
+    (package / "law.py").write_text("def Law(x):\n    return 2 * x\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    task = Task("t", "split_study.task:Run", {"x": 1})
+    before = run_engine._ModuleHash(task.function)
+    (package / "law.py").write_text("def Law(x):\n    return 3 * x\n")
+    assert run_engine._ModuleHash(task.function) != before
+    (package / "law.py").write_text("def Law(x):\n    return 2 * x\n")
+    assert run_engine._ModuleHash(task.function) == before

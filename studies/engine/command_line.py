@@ -160,12 +160,39 @@ STUDY_EPILOG = (
 )
 
 
+def _AddRunCheckArguments(parser: argparse.ArgumentParser) -> None:
+    """--verify and --animate: what a study can do with each run it keeps."""
+    parser.add_argument(
+        "--verify",
+        type=float,
+        nargs="?",
+        const=1.0,
+        default=None,
+        metavar="SECONDS",
+        help="check the first SECONDS (1 if not given) of every run against a "
+        "brute-force integration of the raw equations (python -m studies.verify); "
+        "results in OUT/verify.json (default: no check)",
+    )
+    parser.add_argument(
+        "--animate",
+        action="store_true",
+        help="write each run's Meshcat animation, a self-contained HTML page, to "
+        "OUT/animations/<run>.html (python -m studies.animate) (default: none)",
+    )
+
+
 def ParseArguments(
-    description: str, argv=None, *, add_arguments=None, epilog: str = STUDY_EPILOG
+    description: str,
+    argv=None,
+    *,
+    add_arguments=None,
+    epilog: str = STUDY_EPILOG,
+    run_checks: bool = True,
 ) -> argparse.Namespace:
     """A study's command line: --out, the scenario (AddScenarioArguments),
-    --duration, --max-wall, --verify, --animate, --quiet, --debug, and what
-    `add_arguments(parser)` adds."""
+    --duration, --max-wall, --verify and --animate (unless `run_checks` is
+    False: a study whose runs keep only their metrics), --quiet, --debug, and
+    what `add_arguments(parser)` adds."""
     parser = StudyParser(description, epilog=epilog)
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
@@ -190,23 +217,8 @@ def ParseArguments(
         "what it computed (marked incomplete; a rerun simulates it again) "
         "(default: no limit)",
     )
-    parser.add_argument(
-        "--verify",
-        type=float,
-        nargs="?",
-        const=1.0,
-        default=None,
-        metavar="SECONDS",
-        help="check the first SECONDS (1 if not given) of every run against a "
-        "brute-force integration of the raw equations (python -m studies.verify); "
-        "results in OUT/verify.json (default: no check)",
-    )
-    parser.add_argument(
-        "--animate",
-        action="store_true",
-        help="write each run's Meshcat animation, a self-contained HTML page, to "
-        "OUT/animations/<run>.html (python -m studies.animate) (default: none)",
-    )
+    if run_checks:
+        _AddRunCheckArguments(parser)
     parser.add_argument(
         "--quiet",
         action="store_true",
@@ -223,6 +235,8 @@ def ParseArguments(
         math.isfinite(arguments.duration) and arguments.duration > 0
     ):
         parser.error(f"--duration {arguments.duration} must be a finite number > 0")
+    if not run_checks:
+        arguments.verify, arguments.animate = None, False
     for flag, value in (("--max-wall", arguments.max_wall),
                         ("--verify", arguments.verify)):  # fmt: skip
         if value is not None and not (math.isfinite(value) and value > 0):
@@ -238,14 +252,20 @@ def RunFromCommandLine(
     add_arguments=None,
     run_arguments=None,
     epilog: str = STUDY_EPILOG,
+    run_checks: bool = True,
 ):
     """A study's main(): parses --out, --config, --scenario, --set, --duration,
-    --max-wall, --quiet, --debug (and what `add_arguments(parser)` adds) and
+    --max-wall, --verify and --animate (with `run_checks`), --quiet, --debug
+    (and what `add_arguments(parser)` adds) and
     calls `run(scenario=..., out=..., options=..., **run_arguments(arguments))`;
     returns what `run` returns. An error is one line on stderr (exit status 1;
     3 for a run stopped by --max-wall) unless --debug asks for the traceback."""
     arguments = ParseArguments(
-        description, argv, add_arguments=add_arguments, epilog=epilog
+        description,
+        argv,
+        add_arguments=add_arguments,
+        epilog=epilog,
+        run_checks=run_checks,
     )
     with CommandLineErrors(
         debug=arguments.debug,

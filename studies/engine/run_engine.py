@@ -136,7 +136,8 @@ class Task:
 
 
 def _ModuleHash(function: str) -> str:
-    """sha256 of the source file of the task's module (studies/ is not part of
+    """sha256 of the Python sources of the task module's folder (its package:
+    a study split into modules is hashed whole; studies/ is not part of
     run_store.CodeHash, and task functions live there)."""
     module = function.partition(":")[0]
     try:
@@ -148,9 +149,12 @@ def _ModuleHash(function: str) -> str:
     if spec is None:
         raise ValueError(f"function {function!r}: there is no module {module}")
     origin = spec.origin or module
-    if os.path.isfile(origin):
-        return hashlib.sha256(Path(origin).read_bytes()).hexdigest()
-    return hashlib.sha256(origin.encode()).hexdigest()
+    if not os.path.isfile(origin):
+        return hashlib.sha256(origin.encode()).hexdigest()
+    digest = hashlib.sha256()
+    for path in sorted(Path(origin).parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
 
 
 def Identity(task: Task, *, code_hash: str, module_hash: str) -> str:

@@ -106,13 +106,6 @@ def _AddArguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _RunArguments(arguments: argparse.Namespace) -> dict:
-    if arguments.verify is not None or arguments.animate:
-        # Each simulation is a worker's task that keeps only its metrics.
-        raise ValueError(
-            f"--verify {arguments.verify} / --animate {arguments.animate}: the "
-            "convergence study neither checks nor animates its runs (expected "
-            "neither; python -m studies.verify and studies.animate do)"
-        )
     return dict(
         schemes=tuple(arguments.schemes),
         accuracies=tuple(arguments.accuracies),
@@ -145,4 +138,5 @@ def main(argv=None):
         add_arguments=_AddArguments,
         run_arguments=_RunArguments,
         epilog=None,
+        run_checks=False,
     )

@@ -2,7 +2,6 @@
 engine's task that computes it in a worker (RunTask, registered by its path
 RUN_FUNCTION)."""
 
-import hashlib
 import time
 import traceback
 import warnings
@@ -15,24 +14,12 @@ from studies.beyond.monte_carlo.scenario import RunScenario
 
 __all__ = [
     "RUN_FUNCTION",
-    "StudyCodeHash",
     "RunOne",
     "RunTask",
 ]
 
 #: The run function the engine imports in its workers.
 RUN_FUNCTION = "studies.beyond.monte_carlo.run_one:RunTask"
-
-
-def StudyCodeHash() -> str:
-    """sha256 of the study's modules (this package's *.py). The engine hashes
-    the task's own module only; a task argument, this makes a change to any
-    module of the study (sampling, scenario, metrics) a new run identity."""
-    digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
 
 
 def _Simulate(scenario, config: StudyConfig, max_wall: float):
@@ -101,12 +88,10 @@ def RunOne(
     return row
 
 
-def RunTask(
-    *, seed, index, config, controller, duration, models, max_wall, study_code
-) -> dict:
+def RunTask(*, seed, index, config, controller, duration, models, max_wall) -> dict:
     """The engine's task: RunOne from JSON arguments (`config` the parsed
-    distributions document; `study_code`, StudyCodeHash, only makes the run's
-    identity)."""
+    distributions document). The engine's run identity covers this package's
+    modules."""
     return RunOne(
         seed,
         index,

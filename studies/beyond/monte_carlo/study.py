@@ -17,7 +17,6 @@ from studies.beyond.monte_carlo.rows import WriteRows
 from studies.beyond.monte_carlo.run_one import (
     RUN_FUNCTION,
     RunOne,
-    StudyCodeHash,
 )
 from studies.beyond.monte_carlo.sampling import (
     CheckSeedAndIndex,
@@ -138,7 +137,7 @@ def run(
     arguments = {"config": config.document, "controller": controller,
                  "duration": duration, "models": str(models), "seed": seed,
                  "max_wall": config.document["max_wall"] if max_wall is None
-                 else float(max_wall), "study_code": StudyCodeHash()}  # fmt: skip
+                 else float(max_wall)}  # fmt: skip
     tasks = [Task(f"run_{index:06d}", RUN_FUNCTION, arguments | {"index": index})
              for index in range(runs)]  # fmt: skip
     start = time.perf_counter()
