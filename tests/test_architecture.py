@@ -5,6 +5,8 @@ no package that imports one importing it back, and no assignment to another
 object's private member outside tests/."""
 
 import ast
+import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -218,3 +220,58 @@ def test_the_circle_check_finds_a_circle():
         ["a", "b", "c"]
     ]
     assert not _Circles({"a": {"b"}, "b": set()})
+
+
+def _ReadingLists() -> tuple[list[str], list[str]]:
+    """The architecture page's files to read for one default step (its
+    numbered list) and the files it names as also called (the paragraph
+    after it)."""
+    page = (ROOT / "docs" / "architecture.md").read_text()
+    section = page.split("## What one default step computes", 1)[1]
+    section = section.split("\n#", 1)[0]
+    reading = re.findall(r"^\d+\. `([^`]+)`", section, flags=re.M)
+    (also,) = [line for line in section.splitlines() if line.startswith("Also called")]
+    return reading, re.findall(r"`([\w/]+\.py)`", also)
+
+
+def test_the_reading_list_of_one_default_step_is_at_most_eight_files():
+    reading, also = _ReadingLists()
+    assert 1 <= len(reading) <= 8, reading
+    for path in reading + also:
+        assert (ROOT / path).is_file(), path
+
+
+def test_one_default_step_calls_only_the_files_the_page_names():
+    """One step of MakeClosedLoop(Scenario()) past its start, traced: every
+    project file it calls is in the page's reading list or its list of files
+    also called, and every file of the reading list is called."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from diagrams.closed_loop import MakeClosedLoop
+    from diagrams.scenario import Scenario
+
+    scenario = Scenario(duration=1.0)
+    closed_loop = MakeClosedLoop(scenario)
+    simulator = Simulator(closed_loop.diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator.get_mutable_context().SetAccuracy(scenario.simulator_config.accuracy)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.5)
+    called = set()
+
+    def Profile(frame, event, argument):
+        path = Path(frame.f_code.co_filename)
+        if event == "call" and any(
+            path.is_relative_to(ROOT / package) for package in PACKAGES
+        ):
+            called.add(path.relative_to(ROOT).as_posix())
+
+    sys.setprofile(Profile)
+    try:
+        simulator.AdvanceTo(0.6)
+    finally:
+        sys.setprofile(None)
+    reading, also = _ReadingLists()
+    assert called <= set(reading) | set(also), called - set(reading) - set(also)
+    # The closed loop's builder runs before the step, not in it.
+    assert set(reading) - {"diagrams/closed_loop.py"} <= called

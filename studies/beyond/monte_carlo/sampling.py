@@ -5,6 +5,7 @@ and any chunking (SampleInputs), and flattened into the row's input columns
 
 import numpy as np
 
+from diagrams.controller_variants import ControllerFromName, SampledRobust
 from studies.beyond.monte_carlo.configuration import LAYOUT, N, StudyConfig
 from studies.beyond.monte_carlo.distributions import Distribution
 
@@ -85,7 +86,8 @@ def FlatInputs(inputs: dict, *, controller: str) -> dict:
             prefix = key if section == "initial" else f"disturbance_{key}"
             for i, value in enumerate(values):
                 row[f"{prefix}_{i}"] = value
-    realistic = controller == "sampled_robust"
+    # Only the sampled-data law runs with the actuator, sensor and fault models.
+    realistic = isinstance(ControllerFromName(controller), SampledRobust)
     a, s, f = inputs["actuator"], inputs["sensor"], inputs["fault"]
     row["saturated"] = a["saturated"] and realistic
     row["rate_limited"] = a["rate_limited"] and realistic
