@@ -29,7 +29,7 @@ class RobustFixedTimeController(Diagram):
 
     Cost warning: under Drake's default error-controlled integration this
     plain right-hand side chatters at the observer's sgn on its sliding set.
-    Case 1 of the paper (`Scenario(robust_integration="raw")`, RK3 at accuracy
+    Case 1 of the paper (`Scenario(controller=RobustContinuous())`, RK3 at accuracy
     1e-4) took 95,976 integrator steps (301,524 derivative evaluations, 155 s
     of CPU) for ONE simulated second; 10 s did not finish in 15 minutes. Use
     the exact event-driven loop (`EventDrivenRobustLoop`, the same solution:

@@ -81,7 +81,7 @@ class SensorParameters:
     # none.
     v_quantization: list[float] = dataclasses.field(default_factory=list)
     # Measurement delay (s), a whole number of sampling periods (checked
-    # against Scenario.sampling_period); 0 (the default): none.
+    # against the SampledRobust controller's sampling_period); 0 (the default): none.
     delay: float = 0.0
     # Seed of the noise, an integer >= 0. Default 0.
     seed: int = 0

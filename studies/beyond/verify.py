@@ -1,8 +1,8 @@
 """Checks a scenario's integration against brute force: reruns its first seconds
-with the raw right-hand side (the printed equations, sgn evaluated directly: for
-the robust controller `RobustFixedTimeController`, whatever the scenario's
-robust_integration) at fixed steps, and reports the largest deviation of q and v
-from the scenario's own integration.
+with the raw right-hand side (the printed equations, sgn evaluated directly:
+`RobustFixedTimeController` for the controller robust or robust_continuous) at
+fixed steps, and reports the largest deviation of q and v from the scenario's
+own integration.
 
 A fixed-step integration of the discontinuous observer is only first-order
 accurate (its error halves with the step), so the brute force runs at steps h,

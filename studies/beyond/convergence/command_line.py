@@ -50,7 +50,7 @@ from studies.beyond.convergence.sets import (
     SETS,
     SPATIAL_ACCURACIES,
 )
-from studies.engine.command_line import RunFromCommandLine
+from studies.engine.command_line import RunFromCommandLine, Workers
 from studies.engine.progress import FormatSeconds
 from studies.engine.simulation import RunOptions
 
@@ -64,22 +64,12 @@ def _Positive(text: str) -> float:
     return value
 
 
-def _Workers(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 1")
-    return value
-
-
 def _AddArguments(parser: argparse.ArgumentParser) -> None:
     """The study's own options, after the scenario's (RunFromCommandLine adds
     --out, the scenario, --duration, --max-wall, --quiet and --debug)."""
     parser.add_argument(
         "--workers",
-        type=_Workers,
+        type=Workers,
         default=None,
         metavar="N",
         help="simulate on N processes (default: every core; 1: serially in this "
