@@ -242,7 +242,7 @@ def BuildEngineOverhead(out: Path) -> str:
             f"| {row['workers']} | {row['chunk_size']} | {row.get('case', 'no store')} "
             f"| {1e3 * row['seconds_per_task']:.3f} |"
         )
-    command = "python -m studies.engine.overhead --out OUT/engine_overhead"
+    command = "python -m studies.run_engine --out OUT/engine_overhead"
     return "\n".join(lines) + "\n\n" + _Caption(relative, command)
 
 
@@ -290,7 +290,7 @@ REGIONS: dict[str, Region] = {
     "benchmark": Region("benchmark/report.txt", "make benchmark", BuildBenchmark),
     "engine_overhead": Region(
         "engine_overhead/engine_overhead.json",
-        "python -m studies.engine.overhead --out OUT/engine_overhead",
+        "python -m studies.run_engine --out OUT/engine_overhead",
         BuildEngineOverhead,
     ),
 }

@@ -27,7 +27,7 @@ the worker count, the order or the chunking.
   stderr).
 
 The workers' side and the pools are in studies.engine.workers, the progress
-line in studies.engine.progress; python -m studies.engine.overhead measures
+line in studies.engine.progress; python -m studies.run_engine measures
 the engine's own per-task overhead on trivial tasks.
 """
 

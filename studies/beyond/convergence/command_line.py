@@ -19,7 +19,7 @@ evaluations, wall time). Converged means: every metric of every run of the set
 within 0.1% of the reference; the cheapest setting converged on both sets is
 named, and the scenario's own setting (the one the figures use) is checked.
 
-Each simulation is a task of the run engine (studies.run_engine: its scenario
+Each simulation is a task of the run engine (studies.engine.run_engine: its scenario
 as YAML; the worker builds its own diagram), run on every core by default
 (--workers N), costliest first, with one progress line (done/total, failures,
 the time left for the whole study); its records do not depend on the worker

@@ -14,7 +14,7 @@ the disturbance's size, vhat_e(0) offset from v_e(0)); the full set adds a few
 runs on the spatial models (studies.spatial's capture move, free-floating n = 7
 and free-flying n = 10).
 
-Each run (`ClosedLoopRun`, a task of studies.run_engine) reports two settling
+Each run (`ClosedLoopRun`, a task of studies.engine.run_engine) reports two settling
 notions, the threshold one (`settling_time_1e-4` of diagrams.analysis.AnalyzeRun)
 and the exact arrival (the event-driven loop's logged `arrived` flags: the first
 logged step from which every coordinate stays arrived at zero), the observer's

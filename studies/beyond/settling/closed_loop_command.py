@@ -18,7 +18,7 @@ __all__ = ["run", "main"]
 
 
 def run(*, out: Path, quick: bool = False, workers: int | None = None) -> dict:
-    """Runs the tasks (studies.run_engine, records stored and reused under
+    """Runs the tasks (studies.engine.run_engine, records stored and reused under
     out/runs), writes records.json,
     summary.json, summary.md and the figures into `out`; returns the summary."""
     out = Path(out)

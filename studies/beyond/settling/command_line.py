@@ -12,7 +12,7 @@ For every radius the worst direction of x0 in the plane is searched (a grid of
 angles, then golden-section refinement inside the bracket around the grid's
 worst), for both notions: settling (|x1|, |x2| below 1e-4 for good) and exact
 arrival (`theory` explains the criterion). Runs go through
-`studies.run_engine.RunTasks` with a store under OUT/settling_time/runs/, so an
+`studies.engine.run_engine.RunTasks` with a store under OUT/settling_time/runs/, so an
 interrupted study resumes. Writes OUT/settling_time/summary.json,
 settling_time.md (the supremum estimates) and figures/*.png/.pdf. The modules
 named are studies.beyond.settling's.

@@ -1,5 +1,5 @@
 """The task functions of the settling-time study's parts 1-2, run by
-studies.run_engine in its workers (JSON in, JSON out; inf and nan travel as
+studies.engine.run_engine in its workers (JSON in, JSON out; inf and nan travel as
 None): the worst case over directions at one radius, the computed observer
 bound at one radius, a convergence point and the linear law's calibration."""
 
