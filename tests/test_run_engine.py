@@ -303,20 +303,26 @@ def test_bad_calls_are_refused(tmp_path):
         RunTasks([missing], store=tmp_path, workers=1, progress=False)
 
 
-def test_a_task_identity_covers_every_module_of_its_package(tmp_path, monkeypatch):
-    """A study split into modules: editing any module of the task function's
-    package (not only the one that holds the function) is a new identity."""
+def test_a_task_identity_covers_the_modules_its_module_imports(tmp_path, monkeypatch):
+    """A study split into modules: editing a module the task function's module
+    imports (here inside a function) is a new identity; editing one it does not
+    import is not."""
     package = tmp_path / "split_study"
     package.mkdir()
     (package / "__init__.py").write_text("")
     (package / "task.py").write_text(
-        "from split_study.law import Law\n\ndef Run(*, x):\n    return {'y': Law(x)}\n"
+        "def Run(*, x):\n"
+        "    from split_study.law import Law\n\n"
+        "    return {'y': Law(x)}\n"
     )
     (package / "law.py").write_text("def Law(x):\n    return 2 * x\n")
+    (package / "unused.py").write_text("X = 1\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     task = Task("t", "split_study.task:Run", {"x": 1})
     before = run_engine._ModuleHash(task.function)
     (package / "law.py").write_text("def Law(x):\n    return 3 * x\n")
     assert run_engine._ModuleHash(task.function) != before
     (package / "law.py").write_text("def Law(x):\n    return 2 * x\n")
+    assert run_engine._ModuleHash(task.function) == before
+    (package / "unused.py").write_text("X = 2\n")
     assert run_engine._ModuleHash(task.function) == before

@@ -638,3 +638,23 @@ def test_benchmark_help_names_its_command_and_sections(monkeypatch, capsys):
     text = capsys.readouterr().out
     assert text.startswith("usage: python -m studies.benchmark ")
     assert all(name in text for name in benchmark.SECTIONS)
+
+
+def test_every_systems_file_has_a_profile_category():
+    """The benchmark files each function's time by its module: a module of
+    systems/ in no category (nor named as the rest) would land in "the rest"
+    unnoticed, e.g. after a module is split."""
+    from pathlib import Path
+
+    from studies import benchmark
+
+    categorized = {
+        stem for rule in benchmark.PROFILE_CATEGORIES.values() for stem in rule["files"]
+    }
+    stems = {
+        path.stem
+        for path in (Path(__file__).resolve().parents[1] / "systems").rglob("*.py")
+        if path.stem != "__init__"
+    }
+    assert stems <= categorized | set(benchmark.REST_FILES), stems - categorized
+    assert not categorized & set(benchmark.REST_FILES)

@@ -19,7 +19,7 @@ from studies.benchmark.runs import (
     TimedRun,
 )
 from studies.benchmark.sections import BENCHMARK_SECTIONS, SECTIONS, Print
-from studies.benchmark.where_the_time_goes import PROFILE_CATEGORIES, REST
+from studies.benchmark.where_the_time_goes import PROFILE_CATEGORIES, REST, REST_FILES
 
 __all__ = [
     "ARITHMETIC",
@@ -28,6 +28,7 @@ __all__ = [
     "METRICS",
     "PROFILE_CATEGORIES",
     "REST",
+    "REST_FILES",
     "SECTIONS",
     "ArithmeticTimer",
     "CostAgainstN",

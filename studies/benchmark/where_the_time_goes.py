@@ -18,6 +18,7 @@ from studies.engine.simulation import DETAIL
 __all__ = [
     "PROFILE_CATEGORIES",
     "REST",
+    "REST_FILES",
     "ProfileCategory",
     "WhereTheTimeGoes",
     "ProfileRun",
@@ -31,15 +32,25 @@ __all__ = [
 #: systems/event_driven/ stems) and, for functions without a Python file (C++
 #: methods of pydrake, NumPy), patterns of their names. A function belongs to
 #: the first category that matches; grouping by file keeps the categories
-#: right when functions are renamed or added.
+#: right when functions are renamed or added, and every file of systems/ is in
+#: a category or in REST_FILES (tests/test_studies.py checks it).
 PROFILE_CATEGORIES = {
     "witness functions": {
-        "files": ("observer_modes", "arrival_modes"),
+        "files": (
+            "observer_modes",
+            "arrival_modes",
+            "observer_events",
+            "loop_events",
+            "witnesses",
+        ),
         "names": (),
     },
     "solves (loop, controllers, observer)": {
         "files": (
             "robust_loop",
+            "filippov_solve",
+            "exact_sliding_observer",
+            "robust_arguments",
             "sampled_robust_controller",
             "robust_controller",
             "disturbance_observer",
@@ -80,6 +91,18 @@ PROFILE_CATEGORIES = {
     },
 }
 REST = "the rest"
+#: The files of systems/ whose time is "the rest": the evaluation shortcuts, the
+#: argument checks, the witness isolation's monitor, the tracking metrics and
+#: the realistic loop's actuator and sensor models.
+REST_FILES = (
+    "last_value",
+    "small_linalg",
+    "arguments",
+    "isolation",
+    "tracking_metrics",
+    "actuator_model",
+    "sensor_model",
+)
 
 
 def ProfileCategory(function: tuple[str, int, str]) -> str:

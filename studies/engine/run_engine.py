@@ -31,6 +31,7 @@ line in studies.engine.progress; python -m studies.run_engine measures
 the engine's own per-task overhead on trivial tasks.
 """
 
+import ast
 import dataclasses
 import hashlib
 import importlib.util
@@ -135,10 +136,40 @@ class Task:
             )
 
 
+def _ModuleFile(module: str) -> Path | None:
+    """The source file of `module`, None for one without (or not found)."""
+    try:
+        spec = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        return None
+    origin = None if spec is None else spec.origin
+    return Path(origin) if origin and os.path.isfile(origin) else None
+
+
+def _ImportedStudyModules(path: Path, package: str, roots: set[str]) -> set[str]:
+    """The modules (and packages) under `roots` that the file `path` of
+    `package` imports, at its top or inside a function."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([base] if base else []))
+            names = [base] + [f"{base}.{alias.name}" for alias in node.names]
+        else:
+            continue
+        found.update(name for name in names if name.split(".")[0] in roots)
+    return found
+
+
 def _ModuleHash(function: str) -> str:
-    """sha256 of the Python sources of the task module's folder (its package:
-    a study split into modules is hashed whole; studies/ is not part of
-    run_store.CodeHash, and task functions live there)."""
+    """sha256 of the sources of the task's module and of every module of studies
+    (or of the task's own top-level package) it imports, directly or through
+    others (studies/ is not part of run_store.CodeHash, and task functions live
+    there)."""
     module = function.partition(":")[0]
     try:
         spec = importlib.util.find_spec(module)
@@ -148,12 +179,19 @@ def _ModuleHash(function: str) -> str:
         ) from error
     if spec is None:
         raise ValueError(f"function {function!r}: there is no module {module}")
-    origin = spec.origin or module
-    if not os.path.isfile(origin):
-        return hashlib.sha256(origin.encode()).hexdigest()
+    files, pending, roots = {}, [module], {"studies", module.split(".")[0]}
+    while pending:
+        name = pending.pop()
+        path = None if name in files else _ModuleFile(name)
+        if path is None:
+            files.setdefault(name, None)
+            continue
+        files[name] = path
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        pending.extend(_ImportedStudyModules(path, package, roots) - set(files))
     digest = hashlib.sha256()
-    for path in sorted(Path(origin).parent.glob("*.py")):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    for name in sorted(name for name, path in files.items() if path is not None):
+        digest.update(name.encode() + b"\0" + files[name].read_bytes() + b"\0")
     return digest.hexdigest()
 
 
