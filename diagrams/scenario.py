@@ -58,7 +58,6 @@ __all__ = [
     "DesiredTrajectory",
     "Scenario",
     "RealismOptions",
-    "IsIdealLoop",
     "RealismSummary",
     "Revalidate",
     "ValidateScenario",
@@ -82,9 +81,6 @@ __all__ = [
     "BASE_JOINTS",
     "CheckModeAndBaseJoint",
 ]
-
-#: studies.engine.scenarios reads its named scenarios with the Scenario's loader.
-_UniqueKeyLoader = UniqueKeyLoader
 
 # LOOSEST_SUPPORTED_ACCURACY (systems.event_driven.integration) is the loosest
 # integrator accuracy the convergence study (python -m studies.convergence: 1e-3 to 1e-8
@@ -422,11 +418,6 @@ def RealismOptions(scenario: "Scenario") -> list[str]:
             if (value != 0.0) if field.name == "delay" else bool(value):
                 options.append(f"{section}.{field.name}")
     return options
-
-
-def IsIdealLoop(scenario: "Scenario") -> bool:
-    """`scenario.IsIdealLoop()`."""
-    return scenario.IsIdealLoop()
 
 
 def RealismSummary(scenario: "Scenario") -> dict:

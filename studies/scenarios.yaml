@@ -3,7 +3,7 @@
 # (the paper's) or to a --config file. Use them as
 #   python -m studies.verify --scenario case2
 #   python -m studies --scenario sampled_1kHz --set observer.mu2=30
-# (or studies.common.LoadNamedScenario(name)). The studies set controller, q0
+# (or studies.engine.scenarios.LoadNamedScenario(name)). The studies set controller, q0
 # and v0 per run, so the case scenarios matter only where one scenario is run
 # as given (studies.verify, LoadNamedScenario).
 

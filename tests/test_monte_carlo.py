@@ -277,17 +277,6 @@ def test_observer_convergence_time_against_closed_forms():
     assert np.allclose(mean[t >= 0.5, 0], t[t >= 0.5] - 0.25, atol=1e-9)
 
 
-@pytest.mark.parametrize(
-    "loop, replacement", [("ideal", "robust"), ("realistic", "sampled_robust")]
-)
-def test_the_former_loop_option_names_its_replacement(capsys, loop, replacement):
-    with pytest.raises(SystemExit) as exited:
-        main(["--runs", "1", "--seed", "1", "--loop", loop])
-    assert exited.value.code == 2
-    error = capsys.readouterr().err
-    assert f"--loop {loop} is now --controller {replacement}" in error
-
-
 def test_the_robust_controller_applies_no_actuator_sensor_or_fault(config):
     inputs = SampleInputs(config, seed=SEED, index=0)
     inputs["actuator"]["saturated"] = inputs["fault"]["faulted"] = True

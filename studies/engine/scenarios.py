@@ -33,9 +33,9 @@ def NamedScenarios() -> dict[str, dict]:
     overrides it applies (a nested mapping of Scenario keys)."""
     text = SCENARIOS_YAML.read_text(encoding="utf-8")
     # The scenario module's loader refuses a name (or key) given twice.
-    from diagrams.scenario import _UniqueKeyLoader
+    from diagrams.yaml_checks import UniqueKeyLoader
 
-    names = yaml.load(text, Loader=_UniqueKeyLoader)
+    names = yaml.load(text, Loader=UniqueKeyLoader)
     if not isinstance(names, dict) or not all(
         isinstance(value, dict) for value in names.values()
     ):

@@ -9,7 +9,7 @@ in tables/).
 
 from pathlib import Path
 
-from diagrams.scenario import PAPER_CONTROLLERS, Scenario
+from diagrams.scenario import PAPER_CONTROLLERS, Robust, Scenario
 from studies.engine.command_line import RunFromCommandLine
 from studies.engine.common import LoadRun, RunStudy
 from studies.engine.scenarios import CaseScenario
@@ -89,9 +89,11 @@ def WriteFigures(
         folder,
         stem,
     )
-    if "robust" in runs:
+    if Robust.name in runs:
         stem, title = figures["disturbance"]
-        SaveFigure(PlotDisturbanceEstimate(runs["robust"], title=title), folder, stem)
+        SaveFigure(
+            PlotDisturbanceEstimate(runs[Robust.name], title=title), folder, stem
+        )
 
 
 def WriteTables(

@@ -37,13 +37,7 @@ from studies.beyond.monte_carlo.summary import SummaryMarkdown
 from studies.engine.command_line import StudyParser
 from studies.engine.run_store import PrepareOutputFolder
 
-__all__ = [
-    "LOOP_REPLACEMENTS",
-    "main",
-]
-
-#: The controller of each value of the former --loop option.
-LOOP_REPLACEMENTS = {"realistic": "sampled_robust", "ideal": "robust"}
+__all__ = ["main"]
 
 
 def _AddStudyOptions(parser) -> None:
@@ -84,10 +78,6 @@ def _AddStudyOptions(parser) -> None:
         "sensors, faults; the default) or robust (event-driven, exact, ideal "
         "actuators and sensors)",
     )
-    parser.add_argument("--loop", default=None, metavar="realistic|ideal",
-                        help="replaced by --controller: realistic is "
-                        "sampled_robust, ideal is robust (default: not "
-                        "given; giving it is an error)")  # fmt: skip
 
 
 def _AddRunOptions(parser) -> None:
@@ -120,14 +110,6 @@ def _ParseArguments(argv):
     _AddStudyOptions(parser)
     _AddRunOptions(parser)
     arguments = parser.parse_args(argv)
-    if arguments.loop is not None:
-        replacement = LOOP_REPLACEMENTS.get(arguments.loop)
-        if replacement is None:
-            parser.error(
-                f"--loop {arguments.loop} is not an option any more; use "
-                f"--controller {' or '.join(CONTROLLERS)}"
-            )
-        parser.error(f"--loop {arguments.loop} is now --controller {replacement}")
     for flag, value in (("--duration", arguments.duration),
                         ("--max-wall", arguments.max_wall)):  # fmt: skip
         if value is not None and not (math.isfinite(value) and value > 0):

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import yaml
 
+from diagrams.controller_variants import Robust, SampledRobust
 from studies.beyond.monte_carlo.distributions import (
     ConfigError,
     Distribution,
@@ -33,7 +34,7 @@ N = 3
 #: The controllers a study runs (--controller): the sampled-data robust law at
 #: 1 kHz with the actuator, sensor and fault models, or the exact event-driven
 #: loop with ideal actuators and sensors.
-CONTROLLERS = ("sampled_robust", "robust")
+CONTROLLERS = (SampledRobust.name, Robust.name)
 #: The plant parameters that are sampled (factors on the nominal ones).
 PLANT_FACTORS = ("m0", "m1", "m2", "mt", "I0", "I1", "I2", "It", "a3")
 FAULT_KINDS = ("effectiveness", "bias", "stuck")

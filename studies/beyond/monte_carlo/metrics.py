@@ -123,9 +123,10 @@ def RunMetrics(result, config: StudyConfig, diverged: str | None = None) -> dict
 class DivergenceMonitor:
     """The Simulator monitor of one run: stops it at the first step where
     max_i |q_e,i| exceeds `bound` (rad) or q is not finite (`reason` then says
-    where), and at the wall limit (studies.common.ProgressReporter). A diverging
-    run would otherwise go on to its horizon at many times a settling run's cost
-    (up to 25 times in a 200-run study), saying nothing more."""
+    where), and at the wall limit (studies.engine.simulation.ProgressReporter).
+    A diverging run would otherwise go on to its horizon at many times a
+    settling run's cost (up to 25 times in a 200-run study), saying nothing
+    more."""
 
     def __init__(self, closed_loop, *, bound: float, duration: float, max_wall):
         from studies.engine.simulation import ProgressReporter

@@ -131,14 +131,6 @@ def RunScenario(config: StudyConfig, inputs: dict, *, controller: str,
         "duration": float(duration),
     }
     if sampled:
-        fields = {field.name for field in dataclasses.fields(Scenario)}
-        missing = {"actuator", "sensor", "fault"} - fields
-        if missing:
-            raise RuntimeError(
-                f"the sampled_robust controller needs the Scenario options "
-                f"{', '.join(sorted(missing))}, which this version of "
-                "diagrams/scenario.py does not have; use --controller robust"
-            )
-        period = base.WithController("sampled_robust").controller.sampling_period
+        period = base.WithController(SampledRobust.name).controller.sampling_period
         overrides |= _RealismOverrides(inputs, period)
     return OverrideScenario(base, overrides)
