@@ -20,7 +20,11 @@ from pathlib import Path
 
 from diagrams.visualization import DEFAULT_ANIMATION, AnimationParams
 from studies.engine.animation import AnimateRunFile
-from studies.engine.command_line import CommandLineErrors, StudyParser
+from studies.engine.command_line import (
+    AddQuietAndDebugArguments,
+    CommandLineErrors,
+    StudyParser,
+)
 from studies.engine.run_store import PrepareOutputFolder, WriteAtomically
 
 __all__ = [
@@ -198,16 +202,7 @@ def main(argv=None):
         help="also write <name>.png, a screenshot at this playback time "
         "(default: no screenshot)",
     )
-    parser.add_argument(
-        "--quiet",
-        action="store_true",
-        help="do not report progress on stderr (default: progress)",
-    )
-    parser.add_argument(
-        "--debug",
-        action="store_true",
-        help="show the full traceback of an error (default: a one-line error)",
-    )
+    AddQuietAndDebugArguments(parser, progress="progress")
     arguments = parser.parse_args(argv)
     with CommandLineErrors(debug=arguments.debug):
         params = AnimationParams(frame_rate=arguments.frame_rate, port=arguments.port)

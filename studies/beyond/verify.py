@@ -19,6 +19,7 @@ from pathlib import Path
 
 from studies.engine.command_line import (
     DEFAULT_OUT,
+    AddQuietAndDebugArguments,
     AddScenarioArguments,
     CommandLineErrors,
     ScenarioLabel,
@@ -55,17 +56,7 @@ def main(argv=None):
         "--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
         help="output folder: the result is added to DIR/verify.json",
     )  # fmt: skip
-    parser.add_argument(
-        "--quiet",
-        action="store_true",
-        help="do not report progress on stderr (default: each phase and the "
-        "wall time left)",
-    )
-    parser.add_argument(
-        "--debug",
-        action="store_true",
-        help="show the full traceback of an error (default: a one-line error)",
-    )
+    AddQuietAndDebugArguments(parser, progress="each phase and the wall time left")
     arguments = parser.parse_args(argv)
     with CommandLineErrors(debug=arguments.debug):
         scenario = LoadStudyScenario(

@@ -23,6 +23,7 @@ __all__ = [
     "StudyProg",
     "HelpFormatter",
     "StudyParser",
+    "AddQuietAndDebugArguments",
     "DEFAULT_OUT",
     "Workers",
     "ParseOverride",
@@ -160,6 +161,21 @@ STUDY_EPILOG = (
 )
 
 
+def AddQuietAndDebugArguments(parser: argparse.ArgumentParser, *, progress: str):
+    """--quiet (no progress on stderr; `progress` says what is reported
+    otherwise) and --debug (a full traceback instead of a one-line error)."""
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help=f"do not report progress on stderr (default: {progress})",
+    )
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error (default: a one-line error)",
+    )
+
+
 def _AddRunCheckArguments(parser: argparse.ArgumentParser) -> None:
     """--verify and --animate: what a study can do with each run it keeps."""
     parser.add_argument(
@@ -219,16 +235,8 @@ def ParseArguments(
     )
     if run_checks:
         _AddRunCheckArguments(parser)
-    parser.add_argument(
-        "--quiet",
-        action="store_true",
-        help="do not report progress on stderr (default: progress per tenth of "
-        "each run, with the wall time left)",
-    )
-    parser.add_argument(
-        "--debug",
-        action="store_true",
-        help="show the full traceback of an error (default: a one-line error)",
+    AddQuietAndDebugArguments(
+        parser, progress="progress per tenth of each run, with the wall time left"
     )
     arguments = parser.parse_args(argv)
     if arguments.duration is not None and not (

@@ -34,7 +34,7 @@ from studies.beyond.monte_carlo.configuration import CONTROLLERS, LoadConfig
 from studies.beyond.monte_carlo.run_one import RunOne
 from studies.beyond.monte_carlo.study import MakeExecutor, run
 from studies.beyond.monte_carlo.summary import SummaryMarkdown
-from studies.engine.command_line import StudyParser
+from studies.engine.command_line import AddQuietAndDebugArguments, StudyParser
 from studies.engine.run_store import PrepareOutputFolder
 
 __all__ = ["main"]
@@ -98,11 +98,7 @@ def _AddRunOptions(parser) -> None:
     parser.add_argument("--only-run", type=int, default=None, metavar="K",
                         help="only simulate run K (in this process) and print its "
                         "row as JSON (default: all runs)")  # fmt: skip
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress on stderr (default: progress)")  # fmt: skip
-    parser.add_argument("--debug", action="store_true",
-                        help="show the full traceback of an error (default: "
-                        "a one-line error)")  # fmt: skip
+    AddQuietAndDebugArguments(parser, progress="progress")
 
 
 def _ParseArguments(argv):
