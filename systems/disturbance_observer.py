@@ -1,8 +1,11 @@
-"""The fixed-time disturbance observer (27) of Yao (2022) as a Drake LeafSystem."""
+"""The fixed-time disturbance observer (27) of Yao (2022) as a Drake LeafSystem,
+and `DeclareObserverInputs`, its inputs and state declared on any system."""
+
+import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import (
-    BasicVector,
+    CacheEntry,
     Context,
     ContinuousState,
     InputPort,
@@ -18,7 +21,57 @@ from systems.fixed_time_laws import (
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.reduced_model import ReducedModel, RequireReducedModel
 
-__all__ = ["FixedTimeDisturbanceObserver"]
+__all__ = ["ObserverInputs", "DeclareObserverInputs", "FixedTimeDisturbanceObserver"]
+
+
+@dataclasses.dataclass(frozen=True)
+class ObserverInputs:
+    """The observer's input ports q, v, v_d, a_d, tau and its cache entry of the
+    nominal terms at (q, v), declared by `DeclareObserverInputs` on a system whose
+    continuous state is [vhat_e; deltahat], and what (27) reads of them."""
+
+    n: int
+    q: InputPort
+    v: InputPort
+    v_d: InputPort
+    a_d: InputPort
+    tau: InputPort
+    nominal_terms: CacheEntry
+
+    def Estimates(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """(vhat_e, deltahat) of the context's continuous state."""
+        x = context.get_continuous_state_vector().value()
+        return x[: self.n], x[self.n :]
+
+    def VelocityError(self, context: Context) -> np.ndarray:
+        """v_e = v - v_d."""
+        return self.v.Eval(context) - self.v_d.Eval(context)
+
+    def NominalAcceleration(self, context: Context) -> np.ndarray:
+        """M*^-1 (tau - C* v)."""
+        terms = self.nominal_terms.Eval(context)
+        return terms.Solve(self.tau.Eval(context) - terms.bias)
+
+    def VelocityErrorAndDrift(self, context: Context):
+        """vtilde = vhat_e - v_e of the state and (27)'s drift M*^-1 (tau - C* v)
+        + deltahat - a_d."""
+        vhat_e, deltahat = self.Estimates(context)
+        vtilde = vhat_e - self.VelocityError(context)
+        drift = self.NominalAcceleration(context) + deltahat - self.a_d.Eval(context)
+        return vtilde, drift
+
+
+def DeclareObserverInputs(system: LeafSystem, nominal: ReducedModel) -> ObserverInputs:
+    """Declares on `system` the observer's input ports q, v, v_d, a_d and tau, its
+    continuous state [vhat_e; deltahat] (2n) and its nominal terms cache."""
+    n = nominal.num_reduced()
+    q, v, v_d, a_d, tau = (
+        system.DeclareVectorInputPort(name, n)
+        for name in ("q", "v", "v_d", "a_d", "tau")
+    )
+    system.DeclareContinuousState(2 * n)
+    terms = DeclareNominalTermsCache(system, nominal, q, v)
+    return ObserverInputs(n, q, v, v_d, a_d, tau, terms)
 
 
 class FixedTimeDisturbanceObserver(LeafSystem):
@@ -38,8 +91,9 @@ class FixedTimeDisturbanceObserver(LeafSystem):
     controller -> plant -> observer -> controller has no algebraic loop. The paper
     starts from vhat_e(0) = v_e(0), deltahat(0) = 0: see `SetInitialEstimate`.
 
-    `ExactSlidingDisturbanceObserver` (systems.event_driven) integrates its
-    sliding phases exactly, given the true lumped disturbance.
+    `ExactSlidingDisturbanceObserver` (systems.event_driven) declares the same
+    inputs and state (`DeclareObserverInputs`) and integrates the sliding phases
+    exactly, given the true lumped disturbance.
 
     .. pydrake_system::
 
@@ -67,26 +121,20 @@ class FixedTimeDisturbanceObserver(LeafSystem):
         self._parameters = ValidatedArgument(
             "parameters", parameters, FixedTimeObserverParameters
         )
-        n = self._n = nominal.num_reduced()
-        self._q = self.DeclareVectorInputPort("q", n)
-        self._v = self.DeclareVectorInputPort("v", n)
-        self._v_d = self.DeclareVectorInputPort("v_d", n)
-        self._a_d = self.DeclareVectorInputPort("a_d", n)
-        self._tau = self.DeclareVectorInputPort("tau", n)
-        self.DeclareContinuousState(2 * n)
-        self._nominal_terms = DeclareNominalTermsCache(self, nominal, self._q, self._v)
-        depends_on = {self.xc_ticket()} | self._DeclareSources()
+        inputs = self._inputs = DeclareObserverInputs(self, nominal)
+        n = self._n = inputs.n
         self._vhat_e = self.DeclareVectorOutputPort(
-            "vhat_e", n, self._CalcVhatE, prerequisites_of_calc=depends_on
+            "vhat_e",
+            n,
+            lambda context, out: out.SetFromVector(inputs.Estimates(context)[0]),
+            prerequisites_of_calc={self.xc_ticket()},
         )
         self._deltahat = self.DeclareVectorOutputPort(
-            "deltahat", n, self._CalcDeltahat, prerequisites_of_calc=depends_on
+            "deltahat",
+            n,
+            lambda context, out: out.SetFromVector(inputs.Estimates(context)[1]),
+            prerequisites_of_calc={self.xc_ticket()},
         )
-
-    def _DeclareSources(self) -> set:
-        """Declares what else the estimates read, returning its tickets: nothing
-        here (the outputs are the state)."""
-        return set()
 
     def nominal(self) -> ReducedModel:
         return self._nominal
@@ -95,19 +143,19 @@ class FixedTimeDisturbanceObserver(LeafSystem):
         return self._parameters
 
     def get_q_input_port(self) -> InputPort:
-        return self._q
+        return self._inputs.q
 
     def get_v_input_port(self) -> InputPort:
-        return self._v
+        return self._inputs.v
 
     def get_v_d_input_port(self) -> InputPort:
-        return self._v_d
+        return self._inputs.v_d
 
     def get_a_d_input_port(self) -> InputPort:
-        return self._a_d
+        return self._inputs.a_d
 
     def get_tau_input_port(self) -> InputPort:
-        return self._tau
+        return self._inputs.tau
 
     def get_vhat_e_output_port(self) -> OutputPort:
         return self._vhat_e
@@ -121,33 +169,14 @@ class FixedTimeDisturbanceObserver(LeafSystem):
             ObserverEstimateVector(self._n, vhat_e=vhat_e, deltahat=deltahat)
         )
 
-    def _state(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        x = context.get_continuous_state_vector().value()
-        return x[: self._n], x[self._n :]
-
-    def _v_e(self, context: Context) -> np.ndarray:
-        return self._v.Eval(context) - self._v_d.Eval(context)
-
-    def _CalcVhatE(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._state(context)[0])
-
-    def _CalcDeltahat(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._state(context)[1])
-
     def CalcNominalAcceleration(self, context: Context) -> np.ndarray:
         """M*^-1 (tau - C* v) at `context`'s inputs."""
-        terms = self._nominal_terms.Eval(context)
-        return terms.Solve(self._tau.Eval(context) - terms.bias)
+        return self._inputs.NominalAcceleration(context)
 
     def CalcVelocityErrorAndDrift(self, context: Context):
         """vtilde = vhat_e - v_e of the state and (27)'s drift M*^-1 (tau - C* v)
         + deltahat - a_d."""
-        vhat_e, deltahat = self._state(context)
-        vtilde = vhat_e - self._v_e(context)
-        drift = (
-            self.CalcNominalAcceleration(context) + deltahat - self._a_d.Eval(context)
-        )
-        return vtilde, drift
+        return self._inputs.VelocityErrorAndDrift(context)
 
     def DoCalcTimeDerivatives(
         self, context: Context, derivatives: ContinuousState

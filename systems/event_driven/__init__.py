@@ -10,9 +10,10 @@ it exactly (the plant's acceleration map is an input), not controllers to deploy
   affine acceleration map.
 - filippov_solve.py: the closed loop's Filippov solution, plain functions.
 - arrival_modes.py: the fixed-time law's arrival and departure modes.
-- loop_events.py: the loop's modes and its observer events.
+- loop_events.py: the loop's modes and its motion on the observer's sliding set.
 - robust_loop.py: `EventDrivenRobustLoop`, the law (30) with both mode logics.
-- witnesses.py: `MakeEventWitnesses`, a mode logic's witness functions.
+- witnesses.py: `MakeEventWitnesses`, a mode logic's witness functions, and
+  `ModesSlot`, where a host keeps its modes.
 - isolation.py: `WitnessIsolationStepLimit`, a witness isolation as a bisection.
 
 Shared with the other systems: systems/last_value.py (`LastValue`, results

@@ -29,7 +29,7 @@ from systems.event_driven.integration import (
     ContextAccuracy,
     EventDrivenIntegration,
 )
-from systems.event_driven.witnesses import MakeEventWitnesses
+from systems.event_driven.witnesses import MakeEventWitnesses, ModesSlot
 from systems.fixed_time_laws import FixedTimePDParameters
 
 __all__ = [
@@ -255,8 +255,9 @@ class ArrivalModeLogic:
     and the per-step arrival check `CheckArrivals`.
 
     The loop declares `CheckArrivals` as a per-step event (after the
-    observer's). It passes what they read: the index of its abstract state `modes`
-    (an `EventDrivenLoopModes`: the observer's sliding set decides arrivals),
+    observer's). It passes what they read: where its modes are (`modes`, a
+    ModesSlot whose `part` is the ArrivalModes of an `EventDrivenLoopModes`: the
+    observer's sliding set decides arrivals),
     its cache entry `solution` (q_e, v_e and vdot at a context, a
     `FilippovSolution`) and its input port `a_d`; the bands follow from `pd`,
     `settings` and the context's accuracy (`ArrivalBands`).
@@ -276,13 +277,13 @@ class ArrivalModeLogic:
         n: int,
         pd: FixedTimePDParameters,
         settings: EventDrivenIntegration,
-        modes: int,
+        modes: ModesSlot,
         solution,
         a_d,
     ):
         self._pd = pd
         self._settings = settings
-        self._modes = modes
+        self._slot = modes
         self._solution = solution
         self._a_d = a_d
         guards = {
@@ -326,11 +327,11 @@ class ArrivalModeLogic:
     # The guards.
 
     def ErrorCrossingGuard(self, context, i: int) -> float:
-        modes = context.get_abstract_state(self._modes).get_value().arrival
+        modes = self._slot.Part(self._slot.At(context))
         return ErrorCrossingWitness(modes, self._solution.Eval(context).q_e, i)
 
     def VelocityErrorCrossingGuard(self, context, i: int) -> float:
-        modes = context.get_abstract_state(self._modes).get_value().arrival
+        modes = self._slot.Part(self._slot.At(context))
         return VelocityErrorCrossingWitness(modes, self._solution.Eval(context).v_e, i)
 
     def DepartureGuard(self, context, i: int) -> float:
@@ -341,15 +342,10 @@ class ArrivalModeLogic:
     # event's state (with the changes of the events handled before it).
 
     def _SetArrival(self, state, modes, arrival: ArrivalModes):
-        modes.arrival = arrival
-        state.get_mutable_abstract_state(self._modes).set_value(modes)
-        return EventStatus.Succeeded()
-
-    def _StateModes(self, state):
-        return state.get_abstract_state(self._modes).get_value().Copy()
+        return self._slot.Set(state, self._slot.WithPart(modes, arrival))
 
     def OnErrorCrossing(self, context, state, i: int):
-        modes = self._StateModes(state)
+        modes = self._slot.Get(state)
         arrives = modes.observer.sliding[i] and self.HasArrived(context, i)
         return self._SetArrival(
             state,
@@ -358,13 +354,13 @@ class ArrivalModeLogic:
         )
 
     def OnVelocityErrorCrossing(self, context, state, i: int):
-        modes = self._StateModes(state)
+        modes = self._slot.Get(state)
         return self._SetArrival(
             state, modes, VelocityErrorCrossingTransition(modes.arrival, i)
         )
 
     def OnDeparture(self, context, state, i: int):
-        modes = self._StateModes(state)
+        modes = self._slot.Get(state)
         return self._SetArrival(
             state,
             modes,
@@ -374,7 +370,7 @@ class ArrivalModeLogic:
     def CheckArrivals(self, context, state):
         """Per-step update: the coordinates of the law whose observer coordinate
         slides and whose errors are within the arrival bands have arrived."""
-        modes = context.get_abstract_state(self._modes).get_value()
+        modes = self._slot.At(context)
         arriving = [
             i
             for i in ArrivalCandidates(modes.arrival, modes.observer.sliding)

@@ -5,18 +5,24 @@ disturbance is known."""
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
-    BasicVector,
     Context,
     ContinuousState,
+    InputPort,
+    LeafSystem,
+    OutputPort,
     ValueProducer,
 )
 
-from systems.disturbance_observer import FixedTimeDisturbanceObserver
+from systems.arguments import ObserverEstimateVector, ValidatedArgument
+from systems.disturbance_observer import DeclareObserverInputs
 from systems.event_driven.integration import (
     EventDrivenIntegration,
     ValidatedIntegration,
 )
-from systems.event_driven.observer_events import ObserverModeLogic, ObserverModesSlot
+from systems.event_driven.observer_events import (
+    GivenDisturbanceMotion,
+    ObserverModeLogic,
+)
 from systems.event_driven.observer_modes import (
     ActiveObserverEvents,
     CalcFreeObserverRates,
@@ -24,15 +30,17 @@ from systems.event_driven.observer_modes import (
     ObserverEvent,
     ObserverModes,
 )
+from systems.event_driven.witnesses import ModesSlot
 from systems.fixed_time_laws import FixedTimeObserverParameters
-from systems.reduced_model import ReducedModel
+from systems.reduced_model import ReducedModel, RequireReducedModel
 
 __all__ = ["ExactSlidingDisturbanceObserver"]
 
 
-class ExactSlidingDisturbanceObserver(FixedTimeDisturbanceObserver):
-    """`FixedTimeDisturbanceObserver` whose sliding phases are integrated exactly
-    instead of letting the integrator chatter (systems.event_driven.observer_modes).
+class ExactSlidingDisturbanceObserver(LeafSystem):
+    """The observer of `FixedTimeDisturbanceObserver` (the same inputs and state,
+    `DeclareObserverInputs`) with its sliding phases integrated exactly instead
+    of letting the integrator chatter (systems.event_driven.observer_modes).
     It takes the true lumped disturbance and its rate as inputs ``delta``,
     ``delta_rate`` (known in an open-loop test or estimation problem) and, while
     a coordinate slides, outputs the Filippov values vhat_e,i = v_e,i,
@@ -67,75 +75,126 @@ class ExactSlidingDisturbanceObserver(FixedTimeDisturbanceObserver):
         parameters: FixedTimeObserverParameters,
         integration: EventDrivenIntegration | None = None,
     ):
-        # Read by _DeclareSources, which the base constructor calls.
+        super().__init__()
+        self.set_name("fixed_time_disturbance_observer")
+        self._nominal = RequireReducedModel("nominal", nominal)
+        self._parameters = ValidatedArgument(
+            "parameters", parameters, FixedTimeObserverParameters
+        )
         self._settings = ValidatedIntegration(integration)
-        super().__init__(nominal=nominal, parameters=parameters)
-        self._sliding = self.DeclareVectorOutputPort(
+        inputs = self._inputs = DeclareObserverInputs(self, nominal)
+        n = self._n = inputs.n
+        depends_on = self._DeclareModes(n)
+        self._vhat_e = self.DeclareVectorOutputPort(
+            "vhat_e", n, self._CalcVhatE, prerequisites_of_calc=depends_on
+        )
+        self._deltahat = self.DeclareVectorOutputPort(
+            "deltahat", n, self._CalcDeltahat, prerequisites_of_calc=depends_on
+        )
+        self.DeclareVectorOutputPort(
             "sliding",
-            self._n,
+            n,
             lambda context, out: out.SetFromVector(
                 self.GetModes(context).sliding.astype(float)
             ),
             prerequisites_of_calc={self.abstract_state_ticket(self._modes)},
         )
 
-    def _DeclareSources(self) -> set:
-        """The true delta and its rate, the modes and the observer's events."""
-        n = self._n
+    def _DeclareModes(self, n: int) -> set:
+        """The true delta and its rate, the modes and the observer's events;
+        returns the tickets of what the outputs read."""
         self._delta = self.DeclareVectorInputPort("delta", n)
-        self._delta_rate = self.DeclareVectorInputPort("delta_rate", n)
+        delta_rate = self.DeclareVectorInputPort("delta_rate", n)
         self._modes = self.DeclareAbstractState(
             AbstractValue.Make(ObserverModes.AllFree(n))
         )
         depends_on = {
+            self.xc_ticket(),
             self.abstract_state_ticket(self._modes),
-            self._v.ticket(),
-            self._v_d.ticket(),
+            self._inputs.v.ticket(),
+            self._inputs.v_d.ticket(),
             self._delta.ticket(),
         }
-        self._errors = self.DeclareCacheEntry(
+        errors = self.DeclareCacheEntry(
             "observer errors (state, not outputs)",
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(None), calc=self._CalcErrors
             ),
-            prerequisites_of_calc={self.xc_ticket()} | depends_on,
+            prerequisites_of_calc=depends_on,
         )
         self._mode_logic = ObserverModeLogic(
             self,
             n=n,
             parameters=self._parameters,
             settings=self._settings,
-            modes=ObserverModesSlot(int(self._modes)),
-            errors=self._errors,
-            delta_rate=self._delta_rate,
+            modes=ModesSlot(int(self._modes)),
+            errors=errors,
+            motion=GivenDisturbanceMotion(self._parameters, self._settings, delta_rate),
             name="observer ",
         )
         self.DeclareInitializationUnrestrictedUpdateEvent(self._mode_logic.Initialize)
         return depends_on
+
+    def nominal(self) -> ReducedModel:
+        return self._nominal
+
+    def parameters(self) -> FixedTimeObserverParameters:
+        return self._parameters
+
+    def get_q_input_port(self) -> InputPort:
+        return self._inputs.q
+
+    def get_v_input_port(self) -> InputPort:
+        return self._inputs.v
+
+    def get_v_d_input_port(self) -> InputPort:
+        return self._inputs.v_d
+
+    def get_a_d_input_port(self) -> InputPort:
+        return self._inputs.a_d
+
+    def get_tau_input_port(self) -> InputPort:
+        return self._inputs.tau
+
+    def get_vhat_e_output_port(self) -> OutputPort:
+        return self._vhat_e
+
+    def get_deltahat_output_port(self) -> OutputPort:
+        return self._deltahat
+
+    def SetInitialEstimate(self, context: Context, *, vhat_e, deltahat) -> None:
+        """Sets the observer state [vhat_e; deltahat] in `context` (this system's);
+        the modes follow from it when the simulation initializes."""
+        context.SetContinuousState(
+            ObserverEstimateVector(self._n, vhat_e=vhat_e, deltahat=deltahat)
+        )
 
     def GetModes(self, context: Context) -> ObserverModes:
         """The per-coordinate modes."""
         return context.get_abstract_state(self._modes).get_value()
 
     def _CalcErrors(self, context: Context, value: AbstractValue) -> None:
-        vhat_e, deltahat = self._state(context)
-        v_e, delta = self._v_e(context), self._delta.Eval(context)
+        vhat_e, deltahat = self._inputs.Estimates(context)
+        v_e = self._inputs.VelocityError(context)
+        delta = self._delta.Eval(context)
         value.set_value(ObserverErrors(vhat_e - v_e, deltahat - delta, v_e, delta))
 
-    def _CalcVhatE(self, context: Context, output: BasicVector) -> None:
-        vhat_e = self._state(context)[0]
+    def _CalcVhatE(self, context: Context, output) -> None:
+        vhat_e = self._inputs.Estimates(context)[0]
         sliding = self.GetModes(context).sliding
-        output.SetFromVector(np.where(sliding, self._v_e(context), vhat_e))
+        output.SetFromVector(
+            np.where(sliding, self._inputs.VelocityError(context), vhat_e)
+        )
 
-    def _CalcDeltahat(self, context: Context, output: BasicVector) -> None:
-        deltahat = self._state(context)[1]
+    def _CalcDeltahat(self, context: Context, output) -> None:
+        deltahat = self._inputs.Estimates(context)[1]
         sliding = self.GetModes(context).sliding
         output.SetFromVector(np.where(sliding, self._delta.Eval(context), deltahat))
 
     def DoCalcTimeDerivatives(
         self, context: Context, derivatives: ContinuousState
     ) -> None:
-        vtilde, drift = self.CalcVelocityErrorAndDrift(context)
+        vtilde, drift = self._inputs.VelocityErrorAndDrift(context)
         modes = self.GetModes(context)
         vhat_rate, deltahat_rate = CalcFreeObserverRates(
             self._parameters, vtilde, modes.sign, drift

@@ -1,13 +1,14 @@
-"""The event-driven loop's modes and its observer events: where the observer's
-transitions (observer_events.py) meet the closed loop, whose lumped disturbance
-depends on deltahat through the torque (filippov_solve.py) and whose law's
-arrivals follow the observer's sliding (arrival_modes.py)."""
+"""The event-driven loop's modes and its motion on the observer's sliding set
+(`LoopSlidingMotion`): where the observer's transitions (observer_events.py)
+meet the closed loop, whose lumped disturbance depends on deltahat through the
+torque (filippov_solve.py) and whose law's arrivals follow the observer's
+sliding (arrival_modes.py)."""
 
 import dataclasses
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, EventStatus, InputPort, LeafSystem, State
+from pydrake.systems.framework import Context, InputPort, LeafSystem, State
 
 from systems.event_driven import arrival_modes, observer_modes
 from systems.event_driven.filippov_solve import (
@@ -21,13 +22,14 @@ from systems.event_driven.filippov_solve import (
     LoopState,
     SolveAt,
 )
-from systems.event_driven.integration import ContextAccuracy
-from systems.event_driven.observer_events import ObserverModeLogic
+from systems.event_driven.integration import ContextAccuracy, EventDrivenIntegration
+from systems.event_driven.observer_events import SlidingEntry
 from systems.event_driven.observer_modes import (
     ApplyTransition,
     CanSlide,
     ExitTransition,
     InitialObserverModes,
+    ObserverErrors,
     OnSlidingSet,
     SlidingRateLimit,
 )
@@ -35,6 +37,7 @@ from systems.event_driven.plant_acceleration_model import (
     AffineAcceleration,
     AffineAccelerationRate,
 )
+from systems.fixed_time_laws import FixedTimeObserverParameters
 from systems.nominal_terms import EvalFiniteInput
 from systems.ports import DeclareTrackingInputs
 
@@ -42,7 +45,7 @@ __all__ = [
     "EventDrivenLoopModes",
     "ActiveLoopEvents",
     "LoopReadings",
-    "LoopObserverModeLogic",
+    "LoopSlidingMotion",
 ]
 
 
@@ -156,85 +159,108 @@ class LoopReadings:
                                      delta_rate)  # fmt: skip
 
 
-class LoopObserverModeLogic(ObserverModeLogic):
-    """`ObserverModeLogic` on the loop: a coordinate may slide when the
-    equivalent sgn is admissible on the motion WITH it sliding (delta depends on
-    deltahat through tau_c), its entries and exits change the law's arrival
-    modes, and every transition ends the sliding of the coordinates it made
-    inadmissible (`LeaveInadmissible`). `readings`, the loop's cache
-    entry `solution`, its `arrival` logic and the index `loop_modes` of its
-    EventDrivenLoopModes are what the handlers read; the other arguments are
-    ObserverModeLogic's."""
+class LoopSlidingMotion:
+    """The motion on the sliding set of the loop, for `ObserverModeLogic`: a
+    coordinate may slide when the equivalent sgn is admissible on the motion
+    WITH it sliding (delta depends on deltahat through tau_c), its entries and
+    exits change the law's arrival modes (its `arrival` logic), and every
+    transition ends the sliding of the coordinates it made inadmissible
+    (`LeaveInadmissible`). It reads the loop's inputs and state through
+    `readings` and d delta / dt along the flow from the loop's cache entry
+    `delta_rate`; the modes are the loop's `EventDrivenLoopModes`."""
 
     def __init__(
         self,
-        system: LeafSystem,
         *,
+        parameters: FixedTimeObserverParameters,
+        settings: EventDrivenIntegration,
         readings: LoopReadings,
-        solution,
+        delta_rate,
         arrival: arrival_modes.ArrivalModeLogic,
-        loop_modes: int,
-        **observer_logic,
     ):
-        super().__init__(system, **observer_logic)
+        self._parameters = parameters
+        self._settings = settings
         self._readings = readings
-        self._solution = solution
+        self.delta_rate = delta_rate
         self._arrival = arrival
-        self._loop_modes = loop_modes
 
-    def _LoopModes(self, state: State) -> EventDrivenLoopModes:
-        """A copy of the loop's modes in an event's `state`."""
-        return state.get_abstract_state(self._loop_modes).get_value().Copy()
-
-    def _SetLoopModes(self, state: State, modes: EventDrivenLoopModes):
-        state.get_mutable_abstract_state(self._loop_modes).set_value(modes)
-        return EventStatus.Succeeded()
-
-    def Exit(self, context: Context, state: State, i: int):
-        modes = self._LoopModes(state)
-        delta_rate = self._delta_rate.Eval(context)
-        result = ExitTransition(modes.observer, i, delta_rate=delta_rate)
-        modes.arrival = arrival_modes.ObserverExitArrivalTransition(modes.arrival, i)
-        modes.observer = ApplyTransition(state, i, result, self._solution.Eval(context))
-        self.LeaveInadmissible(context, state, modes)
-        return self._SetLoopModes(state, modes)
-
-    def EndOfFree(self, transition, context: Context, state: State, i: int):
-        """A crossing or an approach of free observer coordinate i."""
-        modes = self._LoopModes(state)
-        errors = self._errors.Eval(context)
+    def Entry(
+        self,
+        context: Context,
+        modes: EventDrivenLoopModes,
+        errors: ObserverErrors,
+        i: int,
+    ) -> SlidingEntry:
+        """The `SlidingEntry` of free coordinate i in `modes`."""
         vtilde, deltatilde = errors.vtilde, errors.deltatilde
         accuracy = ContextAccuracy(context)
         p, settings = self._parameters, self._settings
         on_set = OnSlidingSet(p, settings, vtilde, deltatilde, i, accuracy=accuracy)
-        can_slide, leave_sign = on_set, None
-        if on_set:
-            # Admissible with the rate of delta_i on the sliding motion, not
-            # the free one: deltahat_i' changes from -sigma_i mu2 / 2 to the
-            # equivalent value, and delta depends on deltahat through tau_c.
-            rate = np.zeros(len(vtilde))
-            rate[i], on_set_solution = self._readings.SlidingRate(context, modes, i)
-            can_slide = CanSlide(p, settings, vtilde, deltatilde, rate, i,
-                                 accuracy=accuracy)  # fmt: skip
-            if not can_slide:
-                # On the sliding set where the equivalent sgn is not admissible
-                # (the observer's condition fails): the exact solution touches
-                # the set and leaves it at once, to the side -sgn(d delta_i / dt).
-                leave_sign = -np.sign(rate[i])
-        result = transition(modes.observer, i, vtilde=vtilde, deltatilde=deltatilde,
-                            can_slide=can_slide, leave_sign=leave_sign)  # fmt: skip
-        if leave_sign is not None:
-            modes.observer = ApplyTransition(state, i, result, on_set_solution)
-        else:
-            solution = self._solution.Eval(context)
-            modes.observer = ApplyTransition(state, i, result, solution)
-            if result.reset_to_sliding_set:  # coordinate i slides
+        if not on_set:
+            return SlidingEntry(False, None, errors)
+        # Admissible with the rate of delta_i on the sliding motion, not the
+        # free one: deltahat_i' changes from -sigma_i mu2 / 2 to the equivalent
+        # value, and delta depends on deltahat through tau_c.
+        rate = np.zeros(len(vtilde))
+        rate[i], on_set_solution = self._readings.SlidingRate(context, modes, i)
+        if CanSlide(p, settings, vtilde, deltatilde, rate, i, accuracy=accuracy):
+            return SlidingEntry(True, None, errors)
+        # On the sliding set where the equivalent sgn is not admissible (the
+        # observer's condition fails): the exact solution touches the set and
+        # leaves it at once, to the side -sgn(d delta_i / dt).
+        return SlidingEntry(False, -np.sign(rate[i]), on_set_solution)
+
+    def InitialRate(self, context: Context, errors: ObserverErrors) -> np.ndarray:
+        """The rate of delta on the sliding motion of the coordinates on the
+        sliding set."""
+        n = len(errors.vtilde)
+        modes = EventDrivenLoopModes.Initial(n)
+        modes.observer = InitialObserverModes(
+            self._parameters, errors.vtilde, errors.deltatilde, np.zeros(n)
+        )
+        readings = self._readings
+        return readings.DeltaRate(context, modes, readings.Solve(context, modes))
+
+    def AfterEntry(
+        self, context: Context, state: State, modes: EventDrivenLoopModes, i: int
+    ) -> EventDrivenLoopModes:
+        """Observer coordinate i started sliding: it may have arrived, and the
+        entry changes the other sliding coordinates' rates."""
+        modes.arrival = arrival_modes.ObserverEntryArrivalTransition(
+            modes.arrival, i, within_bands=self._arrival.HasArrived(context, i)
+        )
+        self.LeaveInadmissible(context, state, modes)
+        return modes
+
+    def AfterExit(
+        self, context: Context, state: State, modes: EventDrivenLoopModes, i: int
+    ) -> EventDrivenLoopModes:
+        """Observer coordinate i stopped sliding: an arrived coordinate departs,
+        and the exit changes the other sliding coordinates' rates."""
+        modes.arrival = arrival_modes.ObserverExitArrivalTransition(modes.arrival, i)
+        self.LeaveInadmissible(context, state, modes)
+        return modes
+
+    def AfterInitialize(
+        self, context: Context, state: State, observer: observer_modes.ObserverModes
+    ) -> EventDrivenLoopModes:
+        """The loop's modes at the start, with the observer's `observer`: the
+        error signs as the errors are, the sliding coordinates within the bands
+        arrived."""
+        n = len(observer.sliding)
+        modes = EventDrivenLoopModes.Initial(n)
+        modes.observer = observer
+        arrival = self._arrival
+        for i in range(n):
+            modes.arrival = arrival_modes.SyncErrorSigns(
+                modes.arrival, i, **arrival.ErrorSignInputs(context, i)
+            )
+            if modes.observer.sliding[i]:
                 modes.arrival = arrival_modes.ObserverEntryArrivalTransition(
-                    modes.arrival, i, within_bands=self._arrival.HasArrived(context, i)
+                    modes.arrival, i, within_bands=arrival.HasArrived(context, i)
                 )
-                # The entry changes the other sliding coordinates' rates.
-                self.LeaveInadmissible(context, state, modes)
-        return self._SetLoopModes(state, modes)
+        self.LeaveInadmissible(context, state, modes)
+        return modes
 
     def LeaveInadmissible(
         self, context: Context, state: State, modes: EventDrivenLoopModes
@@ -260,26 +286,3 @@ class LoopObserverModeLogic(ObserverModeLogic):
             )
             modes.observer = ApplyTransition(state, j, result, solution)
             x = state.get_continuous_state().get_vector().value()
-
-    def Initialize(self, context: Context, state: State):
-        errors = self._errors.Eval(context)
-        n = len(errors.vtilde)
-        modes = EventDrivenLoopModes.Initial(n)
-        # The rate on the sliding motion of the coordinates on the sliding set.
-        modes.observer = InitialObserverModes(
-            self._parameters, errors.vtilde, errors.deltatilde, np.zeros(n)
-        )
-        readings = self._readings
-        rate = readings.DeltaRate(context, modes, readings.Solve(context, modes))
-        modes.observer = self.InitialModes(context, state, rate)
-        arrival = self._arrival
-        for i in range(n):
-            modes.arrival = arrival_modes.SyncErrorSigns(
-                modes.arrival, i, **arrival.ErrorSignInputs(context, i)
-            )
-            if modes.observer.sliding[i]:
-                modes.arrival = arrival_modes.ObserverEntryArrivalTransition(
-                    modes.arrival, i, within_bands=arrival.HasArrived(context, i)
-                )
-        self.LeaveInadmissible(context, state, modes)
-        return self._SetLoopModes(state, modes)

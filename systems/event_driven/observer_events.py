@@ -1,7 +1,9 @@
 """`ObserverModeLogic`: the observer's witness functions and events
 (observer_modes.py) declared on a host LeafSystem, and the host side of their
 transitions (apply, reset to the sliding set, initialize), written once for
-`ExactSlidingDisturbanceObserver` and `EventDrivenRobustLoop`."""
+`ExactSlidingDisturbanceObserver` and `EventDrivenRobustLoop`. What differs
+between the hosts, the motion on the sliding set, is the `motion` a host passes:
+`GivenDisturbanceMotion` here, `LoopSlidingMotion` (loop_events.py) on the loop."""
 
 import dataclasses
 
@@ -26,26 +28,66 @@ from systems.event_driven.observer_modes import (
     ExitWitness,
     HandledAtThisStepStart,
     InitialObserverModes,
+    ObserverErrors,
     ObserverEvent,
     ObserverModes,
     ResetToSlidingSet,
 )
-from systems.event_driven.witnesses import MakeEventWitnesses
+from systems.event_driven.witnesses import MakeEventWitnesses, ModesSlot
 from systems.fixed_time_laws import FixedTimeObserverParameters
 
-__all__ = ["ObserverModesSlot", "ObserverModeLogic"]
+__all__ = ["SlidingEntry", "GivenDisturbanceMotion", "ObserverModeLogic"]
 
 
 @dataclasses.dataclass(frozen=True)
-class ObserverModesSlot:
-    """Where a host keeps its ObserverModes: its abstract state `index`, or the
-    field `part` of the value there (the loop keeps them with its law's)."""
+class SlidingEntry:
+    """The values that decide how free coordinate i's mode ends at a crossing or
+    an approach (`CrossingTransition`, `ApproachTransition`): whether it may
+    slide (`can_slide`), the side it leaves the sliding set to at once where it
+    is on the set but may not slide (`leave_sign`, None otherwise), and the
+    sliding-set values (v_e, delta) its state is reset to (`values`)."""
 
-    index: int
-    part: str | None = None
+    can_slide: bool
+    leave_sign: float | None
+    values: object
 
-    def Of(self, value) -> ObserverModes:
-        return value if self.part is None else getattr(value, self.part)
+
+class GivenDisturbanceMotion:
+    """The motion on the sliding set of an observer given the true lumped
+    disturbance and its rate (input port `delta_rate`): delta does not depend on
+    the observer, so a coordinate may slide where `CanSlide` with `delta_rate`,
+    and a transition changes no other mode."""
+
+    def __init__(
+        self,
+        parameters: FixedTimeObserverParameters,
+        settings: EventDrivenIntegration,
+        delta_rate,
+    ):
+        self._parameters = parameters
+        self._settings = settings
+        self.delta_rate = delta_rate
+
+    def Entry(
+        self, context: Context, modes, errors: ObserverErrors, i: int
+    ) -> SlidingEntry:
+        can_slide = CanSlide(
+            self._parameters, self._settings, errors.vtilde, errors.deltatilde,
+            self.delta_rate.Eval(context), i, accuracy=ContextAccuracy(context),
+        )  # fmt: skip
+        return SlidingEntry(can_slide, None, errors)
+
+    def InitialRate(self, context: Context, errors: ObserverErrors) -> np.ndarray:
+        return self.delta_rate.Eval(context)
+
+    def AfterEntry(self, context: Context, state: State, modes, i: int):
+        return modes
+
+    def AfterExit(self, context: Context, state: State, modes, i: int):
+        return modes
+
+    def AfterInitialize(self, context: Context, state: State, observer):
+        return observer
 
 
 class ObserverModeLogic:
@@ -55,12 +97,14 @@ class ObserverModeLogic:
     (`MissedCrossings`).
 
     The host passes what the guards and handlers read: where its modes are
-    (`modes`, an ObserverModesSlot), its cache entry `errors` (ObserverErrors at
-    a context) and `delta_rate` (an input port or cache entry: d delta / dt, for
-    the exit guard); `name` prefixes its witnesses' names. The transitions are
-    applied as the standalone observer
-    does, sliding when `CanSlide` with `delta_rate`; a host whose delta depends
-    on deltahat (the loop) overrides `EndOfFree`, `Exit` and `Initialize`."""
+    (`modes`, a ModesSlot whose `part` is the ObserverModes), its cache entry
+    `errors` (ObserverErrors at a context) and the `motion` on the sliding set,
+    which gives the values a handler's decision needs: `delta_rate` (an input
+    port or cache entry: d delta / dt along the flow, for the exit), the
+    `SlidingEntry` of an end of free mode (`Entry`) and the rate at the start
+    (`InitialRate`); and the changes a transition brings to the host's other
+    modes (`AfterEntry`, `AfterExit`, `AfterInitialize`). `name` prefixes its
+    witnesses' names."""
 
     def __init__(
         self,
@@ -69,16 +113,16 @@ class ObserverModeLogic:
         n: int,
         parameters: FixedTimeObserverParameters,
         settings: EventDrivenIntegration,
-        modes: ObserverModesSlot,
+        modes: ModesSlot,
         errors,
-        delta_rate,
+        motion,
         name: str,
     ):
         self._parameters = parameters
         self._settings = settings
         self._slot = modes
         self._errors = errors
-        self._delta_rate = delta_rate
+        self._motion = motion
         guards = {
             ObserverEvent.CROSSING: self.CrossingGuard,
             ObserverEvent.APPROACH: self.ApproachGuard,
@@ -101,12 +145,7 @@ class ObserverModeLogic:
 
     def Modes(self, context: Context) -> ObserverModes:
         """The ObserverModes in force at `context`."""
-        return self._slot.Of(context.get_abstract_state(self._slot.index).get_value())
-
-    def StateModes(self, state: State) -> ObserverModes:
-        """The ObserverModes of an event's `state` (with the changes of the
-        events handled before it)."""
-        return self._slot.Of(state.get_abstract_state(self._slot.index).get_value())
+        return self._slot.Part(self._slot.At(context))
 
     # The guards.
 
@@ -126,7 +165,7 @@ class ObserverModeLogic:
         )
 
     def ExitGuard(self, context: Context, i: int) -> float:
-        return ExitWitness(self._parameters, self._delta_rate.Eval(context), i)
+        return ExitWitness(self._parameters, self._motion.delta_rate.Eval(context), i)
 
     # The handlers.
 
@@ -139,7 +178,8 @@ class ObserverModeLogic:
     def _OnEndOfFree(self, transition, context: Context, state: State, i: int):
         # A witness event of a coordinate that the per-step check (run by Drake
         # before the witnessed events) already ended at this step start.
-        if HandledAtThisStepStart(self.Modes(context), self.StateModes(state), i):
+        state_modes = self._slot.Part(self._slot.Get(state))
+        if HandledAtThisStepStart(self.Modes(context), state_modes, i):
             return EventStatus.Succeeded()
         return self.EndOfFree(transition, context, state, i)
 
@@ -172,38 +212,38 @@ class ObserverModeLogic:
             self.EndOfFree(CrossingTransition, context, state, i)
         return EventStatus.Succeeded() if missed else EventStatus.DidNothing()
 
-    # The host side of the transitions (the standalone observer's).
-
-    def SetModes(self, state: State, modes: ObserverModes):
-        """Stores `modes` in an event's `state` (a host whose modes are a part of
-        its abstract state overrides the handlers that call it)."""
-        state.get_mutable_abstract_state(self._slot.index).set_value(modes)
-        return EventStatus.Succeeded()
+    # The host side of the transitions.
 
     def EndOfFree(self, transition, context: Context, state: State, i: int):
         """A crossing or an approach of free coordinate i (`transition`:
-        `CrossingTransition` or `ApproachTransition`): slides if it can."""
+        `CrossingTransition` or `ApproachTransition`): slides if it can
+        (the motion's `SlidingEntry`)."""
+        modes = self._slot.Get(state)
         errors = self._errors.Eval(context)
-        can_slide = CanSlide(
-            self._parameters, self._settings, errors.vtilde, errors.deltatilde,
-            self._delta_rate.Eval(context), i, accuracy=ContextAccuracy(context),
-        )  # fmt: skip
+        entry = self._motion.Entry(context, modes, errors, i)
         result = transition(
-            self.StateModes(state),
+            self._slot.Part(modes),
             i,
             vtilde=errors.vtilde,
             deltatilde=errors.deltatilde,
-            can_slide=can_slide,
+            can_slide=entry.can_slide,
+            leave_sign=entry.leave_sign,
         )
-        return self.SetModes(state, ApplyTransition(state, i, result, errors))
+        observer = ApplyTransition(state, i, result, entry.values)
+        modes = self._slot.WithPart(modes, observer)
+        if entry.leave_sign is None and result.reset_to_sliding_set:
+            # Coordinate i slides.
+            modes = self._motion.AfterEntry(context, state, modes, i)
+        return self._slot.Set(state, modes)
 
     def Exit(self, context: Context, state: State, i: int):
         """Sliding coordinate i's equivalent sgn left [-1, 1] (`ExitTransition`)."""
-        delta_rate = self._delta_rate.Eval(context)
-        result = ExitTransition(self.StateModes(state), i, delta_rate=delta_rate)
-        return self.SetModes(
-            state, ApplyTransition(state, i, result, self._errors.Eval(context))
-        )
+        modes = self._slot.Get(state)
+        delta_rate = self._motion.delta_rate.Eval(context)
+        result = ExitTransition(self._slot.Part(modes), i, delta_rate=delta_rate)
+        observer = ApplyTransition(state, i, result, self._errors.Eval(context))
+        modes = self._slot.WithPart(modes, observer)
+        return self._slot.Set(state, self._motion.AfterExit(context, state, modes, i))
 
     def InitialModes(self, context: Context, state: State, delta_rate) -> ObserverModes:
         """`InitialObserverModes` at `context` with `delta_rate` (the rate of delta
@@ -219,5 +259,8 @@ class ObserverModeLogic:
 
     def Initialize(self, context: Context, state: State):
         """The initialization event's handler: the modes the state starts in."""
-        modes = self.InitialModes(context, state, self._delta_rate.Eval(context))
-        return self.SetModes(state, modes)
+        rate = self._motion.InitialRate(context, self._errors.Eval(context))
+        observer = self.InitialModes(context, state, rate)
+        return self._slot.Set(
+            state, self._motion.AfterInitialize(context, state, observer)
+        )

@@ -56,11 +56,12 @@ from systems.event_driven.integration import (
 from systems.event_driven.loop_events import (
     ActiveLoopEvents,
     EventDrivenLoopModes,
-    LoopObserverModeLogic,
     LoopReadings,
+    LoopSlidingMotion,
 )
-from systems.event_driven.observer_events import ObserverModesSlot
+from systems.event_driven.observer_events import ObserverModeLogic
 from systems.event_driven.observer_modes import ObserverErrors, ObserverEvent
+from systems.event_driven.witnesses import ModesSlot
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 from systems.last_value import LastValue
 from systems.reduced_model import ReducedModel
@@ -192,15 +193,19 @@ class EventDrivenRobustLoop(LeafSystem):
         initialization event, which sets the modes the state starts in."""
         modes = int(self._modes)
         self._arrival_logic = ArrivalModeLogic(
-            self, n=n, pd=self._pd, settings=self._settings, modes=modes,
-            solution=self._solution, a_d=self._readings.a_d,
+            self, n=n, pd=self._pd, settings=self._settings,
+            modes=ModesSlot(modes, "arrival"), solution=self._solution,
+            a_d=self._readings.a_d,
         )  # fmt: skip
-        self._observer_logic = LoopObserverModeLogic(
-            self, readings=self._readings, solution=self._solution,
-            arrival=self._arrival_logic, loop_modes=modes, n=n,
+        motion = LoopSlidingMotion(
             parameters=self._observer, settings=self._settings,
-            modes=ObserverModesSlot(modes, "observer"), errors=self._errors,
-            delta_rate=self._rate, name="",
+            readings=self._readings, delta_rate=self._rate,
+            arrival=self._arrival_logic,
+        )  # fmt: skip
+        self._observer_logic = ObserverModeLogic(
+            self, n=n, parameters=self._observer, settings=self._settings,
+            modes=ModesSlot(modes, "observer"), errors=self._errors, motion=motion,
+            name="",
         )  # fmt: skip
         self.DeclarePerStepUnrestrictedUpdateEvent(self._arrival_logic.CheckArrivals)
         self.DeclareInitializationUnrestrictedUpdateEvent(
