@@ -31,6 +31,8 @@ from systems.event_driven.integration import (
     MAX_ARRIVAL_POSITION_BAND,
     EventDrivenIntegration,
 )
+from systems.event_driven.loop_events import EventDrivenLoopModes
+from systems.event_driven.observer_events import GivenDisturbanceMotion
 from systems.event_driven.observer_modes import (
     ActiveObserverEvents,
     ApproachTransition,
@@ -38,9 +40,11 @@ from systems.event_driven.observer_modes import (
     CrossingWitness,
     ExitTransition,
     HandledAtThisStepStart,
+    ObserverErrors,
     ObserverEvent,
     ObserverModes,
 )
+from systems.event_driven.witnesses import ModesSlot
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 from systems.reduced_dynamics import ReducedDynamics
 
@@ -213,3 +217,45 @@ def test_standalone_observer_lists_its_active_events():
         (ObserverEvent.APPROACH, 2),
     ]
     assert len(dut.DoGetWitnessFunctions(context)) == 5
+
+
+def test_modes_slot_reads_and_writes_the_whole_modes_and_their_part():
+    dut = ExactSlidingDisturbanceObserver(
+        nominal=ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF),
+        parameters=FixedTimeObserverParameters(),
+    )
+    context = dut.CreateDefaultContext()
+    whole = ModesSlot(0)
+    modes = whole.Get(context.get_state())
+    assert modes is not whole.At(context)  # a copy to change
+    modes.sliding[1] = True
+    assert not whole.At(context).sliding[1]
+    whole.Set(context.get_mutable_state(), modes)
+    np.testing.assert_array_equal(dut.GetModes(context).sliding, [False, True, False])
+    assert whole.Part(modes) is modes and whole.WithPart(modes, None) is None
+    loop_modes = EventDrivenLoopModes.Initial(2)
+    observer = ModesSlot(0, "observer")
+    assert observer.Part(loop_modes) is loop_modes.observer
+    new = _observer_modes(sliding=(True, False))
+    assert observer.WithPart(loop_modes, new).observer is new
+
+
+def test_given_disturbance_motion_slides_where_the_given_rate_is_admissible():
+    parameters = FixedTimeObserverParameters()
+    observer = ExactSlidingDisturbanceObserver(
+        nominal=ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF), parameters=parameters
+    )
+    context = observer.CreateDefaultContext()
+    context.SetAccuracy(1e-6)
+    limit = 0.5 * parameters.mu2
+    rate = np.array([0.5 * limit, 2.0 * limit, 0.0])
+    rate_port = observer.GetInputPort("delta_rate")
+    rate_port.FixValue(context, rate)
+    dut = GivenDisturbanceMotion(parameters, EventDrivenIntegration(), rate_port)
+    zero = np.zeros(3)
+    errors = ObserverErrors(zero, zero, np.ones(3), np.ones(3))
+    admissible, inadmissible = (dut.Entry(context, None, errors, i) for i in (0, 1))
+    assert admissible.can_slide and not inadmissible.can_slide
+    assert admissible.leave_sign is None and inadmissible.leave_sign is None
+    assert admissible.values is errors
+    np.testing.assert_array_equal(dut.InitialRate(context, errors), rate)

@@ -13,10 +13,8 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, State
 from systems.event_driven import arrival_modes, observer_modes
 from systems.event_driven.filippov_solve import (
     CalcDeltaRate,
-    CalcObserverCondition,
     CalcSlidingRate,
     ClosedLoopLaw,
-    FilippovSolution,
     FlowInputs,
     LoopInputs,
     LoopState,
@@ -37,7 +35,6 @@ from systems.event_driven.plant_acceleration_model import (
     AffineAcceleration,
     AffineAccelerationRate,
 )
-from systems.fixed_time_laws import FixedTimeObserverParameters
 from systems.nominal_terms import EvalFiniteInput
 from systems.ports import DeclareTrackingInputs
 
@@ -87,12 +84,10 @@ def ActiveLoopEvents(
 
 @dataclasses.dataclass
 class LoopReadings:
-    """The loop's input ports and state read at a context as the values the
-    Filippov solve takes, and the solve (filippov_solve.py, with `law`) at them
-    (at the context's observer state, or at `x`, an event's)."""
+    """The loop's input ports, and its input ports and state read at a context
+    as the values the Filippov solve (filippov_solve.py) takes."""
 
     system: LeafSystem
-    law: ClosedLoopLaw
     q: InputPort
     v: InputPort
     q_d: InputPort
@@ -103,7 +98,7 @@ class LoopReadings:
     model_rate: InputPort
 
     @staticmethod
-    def Declare(system: LeafSystem, law: ClosedLoopLaw, n: int) -> "LoopReadings":
+    def Declare(system: LeafSystem, n: int) -> "LoopReadings":
         """Declares the loop's input ports on `system`: q, v, q_d, v_d, a_d
         (`DeclareTrackingInputs`), j_d, acceleration_model and
         acceleration_model_rate."""
@@ -117,7 +112,7 @@ class LoopReadings:
             "acceleration_model_rate",
             AbstractValue.Make(AffineAccelerationRate(zero, zero, 1.0)),
         )
-        return LoopReadings(system, law, *tracking, j_d, model, model_rate)
+        return LoopReadings(system, *tracking, j_d, model, model_rate)
 
     def Inputs(self, context: Context) -> LoopInputs:
         return LoopInputs(
@@ -133,30 +128,11 @@ class LoopReadings:
         return FlowInputs(self.j_d.Eval(context), self.model_rate.Eval(context))
 
     def State(self, context: Context, x=None) -> LoopState:
+        """The observer state at `context`, or `x` (an event's)."""
         if x is None:
             x = context.get_continuous_state_vector().value()
         n = len(x) // 2
         return LoopState(x[:n], x[n:])
-
-    def Solve(self, context: Context, modes, x=None) -> FilippovSolution:
-        """`SolveAt` in `modes`."""
-        return SolveAt(self.law, self.Inputs(context), self.State(context, x), modes)
-
-    def DeltaRate(self, context: Context, modes, solution, x=None) -> np.ndarray:
-        """`CalcDeltaRate` in `modes`, with `solution` the solution there."""
-        return CalcDeltaRate(self.law, self.Inputs(context), self.Flow(context),
-                             self.State(context, x), modes, solution)  # fmt: skip
-
-    def SlidingRate(self, context: Context, modes, i: int):
-        """`CalcSlidingRate` of coordinate i."""
-        return CalcSlidingRate(self.law, self.Inputs(context), self.Flow(context),
-                               self.State(context), modes, i)  # fmt: skip
-
-    def ObserverCondition(self, context: Context, modes, delta_rate) -> np.ndarray:
-        """`CalcObserverCondition` in `modes` with their `delta_rate`."""
-        return CalcObserverCondition(self.law, self.Inputs(context),
-                                     self.Flow(context), self.State(context), modes,
-                                     delta_rate)  # fmt: skip
 
 
 class LoopSlidingMotion:
@@ -165,20 +141,22 @@ class LoopSlidingMotion:
     WITH it sliding (delta depends on deltahat through tau_c), its entries and
     exits change the law's arrival modes (its `arrival` logic), and every
     transition ends the sliding of the coordinates it made inadmissible
-    (`LeaveInadmissible`). It reads the loop's inputs and state through
-    `readings` and d delta / dt along the flow from the loop's cache entry
-    `delta_rate`; the modes are the loop's `EventDrivenLoopModes`."""
+    (`LeaveInadmissible`). Its values are the Filippov solve's (filippov_solve.py,
+    with the loop's `law`) at the inputs and state the loop's `readings` read,
+    and d delta / dt along the flow from the loop's cache entry `delta_rate`; the
+    modes are the loop's `EventDrivenLoopModes`."""
 
     def __init__(
         self,
         *,
-        parameters: FixedTimeObserverParameters,
+        law: ClosedLoopLaw,
         settings: EventDrivenIntegration,
         readings: LoopReadings,
         delta_rate,
         arrival: arrival_modes.ArrivalModeLogic,
     ):
-        self._parameters = parameters
+        self._law = law
+        self._parameters = law.observer
         self._settings = settings
         self._readings = readings
         self.delta_rate = delta_rate
@@ -202,7 +180,10 @@ class LoopSlidingMotion:
         # free one: deltahat_i' changes from -sigma_i mu2 / 2 to the equivalent
         # value, and delta depends on deltahat through tau_c.
         rate = np.zeros(len(vtilde))
-        rate[i], on_set_solution = self._readings.SlidingRate(context, modes, i)
+        r = self._readings
+        rate[i], on_set_solution = CalcSlidingRate(
+            self._law, r.Inputs(context), r.Flow(context), r.State(context), modes, i
+        )
         if CanSlide(p, settings, vtilde, deltatilde, rate, i, accuracy=accuracy):
             return SlidingEntry(True, None, errors)
         # On the sliding set where the equivalent sgn is not admissible (the
@@ -218,8 +199,7 @@ class LoopSlidingMotion:
         modes.observer = InitialObserverModes(
             self._parameters, errors.vtilde, errors.deltatilde, np.zeros(n)
         )
-        readings = self._readings
-        return readings.DeltaRate(context, modes, readings.Solve(context, modes))
+        return self._DeltaRate(context, modes, x=None)[1]
 
     def AfterEntry(
         self, context: Context, state: State, modes: EventDrivenLoopModes, i: int
@@ -274,8 +254,7 @@ class LoopSlidingMotion:
         # The event's state: the coordinates that left have fresh values there.
         x = state.get_continuous_state().get_vector().value()
         while modes.observer.sliding.any():
-            solution = self._readings.Solve(context, modes, x)
-            rate = self._readings.DeltaRate(context, modes, solution, x)
+            solution, rate = self._DeltaRate(context, modes, x)
             excess = np.where(modes.observer.sliding, np.abs(rate) - limit, -1.0)
             j = int(np.argmax(excess))
             if excess[j] < 0.0:
@@ -286,3 +265,13 @@ class LoopSlidingMotion:
             )
             modes.observer = ApplyTransition(state, j, result, solution)
             x = state.get_continuous_state().get_vector().value()
+
+    def _DeltaRate(self, context: Context, modes: EventDrivenLoopModes, x):
+        """The solution in `modes` (`SolveAt`) and d delta / dt along their flow
+        (`CalcDeltaRate`), at the context's observer state or `x` (an event's)."""
+        r, law = self._readings, self._law
+        state = r.State(context, x)
+        solution = SolveAt(law, r.Inputs(context), state, modes)
+        rate = CalcDeltaRate(law, r.Inputs(context), r.Flow(context), state, modes,
+                             solution)  # fmt: skip
+        return solution, rate

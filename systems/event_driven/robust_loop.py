@@ -42,8 +42,10 @@ from pydrake.systems.framework import (
 from systems.arguments import ObserverEstimateVector
 from systems.event_driven.arrival_modes import ArrivalEvent, ArrivalModeLogic
 from systems.event_driven.filippov_solve import (
+    CalcDeltaRate,
     CalcLoopObserverDerivatives,
     CalcLoopObserverErrors,
+    CalcObserverCondition,
     ClosedLoopLaw,
     FilippovSolution,
     SolutionKey,
@@ -122,7 +124,7 @@ class EventDrivenRobustLoop(LeafSystem):
             nominal, self._pd, self._observer, self._settings.arrival_damping_rate
         )
         n = self._n = nominal.num_reduced()
-        readings = self._readings = LoopReadings.Declare(self, self._law, n)
+        readings = self._readings = LoopReadings.Declare(self, n)
         self._model, self._model_rate = readings.model, readings.model_rate
         self.DeclareContinuousState(2 * n)
         self._modes = self.DeclareAbstractState(
@@ -198,9 +200,8 @@ class EventDrivenRobustLoop(LeafSystem):
             a_d=self._readings.a_d,
         )  # fmt: skip
         motion = LoopSlidingMotion(
-            parameters=self._observer, settings=self._settings,
-            readings=self._readings, delta_rate=self._rate,
-            arrival=self._arrival_logic,
+            law=self._law, settings=self._settings, readings=self._readings,
+            delta_rate=self._rate, arrival=self._arrival_logic,
         )  # fmt: skip
         self._observer_logic = ObserverModeLogic(
             self, n=n, parameters=self._observer, settings=self._settings,
@@ -268,7 +269,9 @@ class EventDrivenRobustLoop(LeafSystem):
 
     def _DeltaRate(self, context: Context) -> np.ndarray:
         modes, solution = self.GetModes(context), self._solution.Eval(context)
-        return self._readings.DeltaRate(context, modes, solution)
+        r = self._readings
+        return CalcDeltaRate(self._law, r.Inputs(context), r.Flow(context),
+                             r.State(context), modes, solution)  # fmt: skip
 
     def _ObserverErrors(self, context: Context) -> ObserverErrors:
         solution = self._solution.Eval(context)
@@ -276,7 +279,9 @@ class EventDrivenRobustLoop(LeafSystem):
 
     def _ObserverCondition(self, context: Context) -> np.ndarray:
         modes, rate = self.GetModes(context), self._rate.Eval(context)
-        return self._readings.ObserverCondition(context, modes, rate)
+        r = self._readings
+        return CalcObserverCondition(self._law, r.Inputs(context), r.Flow(context),
+                                     r.State(context), modes, rate)  # fmt: skip
 
     def _VhatE(self, context: Context) -> np.ndarray:
         sliding = self.GetModes(context).observer.sliding
