@@ -42,8 +42,10 @@ from pydrake.systems.framework import (
 from systems.arguments import ObserverEstimateVector
 from systems.event_driven.arrival_modes import ArrivalEvent, ArrivalModeLogic
 from systems.event_driven.filippov_solve import (
+    CalcDeltaRate,
     CalcLoopObserverDerivatives,
     CalcLoopObserverErrors,
+    CalcObserverCondition,
     ClosedLoopLaw,
     FilippovSolution,
     SolutionKey,
@@ -56,11 +58,12 @@ from systems.event_driven.integration import (
 from systems.event_driven.loop_events import (
     ActiveLoopEvents,
     EventDrivenLoopModes,
-    LoopObserverModeLogic,
     LoopReadings,
+    LoopSlidingMotion,
 )
-from systems.event_driven.observer_events import ObserverModesSlot
+from systems.event_driven.observer_events import ObserverModeLogic
 from systems.event_driven.observer_modes import ObserverErrors, ObserverEvent
+from systems.event_driven.witnesses import ModesSlot
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 from systems.last_value import LastValue
 from systems.reduced_model import ReducedModel
@@ -121,7 +124,7 @@ class EventDrivenRobustLoop(LeafSystem):
             nominal, self._pd, self._observer, self._settings.arrival_damping_rate
         )
         n = self._n = nominal.num_reduced()
-        readings = self._readings = LoopReadings.Declare(self, self._law, n)
+        readings = self._readings = LoopReadings.Declare(self, n)
         self._model, self._model_rate = readings.model, readings.model_rate
         self.DeclareContinuousState(2 * n)
         self._modes = self.DeclareAbstractState(
@@ -192,15 +195,18 @@ class EventDrivenRobustLoop(LeafSystem):
         initialization event, which sets the modes the state starts in."""
         modes = int(self._modes)
         self._arrival_logic = ArrivalModeLogic(
-            self, n=n, pd=self._pd, settings=self._settings, modes=modes,
-            solution=self._solution, a_d=self._readings.a_d,
+            self, n=n, pd=self._pd, settings=self._settings,
+            modes=ModesSlot(modes, "arrival"), solution=self._solution,
+            a_d=self._readings.a_d,
         )  # fmt: skip
-        self._observer_logic = LoopObserverModeLogic(
-            self, readings=self._readings, solution=self._solution,
-            arrival=self._arrival_logic, loop_modes=modes, n=n,
-            parameters=self._observer, settings=self._settings,
-            modes=ObserverModesSlot(modes, "observer"), errors=self._errors,
-            delta_rate=self._rate, name="",
+        motion = LoopSlidingMotion(
+            law=self._law, settings=self._settings, readings=self._readings,
+            delta_rate=self._rate, arrival=self._arrival_logic,
+        )  # fmt: skip
+        self._observer_logic = ObserverModeLogic(
+            self, n=n, parameters=self._observer, settings=self._settings,
+            modes=ModesSlot(modes, "observer"), errors=self._errors, motion=motion,
+            name="",
         )  # fmt: skip
         self.DeclarePerStepUnrestrictedUpdateEvent(self._arrival_logic.CheckArrivals)
         self.DeclareInitializationUnrestrictedUpdateEvent(
@@ -263,7 +269,9 @@ class EventDrivenRobustLoop(LeafSystem):
 
     def _DeltaRate(self, context: Context) -> np.ndarray:
         modes, solution = self.GetModes(context), self._solution.Eval(context)
-        return self._readings.DeltaRate(context, modes, solution)
+        r = self._readings
+        return CalcDeltaRate(self._law, r.Inputs(context), r.Flow(context),
+                             r.State(context), modes, solution)  # fmt: skip
 
     def _ObserverErrors(self, context: Context) -> ObserverErrors:
         solution = self._solution.Eval(context)
@@ -271,7 +279,9 @@ class EventDrivenRobustLoop(LeafSystem):
 
     def _ObserverCondition(self, context: Context) -> np.ndarray:
         modes, rate = self.GetModes(context), self._rate.Eval(context)
-        return self._readings.ObserverCondition(context, modes, rate)
+        r = self._readings
+        return CalcObserverCondition(self._law, r.Inputs(context), r.Flow(context),
+                                     r.State(context), modes, rate)  # fmt: skip
 
     def _VhatE(self, context: Context) -> np.ndarray:
         sliding = self.GetModes(context).observer.sliding
