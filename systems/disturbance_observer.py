@@ -21,7 +21,12 @@ from systems.fixed_time_laws import (
 from systems.nominal_terms import DeclareNominalTermsCache
 from systems.reduced_model import ReducedModel, RequireReducedModel
 
-__all__ = ["ObserverInputs", "DeclareObserverInputs", "FixedTimeDisturbanceObserver"]
+__all__ = [
+    "ObserverInputs",
+    "DeclareObserverInputs",
+    "ObserverPortAccessors",
+    "FixedTimeDisturbanceObserver",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,7 +79,49 @@ def DeclareObserverInputs(system: LeafSystem, nominal: ReducedModel) -> Observer
     return ObserverInputs(n, q, v, v_d, a_d, tau, terms)
 
 
-class FixedTimeDisturbanceObserver(LeafSystem):
+class ObserverPortAccessors:
+    """The accessors of an observer LeafSystem (this module's and the
+    exact-sliding one): its nominal model and parameters, its ports, and
+    `SetInitialEstimate`. The system stores `_nominal`, `_parameters`, `_n`,
+    `_inputs` (ObserverInputs) and its output ports `_vhat_e`, `_deltahat`."""
+
+    def nominal(self) -> ReducedModel:
+        return self._nominal
+
+    def parameters(self) -> FixedTimeObserverParameters:
+        return self._parameters
+
+    def get_q_input_port(self) -> InputPort:
+        return self._inputs.q
+
+    def get_v_input_port(self) -> InputPort:
+        return self._inputs.v
+
+    def get_v_d_input_port(self) -> InputPort:
+        return self._inputs.v_d
+
+    def get_a_d_input_port(self) -> InputPort:
+        return self._inputs.a_d
+
+    def get_tau_input_port(self) -> InputPort:
+        return self._inputs.tau
+
+    def get_vhat_e_output_port(self) -> OutputPort:
+        return self._vhat_e
+
+    def get_deltahat_output_port(self) -> OutputPort:
+        return self._deltahat
+
+    def SetInitialEstimate(self, context: Context, *, vhat_e, deltahat) -> None:
+        """Sets the observer state [vhat_e; deltahat] in `context` (this
+        system's; an exact-sliding observer's modes follow from it when the
+        simulation initializes)."""
+        context.SetContinuousState(
+            ObserverEstimateVector(self._n, vhat_e=vhat_e, deltahat=deltahat)
+        )
+
+
+class FixedTimeDisturbanceObserver(ObserverPortAccessors, LeafSystem):
     """Estimates the lumped disturbance delta of the reduced model (12),
 
         v' = M*^-1 (tau - C* v) + delta,
@@ -134,39 +181,6 @@ class FixedTimeDisturbanceObserver(LeafSystem):
             n,
             lambda context, out: out.SetFromVector(inputs.Estimates(context)[1]),
             prerequisites_of_calc={self.xc_ticket()},
-        )
-
-    def nominal(self) -> ReducedModel:
-        return self._nominal
-
-    def parameters(self) -> FixedTimeObserverParameters:
-        return self._parameters
-
-    def get_q_input_port(self) -> InputPort:
-        return self._inputs.q
-
-    def get_v_input_port(self) -> InputPort:
-        return self._inputs.v
-
-    def get_v_d_input_port(self) -> InputPort:
-        return self._inputs.v_d
-
-    def get_a_d_input_port(self) -> InputPort:
-        return self._inputs.a_d
-
-    def get_tau_input_port(self) -> InputPort:
-        return self._inputs.tau
-
-    def get_vhat_e_output_port(self) -> OutputPort:
-        return self._vhat_e
-
-    def get_deltahat_output_port(self) -> OutputPort:
-        return self._deltahat
-
-    def SetInitialEstimate(self, context: Context, *, vhat_e, deltahat) -> None:
-        """Sets the observer state [vhat_e; deltahat] in `context` (this system's)."""
-        context.SetContinuousState(
-            ObserverEstimateVector(self._n, vhat_e=vhat_e, deltahat=deltahat)
         )
 
     def CalcNominalAcceleration(self, context: Context) -> np.ndarray:

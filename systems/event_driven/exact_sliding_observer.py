@@ -7,14 +7,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     Context,
     ContinuousState,
-    InputPort,
     LeafSystem,
-    OutputPort,
     ValueProducer,
 )
 
-from systems.arguments import ObserverEstimateVector, ValidatedArgument
-from systems.disturbance_observer import DeclareObserverInputs
+from systems.arguments import ValidatedArgument
+from systems.disturbance_observer import DeclareObserverInputs, ObserverPortAccessors
 from systems.event_driven.integration import (
     EventDrivenIntegration,
     ValidatedIntegration,
@@ -37,7 +35,7 @@ from systems.reduced_model import ReducedModel, RequireReducedModel
 __all__ = ["ExactSlidingDisturbanceObserver"]
 
 
-class ExactSlidingDisturbanceObserver(LeafSystem):
+class ExactSlidingDisturbanceObserver(ObserverPortAccessors, LeafSystem):
     """The observer of `FixedTimeDisturbanceObserver` (the same inputs and state,
     `DeclareObserverInputs`) with its sliding phases integrated exactly instead
     of letting the integrator chatter (systems.event_driven.observer_modes).
@@ -134,40 +132,6 @@ class ExactSlidingDisturbanceObserver(LeafSystem):
         )
         self.DeclareInitializationUnrestrictedUpdateEvent(self._mode_logic.Initialize)
         return depends_on
-
-    def nominal(self) -> ReducedModel:
-        return self._nominal
-
-    def parameters(self) -> FixedTimeObserverParameters:
-        return self._parameters
-
-    def get_q_input_port(self) -> InputPort:
-        return self._inputs.q
-
-    def get_v_input_port(self) -> InputPort:
-        return self._inputs.v
-
-    def get_v_d_input_port(self) -> InputPort:
-        return self._inputs.v_d
-
-    def get_a_d_input_port(self) -> InputPort:
-        return self._inputs.a_d
-
-    def get_tau_input_port(self) -> InputPort:
-        return self._inputs.tau
-
-    def get_vhat_e_output_port(self) -> OutputPort:
-        return self._vhat_e
-
-    def get_deltahat_output_port(self) -> OutputPort:
-        return self._deltahat
-
-    def SetInitialEstimate(self, context: Context, *, vhat_e, deltahat) -> None:
-        """Sets the observer state [vhat_e; deltahat] in `context` (this system's);
-        the modes follow from it when the simulation initializes."""
-        context.SetContinuousState(
-            ObserverEstimateVector(self._n, vhat_e=vhat_e, deltahat=deltahat)
-        )
 
     def GetModes(self, context: Context) -> ObserverModes:
         """The per-coordinate modes."""
