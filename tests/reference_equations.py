@@ -74,6 +74,25 @@ def PdLikeErrorAcceleration(gains, q_e, v_e, *, exponents=None, sig=sig):
     )
 
 
+def _Times(M, x):
+    """M x for an array, or for a list of rows and a list (plain floats)."""
+    if isinstance(M, np.ndarray):
+        return M @ x
+    return [sum(row[j] * x[j] for j in range(len(x))) for row in M]
+
+
+def ComputedTorque(M, bias, u, a_d):
+    """M*(q) (u + a_d) + C*(q, v) v: the torque that gives the nominal model the
+    acceleration u + a_d (bias = C*(q, v) v)."""
+    w = [u[i] + a_d[i] for i in range(len(u))] if isinstance(u, list) else u + a_d
+    Mw = _Times(M, w)
+    return (
+        [Mw[i] + bias[i] for i in range(len(Mw))]
+        if isinstance(Mw, list)
+        else (Mw + bias)
+    )
+
+
 def PdLikeTorque(gains, M, bias, q_e, v_e, a_d):
     """tau of (17): -M*(q) (the bracket) + M*(q) a_d + C*(q, v) v, with M = M*(q)
     and bias = C*(q, v) v."""
@@ -82,7 +101,10 @@ def PdLikeTorque(gains, M, bias, q_e, v_e, a_d):
 
 def RobustTorque(M, tau, deltahat):
     """tau_c of (30): tau + tau_r with tau_r = -M*(q) deltahat."""
-    return tau - M @ deltahat
+    Md = _Times(M, deltahat)
+    if isinstance(Md, list):
+        return [tau[i] - Md[i] for i in range(len(Md))]
+    return tau - Md
 
 
 def ObserverVelocityInjection(gains, e, *, scale=1.0, sig=sig):

@@ -21,9 +21,11 @@ import pytest
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import EventStatus
 from reference_equations import (
+    ComputedTorque,
     ObserverDisturbanceInjection,
     ObserverVelocityInjection,
     PdLikeErrorAcceleration,
+    RobustTorque,
     TheoremOneExponents,
     sgn,
 )
@@ -128,8 +130,7 @@ def _BruteForce(scenario: Scenario, duration: float, step: float = STEP):
         Mn, Cn = nominal.Terms(q, v)
         Ma, Ca = actual.Terms(q, v)
         # tau_c = M* (u + a_d) + C* v - M* deltahat  (17), (30)
-        w = [u[i] + a_d[i] - deltahat[i] for i in range(3)]
-        tau_c = [sum(Mn[i][j] * w[j] for j in range(3)) + Cn[i] for i in range(3)]
+        tau_c = RobustTorque(Mn, ComputedTorque(Mn, Cn, u, a_d), deltahat)
         # (12) with the actual model: M vdot + C v = tau_c + d
         vdot = _Solve3(Ma, [tau_c[i] + d[i] - Ca[i] for i in range(3)])
         # (27), with M*^-1 (tau_c - C* v) solved from the nominal model

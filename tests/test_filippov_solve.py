@@ -6,6 +6,13 @@ a finite difference of that independent solution along the flow."""
 
 import numpy as np
 import pytest
+from reference_equations import (
+    ComputedTorque,
+    ObserverDisturbanceInjection,
+    ObserverVelocityInjection,
+    PdLikeErrorAcceleration,
+    RobustTorque,
+)
 
 from systems.event_driven.filippov_solve import (
     CalcDeltaRate,
@@ -23,12 +30,7 @@ from systems.event_driven.plant_acceleration_model import (
     AffineAcceleration,
     AffineAccelerationRate,
 )
-from systems.fixed_time_laws import (
-    CalcFixedTimePDAcceleration,
-    CalcObserverRates,
-    FixedTimeObserverParameters,
-    FixedTimePDParameters,
-)
+from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 
 N = 3
 H = 1e-6
@@ -101,11 +103,11 @@ def _Reference(law, q, v, q_d, v_d, a_d, deltahat_state, model, modes):
     u = np.where(
         arrived,
         -(w * w * q_e + 2.0 * w * v_e),
-        CalcFixedTimePDAcceleration(law.pd, q_e, v_e, law.pd.Exponents()),
+        PdLikeErrorAcceleration(law.pd, q_e, v_e),
     )
 
     def Evaluate(deltahat):
-        tau_c = M @ (u + a_d - deltahat) + bias
+        tau_c = RobustTorque(M, ComputedTorque(M, bias, u, a_d), deltahat)
         vdot = model.offset + model.gain @ tau_c
         delta = vdot - np.linalg.solve(M, tau_c - bias)
         return tau_c, delta, vdot
@@ -167,8 +169,8 @@ def test_arrived_coordinates_follow_the_linear_holding_law():
     solution = SolveAt(law, inputs, state, _Modes((True,) * N, (False, True, False)))
     q_e, v_e = inputs.q - inputs.q_d, inputs.v - inputs.v_d
     assert solution.u[1] == pytest.approx(-(49.0 * q_e[1] + 14.0 * v_e[1]))
-    pd = CalcFixedTimePDAcceleration(law.pd, q_e, v_e, law.pd.Exponents())
-    np.testing.assert_array_equal(solution.u[[0, 2]], pd[[0, 2]])
+    pd = PdLikeErrorAcceleration(law.pd, q_e, v_e)
+    np.testing.assert_allclose(solution.u[[0, 2]], pd[[0, 2]], rtol=1e-12, atol=0)
 
 
 def _Flow(inputs, j_d, vdot):
@@ -194,8 +196,10 @@ def test_delta_rate_is_the_difference_of_the_solution_along_the_flow(sliding, se
     M, bias = _Mass(inputs.q), _Bias(inputs.q, inputs.v)
     drift = np.linalg.solve(M, solution.tau_c - bias) + state.deltahat - inputs.a_d
     vtilde = state.vhat_e - (inputs.v - inputs.v_d)
-    vhat_rate, deltahat_rate = CalcObserverRates(
-        law.observer, vtilde, drift, modes.observer.sign
+    # The free coordinates' rates of (27) with their held signs.
+    vhat_rate = drift - ObserverVelocityInjection(law.observer, vtilde)
+    deltahat_rate = -ObserverDisturbanceInjection(
+        law.observer, vtilde, modes.observer.sign
     )
     deltahat_rate = np.where(modes.observer.sliding, 0.0, deltahat_rate)
     deltas = []

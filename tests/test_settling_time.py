@@ -8,12 +8,16 @@ import math
 
 import numpy as np
 import pytest
+from reference_equations import (
+    ObserverDisturbanceInjection,
+    ObserverVelocityInjection,
+    sgn,
+)
 from scipy.integrate import solve_ivp
 
 from studies.beyond.settling import SweepSize, observer_bound, run, theory
 from systems.fixed_time_laws import (
     CalcObserverDisturbanceInjection,
-    CalcObserverRates,
     FixedTimeObserverParameters,
 )
 
@@ -28,7 +32,10 @@ def test_observer_rates_are_the_papers_16():
     law = theory.ScalarLaw("observer")
     x1 = np.array([-7.0, -0.3, -1e-6, 1e-6, 0.2, 40.0])
     x2 = np.linspace(-3.0, 3.0, len(x1))
-    drift_rate, delta_rate = CalcObserverRates(P, x1, velocity_drift=x2)
+    # (16) from the tests' oracle of (27): the settling theory calls the
+    # project's equation module, so the oracle is the independent side.
+    drift_rate = x2 - ObserverVelocityInjection(P, x1)
+    delta_rate = -ObserverDisturbanceInjection(P, x1, sgn(x1))
     rates = law.Rates(0.0, np.array([x1, x2]))
     np.testing.assert_allclose(rates[0], drift_rate, rtol=1e-14)
     np.testing.assert_allclose(rates[1], delta_rate, rtol=1e-14)
