@@ -273,5 +273,4 @@ def test_one_default_step_calls_only_the_files_the_page_names():
         sys.setprofile(None)
     reading, also = _ReadingLists()
     assert called <= set(reading) | set(also), called - set(reading) - set(also)
-    # The closed loop's builder runs before the step, not in it.
-    assert set(reading) - {"diagrams/closed_loop.py"} <= called
+    assert set(reading) <= called, set(reading) - called
