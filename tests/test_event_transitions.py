@@ -43,6 +43,7 @@ from systems.event_driven.observer_modes import (
     ObserverErrors,
     ObserverEvent,
     ObserverModes,
+    ShortOfSlidingSet,
 )
 from systems.event_driven.witnesses import ModesSlot
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
@@ -114,6 +115,29 @@ def test_an_inadmissible_sliding_set_is_touched_and_left_to_the_given_side():
                        can_slide=False, leave_sign=-1.0)  # fmt: skip
         assert result.modes.sign[0] == -1.0 and not result.modes.sliding[0]
         assert result.reset_to_sliding_set
+
+
+def test_a_pass_by_short_of_the_sliding_set_is_not_a_touch():
+    """Where deltatilde_i reaches the entry tolerance with vtilde_i still on the
+    held side by more than the integrator resolves (1.6e-5 at accuracy 1e-5,
+    the pass-by that put q 2.1e-3 rad off a brute force), the free motion goes
+    on; at integration-noise size (2e-6 with RK5 at 1e-3 on case 3), on the
+    wrong side, or at zero it is on the set."""
+    p, settings = FixedTimeObserverParameters(), EventDrivenIntegration()
+    modes = _observer_modes()
+
+    def Short(vtilde, i, accuracy):
+        return ShortOfSlidingSet(
+            p, settings, modes, np.array(vtilde), i, accuracy=accuracy
+        )
+
+    assert Short([1.6e-5, 0.0], 0, 1e-5)
+    assert Short([0.0, -1.6e-5], 1, 1e-5)
+    assert not Short([-1.6e-5, 0.0], 0, 1e-5)
+    assert not Short([0.0, 0.0], 0, 1e-5)
+    assert not Short([1e-7, 0.0], 0, 1e-5)
+    assert not Short([2e-6, 0.0], 0, 1e-3)
+    assert Short([2e-4, 0.0], 0, 1e-3)
 
 
 def test_exit_leaves_to_the_side_opposite_to_the_disturbance_rate():

@@ -227,6 +227,30 @@ def test_past_the_observers_condition_the_run_is_the_filippov_solution():
 
 
 @pytest.mark.slow
+def test_past_the_condition_on_several_coordinates_the_run_is_the_filippov_solution():
+    """Per-coordinate disturbances past the condition on every coordinate (rate
+    peaks A_i w_i of 3x, 44x and 100x mu2 / 2): where deltatilde_1 passed
+    the entry tolerance with vtilde_1 still 1.6e-5 on the held side (0.018 s),
+    the loop left the sliding set at once, flipping deltahat_1' ~0.4 ms early
+    (deltahat_1 8e-3 off); repeated at the later pass-bys, q was 2.1e-3 rad off
+    the brute force at 1 s (`studies.verify`: NOT consistent). The free motion
+    goes on to the crossing now (`ShortOfSlidingSet`). Over 0.2 s the run was
+    9.6e-5 rad off before, 1e-6 rad now (the brute force at h = 1e-5 within
+    ~1e-6 rad of its limit here)."""
+    scenario = Scenario(
+        disturbance=ExternalDisturbance(
+            amplitude=[4.0, 20.0, 30.0], frequency=[10.0, 30.0, 45.0],
+            offset=[0.1] * 3,
+        )
+    )  # fmt: skip
+    with pytest.warns(UserWarning, match="violates the observer's condition"):
+        result = SimulateClosedLoop(MakeClosedLoop(scenario), duration=0.2)
+    t, q, _ = _BruteForce(scenario, 0.2)
+    brute = np.column_stack([np.interp(result.t, t, q[:, i]) for i in range(3)])
+    np.testing.assert_allclose(result["q"], brute, rtol=0, atol=1e-5)
+
+
+@pytest.mark.slow
 def test_a_moving_reference_is_tracked_exactly_after_arrival():
     """Sinusoids of 0.1-0.2 rad at 0.5-0.9 rad/s from case 1: once the law has
     arrived the exact error is zero whatever q_d does. Before, |q_e| stayed at

@@ -369,14 +369,21 @@ class ArrivalModeLogic:
 
     def CheckArrivals(self, context, state):
         """Per-step update: the coordinates of the law whose observer coordinate
-        slides and whose errors are within the arrival bands have arrived."""
+        slides and whose errors are within the arrival bands have arrived.
+
+        It writes into the modes of the event's `state`, which hold the changes
+        of the observer's per-step check handled before it at this step start
+        (`ObserverModeLogic.MissedCrossings`): writing the context's modes would
+        undo them. A coordinate that check stopped sliding does not arrive."""
         modes = self._slot.At(context)
         arriving = [
             i
             for i in ArrivalCandidates(modes.arrival, modes.observer.sliding)
             if self.HasArrived(context, i)
         ]
-        arrival = PerStepArrivalTransition(modes.arrival, arriving)
+        current = self._slot.Get(state)
+        arriving = [i for i in arriving if current.observer.sliding[i]]
+        arrival = PerStepArrivalTransition(current.arrival, arriving)
         if arrival is None:
             return EventStatus.DidNothing()
-        return self._SetArrival(state, modes.Copy(), arrival)
+        return self._SetArrival(state, current, arrival)

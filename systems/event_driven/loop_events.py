@@ -29,6 +29,7 @@ from systems.event_driven.observer_modes import (
     InitialObserverModes,
     ObserverErrors,
     OnSlidingSet,
+    ShortOfSlidingSet,
     SlidingRateLimit,
 )
 from systems.event_driven.plant_acceleration_model import (
@@ -186,6 +187,11 @@ class LoopSlidingMotion:
         )
         if CanSlide(p, settings, vtilde, deltatilde, rate, i, accuracy=accuracy):
             return SlidingEntry(True, None, errors)
+        if ShortOfSlidingSet(p, settings, modes.observer, vtilde, i,
+                             accuracy=accuracy):  # fmt: skip
+            # deltatilde_i passed zero before vtilde_i did: the free motion goes
+            # on with the held sign, to the crossing.
+            return SlidingEntry(False, None, errors)
         # On the sliding set where the equivalent sgn is not admissible (the
         # observer's condition fails): the exact solution touches the set and
         # leaves it at once, to the side -sgn(d delta_i / dt).

@@ -55,6 +55,7 @@ __all__ = [
     "ExitWitness",
     "OnSlidingSet",
     "CanSlide",
+    "ShortOfSlidingSet",
     "ObserverEvent",
     "ObserverTransition",
     "ActiveObserverEvents",
@@ -231,6 +232,31 @@ def CanSlide(
     i sliding (where delta depends on deltahat, the rate with it free differs)."""
     on_set = OnSlidingSet(p, settings, vtilde, deltatilde, i, accuracy=accuracy)
     return bool(on_set and abs(delta_rate[i]) < SlidingRateLimit(p))
+
+
+def ShortOfSlidingSet(
+    p: FixedTimeObserverParameters,
+    settings: EventDrivenIntegration,
+    modes: ObserverModes,
+    vtilde: np.ndarray,
+    i: int,
+    *,
+    accuracy: float,
+) -> bool:
+    """Whether free coordinate i's vtilde_i is still resolvably on the held side
+    where deltatilde_i reaches the entry tolerance: delta_i moved faster than the
+    observer follows (the condition fails), and the exact solution goes on with
+    the held sign until vtilde_i crosses zero (`CrossingWitness`), about
+    2 sqrt(sigma_i vtilde_i) / mu1 later, deltahat_i moving at mu2 / 2 until
+    then. Leaving the set at once would flip deltahat_i' that much too early
+    (1.9e-3 rad on q0 within a second). Resolvably: above both what that early
+    leave moves deltahat_i by no more than the entry tolerance,
+    (tolerance mu1 / mu2)^2, and the integrator's noise in vtilde_i (about a
+    tenth of its accuracy: 6e-5 with RK5 at 1e-3 on case 3), below which the
+    computed side means nothing."""
+    tolerance = EntryTolerance(p, settings, accuracy)
+    resolved = max((tolerance * p.mu1 / p.mu2) ** 2, 0.1 * accuracy)
+    return bool(modes.sign[i] * vtilde[i] > resolved)
 
 
 # The events: each has one guard (a witness function, positive while the mode
