@@ -8,6 +8,8 @@
 #   make convergence  numerical convergence (OUT/convergence)
 #   make settling     the settling-time sweep (OUT/settling_time)
 #   make monte-carlo  1000 runs of the Monte Carlo study (OUT/monte_carlo)
+#   make past-condition  30 drawn disturbances past the observer's condition
+#                     against brute force (OUT/past_condition)
 #   make benchmark    the benchmark (OUT/benchmark)
 #   make docs         the pages' generated tables and figures from OUT
 #   make bit-identity BASE=REV  REV's runs against this tree's, bit for bit
@@ -22,7 +24,7 @@ JOBS ?= auto
 PYTEST := MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist loadgroup
 
 .PHONY: setup reproduce test test-fast wheel-check lint benchmark convergence \
-	settling monte-carlo docs bit-identity clean
+	settling monte-carlo past-condition docs bit-identity clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -61,6 +63,9 @@ settling: setup
 
 monte-carlo: setup
 	$(BIN)/python -m studies.monte_carlo --runs 1000 --seed 1 --out $(OUT)
+
+past-condition: setup
+	$(BIN)/python -m studies.past_condition --out $(OUT)
 
 # Rewrites the generated tables of README.md and docs/*.md from the studies'
 # outputs in $(OUT) and copies their figures to docs/figures (what is missing is

@@ -60,6 +60,7 @@ from diagrams.controllers import (
     LoopSignals,
     SetInitialControllerState,
 )
+from diagrams.past_condition import Refine
 from diagrams.reduced_plant_ports import (
     AddReducedAccelerationOutput,
     AddReducedStateOutputs,
@@ -76,6 +77,7 @@ from models import ResolveModelPath
 from systems.actuator_model import ActuatorModel
 from systems.arguments import RequireFinitePositive, RequireInstance
 from systems.event_driven.isolation import WitnessIsolationStepLimit
+from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.free_flying_plant import AddFreeFlyingPlant
 from systems.lumped_disturbance import LumpedDisturbanceMonitor
 from systems.reduced_model import ReducedModel, SelectorMatrix
@@ -522,6 +524,7 @@ def SimulateClosedLoop(
     duration: float | None = None,
     monitor=None,
     detail: tuple[float, float] | None = None,
+    refine: bool = True,
 ) -> SimulationResult:
     """Simulates `closed_loop` from its scenario's initial conditions for
     `duration` (default the scenario's) with the scenario's SimulatorConfig.
@@ -539,16 +542,51 @@ def SimulateClosedLoop(
     "observer_condition_violations" (see `ObserverConditionViolations`: every
     violation, each classified by `ObserverViolationKind`), and a warning is
     issued for the sustained ones (the brief ones at the law's velocity-error
-    crossings are expected and only recorded)."""
+    crossings are expected and only recorded). Past the condition, a run whose
+    leaves of the sliding set the integration did not resolve is integrated
+    again finer (`diagrams.past_condition.Refine`; with `refine` False it is
+    only reported, with a warning): metrics then has
+    "past_condition_refinement", and `integrator["accuracy"]` is the accuracy
+    of the run returned."""
     scenario = closed_loop.scenario
     duration = scenario.duration if duration is None else duration
     RequireFinitePositive("duration", duration, what="a finite number of seconds > 0")
+
+    def Simulate(accuracy: float):
+        return _SimulateAt(
+            closed_loop, accuracy, duration=duration, monitor=monitor, detail=detail
+        )
+
+    accuracy = scenario.simulator_config.accuracy
+    result, unresolved = Simulate(accuracy)
+    if unresolved:
+        result = Refine(Simulate, result, unresolved, accuracy=accuracy, refine=refine)
+    metrics = result.metrics
+    sustained = SustainedViolations(metrics.get("observer_condition_violations", {}))
+    if sustained:
+        warnings.warn(
+            "the disturbance violates the observer's condition |d delta_i/dt| "
+            "<= mu2/2 for longer than the law's velocity-error crossings do "
+            "(sustained: the observer loses the disturbance there): "
+            + DescribeViolations(sustained),
+            stacklevel=2,
+        )
+    return result
+
+
+def _SimulateAt(closed_loop: ClosedLoop, accuracy: float, *, duration, monitor, detail):
+    """`SimulateClosedLoop` of one integration at `accuracy` (the scenario's
+    SimulatorConfig otherwise): (SimulationResult, the event-driven loop's
+    unresolved leaves at the end, empty for other controllers)."""
+    scenario = closed_loop.scenario
     simulator = Simulator(closed_loop.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
+    if accuracy != scenario.simulator_config.accuracy:
+        simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     context = simulator.get_mutable_context()
     context.SetTime(scenario.simulator_config.start_time)
     # Witness functions are isolated in time to a tolerance set by the accuracy.
-    context.SetAccuracy(scenario.simulator_config.accuracy)
+    context.SetAccuracy(accuracy)
     closed_loop.SetInitialConditions(context)
     start = time.perf_counter()
     stopped, step_limit = AdvanceInPhases(
@@ -560,25 +598,21 @@ def SimulateClosedLoop(
     )
     wall = time.perf_counter() - start
     stats = _IntegratorStatistics(simulator, scenario, detail, step_limit)
+    stats["accuracy"] = accuracy
     t, signals = ReadLogs(closed_loop, context)
     integrals = ReadTrackingIntegrals(closed_loop, context)
-    metrics = AnalyzeRun(t, signals, integrals)
-    sustained = SustainedViolations(metrics.get("observer_condition_violations", {}))
-    if sustained:
-        warnings.warn(
-            "the disturbance violates the observer's condition |d delta_i/dt| "
-            "<= mu2/2 for longer than the law's velocity-error crossings do "
-            "(sustained: the observer loses the disturbance there): "
-            + DescribeViolations(sustained),
-            stacklevel=2,
-        )
-    return SimulationResult(
+    result = SimulationResult(
         t=t,
         signals=signals,
-        metrics=metrics,
+        metrics=AnalyzeRun(t, signals, integrals),
         integrator=stats,
         wall_seconds=wall,
         complete=stopped is None,
         stopped=stopped,
         integrals=integrals,
     )
+    unresolved = ()
+    if isinstance(closed_loop.controller, EventDrivenRobustLoop):
+        loop = closed_loop.controller
+        unresolved = loop.UnresolvedLeaves(loop.GetMyContextFromRoot(context))
+    return result, unresolved

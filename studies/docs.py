@@ -287,6 +287,7 @@ REGIONS: dict[str, Region] = {
         "settling_time/summary.json", "make settling", BuildClosedLoopSettling
     ),
     "monte_carlo": _Table("monte_carlo/summary.md", "make monte-carlo"),
+    "past_condition": _Table("past_condition/summary.md", "make past-condition"),
     "benchmark": Region("benchmark/report.txt", "make benchmark", BuildBenchmark),
     "engine_overhead": Region(
         "engine_overhead/engine_overhead.json",

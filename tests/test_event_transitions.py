@@ -43,6 +43,7 @@ from systems.event_driven.observer_modes import (
     ObserverErrors,
     ObserverEvent,
     ObserverModes,
+    PassesBySlidingSet,
     ShortOfSlidingSet,
 )
 from systems.event_driven.witnesses import ModesSlot
@@ -283,3 +284,40 @@ def test_given_disturbance_motion_slides_where_the_given_rate_is_admissible():
     assert admissible.leave_sign is None and inadmissible.leave_sign is None
     assert admissible.values is errors
     np.testing.assert_array_equal(dut.InitialRate(context, errors), rate)
+
+
+def _VtildeWhereDeltatildeVanishes(p, r: float, step: float = 2e-6) -> float:
+    """vtilde / (D / mu1)^2 where deltatilde reaches zero on an arrival from a
+    crossing (vtilde = 0, deltatilde = D = 1) of vtilde' = deltatilde - mu1
+    sqrt(vtilde), deltatilde' = -r (fixed-step RK4; the system is homogeneous,
+    so D sets only the scale)."""
+    vtilde, deltatilde = 0.0, 1.0
+
+    def Rate(v, d):
+        return d - p.mu1 * np.sqrt(max(v, 0.0))
+
+    for _ in range(int(1.0 / r / step)):
+        k1 = Rate(vtilde, deltatilde)
+        k2 = Rate(vtilde + 0.5 * step * k1, deltatilde - 0.5 * r * step)
+        k3 = Rate(vtilde + 0.5 * step * k2, deltatilde - 0.5 * r * step)
+        k4 = Rate(vtilde + step * k3, deltatilde - r * step)
+        vtilde += step / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        deltatilde -= r * step
+    return vtilde * p.mu1**2
+
+
+def test_an_arrival_passes_by_the_sliding_set_where_r_exceeds_mu1_squared_over_8():
+    """`PassesBySlidingSet` against an integration of the observer's local
+    dynamics: with r = mu2 / 2 + sigma d delta_i / dt below mu1^2 / 8 an
+    arrival reaches vtilde = deltatilde = 0 together (vtilde ~1e-9 of its scale
+    where deltatilde vanishes, the RK4 step's error), above it vtilde is still a
+    finite part of its scale there (0.018 at twice the bound)."""
+    p = FixedTimeObserverParameters()
+    bound = p.mu1**2 / 8.0
+    assert not PassesBySlidingSet(p, bound - 0.5 * p.mu2 - 0.1)
+    assert PassesBySlidingSet(p, bound - 0.5 * p.mu2 + 0.1)
+    for fraction, passes in ((0.5, False), (2.0, True)):
+        r = fraction * bound
+        assert PassesBySlidingSet(p, r - 0.5 * p.mu2) == passes
+        left = _VtildeWhereDeltatildeVanishes(p, r)
+        assert (left > 1e-3) if passes else (abs(left) < 1e-6), (fraction, left)

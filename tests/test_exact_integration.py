@@ -311,3 +311,28 @@ def test_arrivals_on_a_moving_reference_cost_no_round_off_steps():
     assert result.complete, result.stopped
     assert result["arrived"][-1].all()  # all three have arrived by 7.2 s
     assert (np.diff(result.t) < 1e-9).sum() < 100  # 9,646 before
+
+
+@pytest.mark.slow
+def test_no_coordinate_slides_past_the_condition_after_another_one_crosses():
+    """Spatial case of seed 100 (studies.beyond.past_condition, every
+    coordinate past the condition): at 0.1407 s observer coordinate 6 crosses,
+    its deltahat' jumps by mu2, and through tau_c the rate of delta on sliding
+    coordinate 1 goes past mu2 / 2. Its exit witness, negative from the start of
+    the next step, never fell through zero: coordinate 1 slid on for 26 ms with
+    its condition up to 1.44 x mu2 / 2 (v 1.7e-3 rad/s off the brute force at
+    1 s). Every held-sign change now ends such sliding at once
+    (`LoopSlidingMotion.AfterSignChange`)."""
+    from studies.beyond.past_condition import DrawCase
+
+    scenario = DrawCase(100, "spatial", False).scenario
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        result = SimulateClosedLoop(
+            MakeClosedLoop(scenario), duration=0.15, refine=False
+        )
+    assert not result.metrics["past_condition_refinement"]["resolved"]
+    sliding = result["observer_sliding"] > 0.5
+    assert sliding[:, 1].any()
+    condition = np.where(sliding, result["observer_condition"], 0.0)
+    assert condition.max() <= 1.0 + 1e-3, condition.max(axis=0)

@@ -136,7 +136,11 @@ def Verify(out: Path, name: str, scenario: Scenario, options: RunOptions) -> Non
     deviation beyond the brute force's own error is a warning."""
     if options.verify is None:
         return
-    result = verification.VerifyScenario(scenario, seconds=options.verify)
+    if options.progress:
+        print(f"{name}: --verify", file=sys.stderr, flush=True)
+    result = verification.VerifyScenario(
+        scenario, seconds=options.verify, progress=options.progress
+    )
     verification.RecordVerification(out, name, result)
     message = f"{name}: {verification.Describe(result)}"
     if not result["consistent"]:

@@ -135,9 +135,23 @@ def VerifyScenario(
             phase=Phase(what, f"step {k * step:g} s"),
         )
         first = runs[k].wall_seconds if first is None else first
-    brute = [runs[k] for k in (1, 2, 4)]
+    result = _Compare(own, [runs[k] for k in (1, 2, 4)], scenario)
+    result.update(seconds=seconds, step=step)
+    result["wall_seconds"] = own.wall_seconds + sum(
+        b.wall_seconds for b in runs.values()
+    )
+    result["own_wall_seconds"] = own.wall_seconds
+    if "past_condition_refinement" in own.metrics:
+        # Past the observer's condition the own run may be integrated finer.
+        result["past_condition_refinement"] = own.metrics["past_condition_refinement"]
+    return result
+
+
+def _Compare(own, brute: list, scenario: Scenario) -> dict:
+    """The deviations of `own` from the extrapolation of the brute force's runs
+    at h, 2h, 4h (`brute`), the reference's error, and the verdict."""
     t = own.t[own.t <= min(b.t[-1] for b in brute)]
-    result = {"seconds": seconds, "step": step}
+    result = {}
     for signal in ("q", "v"):
         h, h2, h4 = (_At(b, t, signal) for b in brute)
         reference = 2 * h - h2
@@ -155,7 +169,6 @@ def VerifyScenario(
     accuracy = scenario.simulator_config.accuracy
     result["allowed_deviation"] = 3.0 * result["max_error"] + 10.0 * accuracy * scale
     result["consistent"] = result["max_deviation"] <= result["allowed_deviation"]
-    result["wall_seconds"] = own.wall_seconds + sum(b.wall_seconds for b in brute)
     return result
 
 
@@ -168,6 +181,19 @@ def Describe(result: dict) -> str:
         f"v {max(result['max_abs_v_deviation']):.2e} rad/s; the brute force's own "
         f"error is about {result['max_error']:.2e} (allowed with the scenario's "
         f"accuracy: {result['allowed_deviation']:.2e}): {verdict}"
+        + _DescribeRefinement(result.get("past_condition_refinement"))
+    )
+
+
+def _DescribeRefinement(refinement: dict | None) -> str:
+    if refinement is None:
+        return ""
+    return (
+        f"; past the observer's condition the scenario's own run was integrated "
+        f"at accuracy {refinement['accuracy']:g} (configured "
+        f"{refinement['configured_accuracy']:g}"
+        + ("" if refinement["resolved"] else ", not resolved there")
+        + ")"
     )
 
 

@@ -29,6 +29,7 @@ from systems.event_driven.observer_modes import (
     InitialObserverModes,
     ObserverErrors,
     OnSlidingSet,
+    PassesBySlidingSet,
     ShortOfSlidingSet,
     SlidingRateLimit,
 )
@@ -49,11 +50,14 @@ __all__ = [
 
 @dataclasses.dataclass
 class EventDrivenLoopModes:
-    """The observer's modes (observer_modes.py) and the law's arrival modes
-    (arrival_modes.py)."""
+    """The observer's modes (observer_modes.py), the law's arrival modes
+    (arrival_modes.py) and the record of unresolved leaves."""
 
     observer: observer_modes.ObserverModes
     arrival: arrival_modes.ArrivalModes
+    #: (time, coordinate) of every leave of the sliding set whose time the
+    #: integration did not resolve (`LoopSlidingMotion.RecordUnresolved`).
+    unresolved: tuple[tuple[float, int], ...] = ()
 
     @staticmethod
     def Initial(n: int) -> "EventDrivenLoopModes":
@@ -63,7 +67,9 @@ class EventDrivenLoopModes:
         )
 
     def Copy(self) -> "EventDrivenLoopModes":
-        return EventDrivenLoopModes(self.observer.Copy(), self.arrival.Copy())
+        return EventDrivenLoopModes(
+            self.observer.Copy(), self.arrival.Copy(), self.unresolved
+        )
 
     def __deepcopy__(self, memo) -> "EventDrivenLoopModes":
         # Drake clones the abstract state at every step (Value.Clone is a
@@ -194,8 +200,19 @@ class LoopSlidingMotion:
             return SlidingEntry(False, None, errors)
         # On the sliding set where the equivalent sgn is not admissible (the
         # observer's condition fails): the exact solution touches the set and
-        # leaves it at once, to the side -sgn(d delta_i / dt).
-        return SlidingEntry(False, -np.sign(rate[i]), on_set_solution)
+        # leaves it at once, to the side -sgn(d delta_i / dt), unless it passes
+        # by, which the integrator's vtilde_i cannot tell here.
+        passes_by = PassesBySlidingSet(p, modes.observer.sign[i] * rate[i])
+        return SlidingEntry(False, -np.sign(rate[i]), on_set_solution, passes_by)
+
+    def RecordUnresolved(
+        self, context: Context, modes: EventDrivenLoopModes, i: int
+    ) -> EventDrivenLoopModes:
+        """Coordinate i left the sliding set at a time the integration did not
+        resolve (`SlidingEntry.unresolved`): recorded in the modes' `unresolved`,
+        which `SimulateClosedLoop` reads to integrate the run again finer."""
+        modes.unresolved = modes.unresolved + ((context.get_time(), i),)
+        return modes
 
     def InitialRate(self, context: Context, errors: ObserverErrors) -> np.ndarray:
         """The rate of delta on the sliding motion of the coordinates on the
@@ -224,6 +241,15 @@ class LoopSlidingMotion:
         """Observer coordinate i stopped sliding: an arrived coordinate departs,
         and the exit changes the other sliding coordinates' rates."""
         modes.arrival = arrival_modes.ObserverExitArrivalTransition(modes.arrival, i)
+        self.LeaveInadmissible(context, state, modes)
+        return modes
+
+    def AfterSignChange(
+        self, context: Context, state: State, modes: EventDrivenLoopModes, i: int
+    ) -> EventDrivenLoopModes:
+        """Free observer coordinate i's held sign changed (a crossing, or a touch
+        of the sliding set left at once): deltahat_i' jumped by mu2, and with it,
+        through tau_c, the rate of delta on the other sliding coordinates."""
         self.LeaveInadmissible(context, state, modes)
         return modes
 

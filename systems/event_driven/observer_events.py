@@ -45,11 +45,15 @@ class SlidingEntry:
     an approach (`CrossingTransition`, `ApproachTransition`): whether it may
     slide (`can_slide`), the side it leaves the sliding set to at once where it
     is on the set but may not slide (`leave_sign`, None otherwise), and the
-    sliding-set values (v_e, delta) its state is reset to (`values`)."""
+    sliding-set values (v_e, delta) its state is reset to (`values`), and
+    whether that leave is unresolved (`unresolved`): the exact solution passes
+    by the set (`PassesBySlidingSet`) and vtilde_i is within the integrator's
+    noise, so the leave's time is not known to better than 2 sqrt(noise) / mu1."""
 
     can_slide: bool
     leave_sign: float | None
     values: object
+    unresolved: bool = False
 
 
 class GivenDisturbanceMotion:
@@ -84,6 +88,9 @@ class GivenDisturbanceMotion:
         return modes
 
     def AfterExit(self, context: Context, state: State, modes, i: int):
+        return modes
+
+    def AfterSignChange(self, context: Context, state: State, modes, i: int):
         return modes
 
     def AfterInitialize(self, context: Context, state: State, observer):
@@ -219,6 +226,7 @@ class ObserverModeLogic:
         `CrossingTransition` or `ApproachTransition`): slides if it can
         (the motion's `SlidingEntry`)."""
         modes = self._slot.Get(state)
+        held_sign = self._slot.Part(modes).sign[i]
         errors = self._errors.Eval(context)
         entry = self._motion.Entry(context, modes, errors, i)
         result = transition(
@@ -231,9 +239,14 @@ class ObserverModeLogic:
         )
         observer = ApplyTransition(state, i, result, entry.values)
         modes = self._slot.WithPart(modes, observer)
+        if entry.unresolved:
+            modes = self._motion.RecordUnresolved(context, modes, i)
         if entry.leave_sign is None and result.reset_to_sliding_set:
             # Coordinate i slides.
             modes = self._motion.AfterEntry(context, state, modes, i)
+        elif observer.sign[i] != held_sign or result.reset_to_sliding_set:
+            # deltahat_i' changed side: other coordinates' rates may have too.
+            modes = self._motion.AfterSignChange(context, state, modes, i)
         return self._slot.Set(state, modes)
 
     def Exit(self, context: Context, state: State, i: int):

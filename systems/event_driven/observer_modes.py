@@ -56,6 +56,7 @@ __all__ = [
     "OnSlidingSet",
     "CanSlide",
     "ShortOfSlidingSet",
+    "PassesBySlidingSet",
     "ObserverEvent",
     "ObserverTransition",
     "ActiveObserverEvents",
@@ -257,6 +258,21 @@ def ShortOfSlidingSet(
     tolerance = EntryTolerance(p, settings, accuracy)
     resolved = max((tolerance * p.mu1 / p.mu2) ** 2, 0.1 * accuracy)
     return bool(modes.sign[i] * vtilde[i] > resolved)
+
+
+def PassesBySlidingSet(p: FixedTimeObserverParameters, held_rate: float) -> bool:
+    """Whether an arrival of a free coordinate with held sign sigma passes by the
+    sliding set rather than reaching it, `held_rate` = sigma d delta_i / dt being
+    past the observer's condition (> mu2 / 2). Near the set, (27) is vtilde' =
+    deltatilde - mu1 sig^1/2(vtilde), deltatilde' = -r with r = mu2 / 2 +
+    sigma d delta_i / dt. Its arrivals along s = sqrt(sigma vtilde) = k tau,
+    sigma deltatilde = r tau (tau the time left) need 2 k^2 - mu1 k + r = 0, which
+    has a real root only for r <= mu1^2 / 8: below, an arrival from a crossing
+    (s = 0) is drawn onto the attracting root and reaches both zeros together
+    (leaving at once is exact); above, no arrival reaches the set, and vtilde_i
+    is still sigma S^2 > 0 where deltatilde_i passes zero, S set by the whole
+    arrival (down to integration noise, see `ShortOfSlidingSet`)."""
+    return bool(0.5 * p.mu2 + held_rate > p.mu1**2 / 8.0)
 
 
 # The events: each has one guard (a witness function, positive while the mode

@@ -245,6 +245,12 @@ class EventDrivenRobustLoop(LeafSystem):
     def GetModes(self, context: Context) -> EventDrivenLoopModes:
         return context.get_abstract_state(self._modes).get_value()
 
+    def UnresolvedLeaves(self, context: Context) -> tuple[tuple[float, int], ...]:
+        """(time, coordinate) of each leave of the sliding set, past the
+        observer's condition, whose time the integration did not resolve so far
+        (`SlidingEntry.unresolved`); empty within the condition."""
+        return self.GetModes(context).unresolved
+
     def SetInitialEstimate(self, context: Context, *, vhat_e, deltahat) -> None:
         """Sets the observer state [vhat_e; deltahat] in `context` (this system's);
         the modes follow from it when the simulation initializes."""
