@@ -23,9 +23,13 @@ The loader gives the base one of three joints to the world:
 Gravity is always zero: the manipulator flies in orbit (an SDF world asking
 for gravity is refused; URDF has no gravity element).
 
-Every link's inertia is checked on the file's own values before Drake parses
-it (`CheckPhysicalInertias`): Drake only warns about a non-physical inertia and
-simulates a substitute.
+Every link's inertia is checked on the files' own values before Drake parses
+them (`CheckPhysicalInertias`), in the model file and in every file its SDF
+``<include>`` elements pull in (`models.model_files.ModelFiles`): Drake only
+warns about a non-physical inertia and simulates a substitute. After parsing,
+every body that a joint moves must have mass, itself or through the bodies
+welded to it (a URDF link without ``<inertial>`` is massless): the reduced
+dynamics' mass matrix can be singular otherwise.
 """
 
 import dataclasses
@@ -45,6 +49,7 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import DiagramBuilder
 
+from models.model_files import ModelFiles
 from systems.arguments import IsFinitePositive
 
 __all__ = [
@@ -117,10 +122,14 @@ def _Links(element, model):
             yield from _Links(child, model)
 
 
-def _CheckInertias(root, path: Path) -> None:
+def _CheckInertias(root, path: Path) -> list[str]:
+    """Checks every link of the XML `root` of the file `path`; returns their
+    names."""
     kind = _FORMAT_NAMES[root.tag]
     defaults = _DEFAULTS[root.tag]
+    names = []
     for model, link in _Links(root, root.get("name")):
+        names.append(link.get("name"))
         inertial = link.find("inertial")
         if inertial is None and root.tag == "robot":
             # URDF's way to write a massless frame (Drake makes it massless and
@@ -167,17 +176,27 @@ def _CheckInertias(root, path: Path) -> None:
                 f"inequality ({moments[2]} > {moments[0]} + {moments[1]}); "
                 "expected each principal moment <= the sum of the other two"
             )
+    return names
 
 
-def CheckPhysicalInertias(path) -> None:
+def CheckPhysicalInertias(path) -> dict[str, Path]:
     """Raises ValueError, naming the file, the link and the value, unless every
-    link of the SDF or URDF file at `path` has a finite mass > 0 and a
-    symmetric positive definite rotational inertia about its COM whose
-    principal moments satisfy the triangle inequality. Omitted values count as
-    the format's defaults (see `_DEFAULTS`); a URDF link without <inertial> is
-    a massless frame and is not checked."""
+    link of the SDF or URDF file at `path`, and of every SDF or URDF file its
+    includes pull in, has a finite mass > 0 and a symmetric positive definite
+    rotational inertia about its COM whose principal moments satisfy the
+    triangle inequality. Omitted values count as the format's defaults (see
+    `_DEFAULTS`); a URDF link without <inertial> is a massless frame, checked
+    after parsing (`_CheckParsedBodies`). Returns {link name: file that defines
+    it}."""
     path = Path(path)
-    _CheckInertias(_ReadXml(path, "model file", _FORMAT_NAMES), path)
+    root = _ReadXml(path, "model file", _FORMAT_NAMES)
+    sources = dict.fromkeys(_CheckInertias(root, path), path)
+    for file in ModelFiles(path)[1:]:
+        if file.suffix.lower() in _SUFFIXES.values():
+            included = _ReadXml(file, "model file", _FORMAT_NAMES)
+            for name in _CheckInertias(included, file):
+                sources.setdefault(name, file)
+    return sources
 
 
 def _ReadXml(path: Path, kind: str, roots) -> ET.Element:
@@ -203,10 +222,11 @@ def _ReadXml(path: Path, kind: str, roots) -> ET.Element:
 _SUFFIXES = {"sdf": ".sdf", "robot": ".urdf"}
 
 
-def _check_model_file(model_path) -> tuple[Path, str]:
-    """(path, "SDF" or "URDF") of the model file at `model_path`, refused
-    unless its root element is <sdf> or <robot>, its suffix agrees, an SDF
-    world asks for no gravity, and every inertia is physical."""
+def _check_model_file(model_path) -> tuple[Path, str, dict[str, Path]]:
+    """(path, "SDF" or "URDF", {link: file}) of the model file at `model_path`,
+    refused unless its root element is <sdf> or <robot>, its suffix agrees, an
+    SDF world asks for no gravity, and every inertia of it and of the files it
+    includes is physical."""
     path = Path(model_path)
     root = _ReadXml(path, "model file", _FORMAT_NAMES)
     kind = _FORMAT_NAMES[root.tag]
@@ -227,8 +247,54 @@ def _check_model_file(model_path) -> tuple[Path, str]:
                     f"{world.get('name')!r}; a free-flying manipulator model must "
                     "be gravity-free (gravity [0, 0, 0] or no <gravity> element)"
                 )
-    _CheckInertias(root, path)
-    return path, kind
+    return path, kind, CheckPhysicalInertias(path)
+
+
+def _WeldedGroups(plant: MultibodyPlant, bodies) -> dict[int, list]:
+    """{body index: the bodies welded to it, itself included} of `bodies`."""
+    groups = {int(body.index()): [body] for body in bodies}
+    for joint_index in plant.GetJointIndices():
+        joint = plant.get_joint(joint_index)
+        if joint.type_name() != "weld":
+            continue
+        parent, child = (
+            int(joint.parent_body().index()),
+            int(joint.child_body().index()),
+        )
+        if parent in groups and child in groups and groups[parent] is not groups[child]:
+            merged = groups[parent] + groups[child]
+            for body in merged:
+                groups[int(body.index())] = merged
+    return groups
+
+
+def _CheckParsedBodies(plant: MultibodyPlant, model_instance, sources, path):
+    """Refuses a body without mass (a URDF link without <inertial>) unless a
+    body welded to it has mass, and a body whose parsed inertia is not
+    physical; names the body and the file that defines it."""
+    bodies = [plant.get_body(i) for i in plant.GetBodyIndices(model_instance)]
+    groups = _WeldedGroups(plant, bodies)
+    for body in bodies:
+        file = sources.get(body.name(), path)
+        where = f"model file {str(file)!r}, link {body.name()!r}"
+        inertia = body.default_spatial_inertia()
+        if body.default_mass() != 0.0 and not inertia.IsPhysicallyValid():
+            raise ValueError(f"{where} has a non-physical spatial inertia {inertia}")
+        group = groups[int(body.index())]
+        if body.default_mass() == 0.0 and all(b.default_mass() == 0.0 for b in group):
+            welded = [b.name() for b in group if b is not body]
+            raise ValueError(
+                f"{where} has no mass (a link without <inertial>), and "
+                + (
+                    f"neither have the links welded to it {welded}"
+                    if welded
+                    else "no link is welded to it"
+                )
+                + "; the reduced dynamics needs every body that a joint moves to "
+                "have mass and inertia, itself or through a link welded to it (its "
+                "mass matrix can be singular otherwise): give it an <inertial> or weld "
+                "it to a link that has one"
+            )
 
 
 def _find_free_body(
@@ -274,7 +340,7 @@ def _add_to_plant(plant: MultibodyPlant, scene_graph, model_path, base_joint_typ
         raise ValueError(
             f"base_joint_type={base_joint_type!r} is not one of {BASE_JOINT_TYPES}"
         )
-    path, kind = _check_model_file(model_path)
+    path, kind, sources = _check_model_file(model_path)
     try:
         model_instances = Parser(plant).AddModels(str(path))
     except RuntimeError as e:  # Drake's parser reports errors this way.
@@ -285,6 +351,7 @@ def _add_to_plant(plant: MultibodyPlant, scene_graph, model_path, base_joint_typ
             "expected exactly one (the manipulator)"
         )
     (model_instance,) = model_instances
+    _CheckParsedBodies(plant, model_instance, sources, path)
     base_body = _find_free_body(plant, model_instance, path, kind)
     if base_joint_type == "planar":
         base_joint = plant.AddJoint(

@@ -36,6 +36,7 @@ import numpy as np
 
 from diagrams.scenario import DumpScenario, Scenario
 from models import ResolveModelPath
+from models.model_files import ModelFiles
 
 __all__ = [
     "RUN_FORMAT",
@@ -105,13 +106,27 @@ def CodeHash() -> str:
     return _code_hash
 
 
-def ModelHashes(scenario: Scenario) -> dict[str, dict[str, str]]:
-    """{"plant_model" | "controller_model": {"path", "sha256"}} of the files the
-    scenario's model names resolve to."""
+def ModelHashes(scenario: Scenario) -> dict[str, dict]:
+    """{"plant_model" | "controller_model": {"path", "sha256", "files"}} of the
+    scenario's models: "files" lists every file the parser reads for the model
+    (the file, its includes and the meshes they name, as
+    `models.model_files.ModelFiles` finds them), each with its sha256, and
+    "sha256" hashes that list, so that an edited included file or mesh makes
+    another run."""
     hashes = {}
     for role in ("plant_model", "controller_model"):
         path = Path(ResolveModelPath(getattr(scenario, role)))
-        hashes[role] = {"path": str(path), "sha256": _FileHash(path)}
+        files = [
+            {"path": str(file), "sha256": _FileHash(file)} for file in ModelFiles(path)
+        ]
+        # The contents in reading order, not the paths: a moved folder holds
+        # the same model.
+        combined = "\n".join(file["sha256"] for file in files)
+        hashes[role] = {
+            "path": str(path),
+            "sha256": hashlib.sha256(combined.encode()).hexdigest(),
+            "files": files,
+        }
     return hashes
 
 
