@@ -8,8 +8,9 @@ URIs are resolved as Drake 1.51.1 resolves them (checked against its parser):
   packages ``drake`` and ``drake_models``; a project file names no other);
 - ``file://`` and absolute paths as they are;
 - a relative ``<include>`` URI against the working folder (sdformat's rule: the
-  including file's folder is not searched), a relative mesh URI against the
-  folder of the file that names it;
+  including file's folder is not searched);
+- a relative mesh URI of a URDF file against that file's folder, of an SDF file
+  (included ones too) against the folder of the model file Drake was given;
 - an include URI that names a folder: the file its ``model.config`` names, or
   ``model.sdf`` there.
 
@@ -49,9 +50,10 @@ def _ModelConfigFile(folder: Path, where: str) -> Path:
     return folder / "model.sdf"
 
 
-def ResolveModelUri(uri: str, *, named_by: Path, kind: str) -> Path:
-    """The file that the URI `uri`, named by the model file `named_by` as a
-    `kind` ("include" or "mesh"), resolves to; ModelFileError if none."""
+def ResolveModelUri(uri: str, *, named_by: Path, kind: str, top: Path) -> Path:
+    """The file that the URI `uri`, named by the file `named_by` of the model
+    file `top` as a `kind` ("include" or "mesh"), resolves to; ModelFileError
+    if none."""
     uri = uri.strip()
     where = f"model file {str(named_by)!r} ({kind} {uri!r})"
     if uri.startswith("file://"):
@@ -62,15 +64,17 @@ def ResolveModelUri(uri: str, *, named_by: Path, kind: str) -> Path:
         path = Path(uri)
     elif kind == "include":
         path = Path.cwd() / uri
-    else:
+    elif named_by.suffix.lower() == ".urdf":
         path = named_by.parent / uri
+    else:
+        path = top.parent / uri
     if kind == "include" and path.is_dir():
         path = _ModelConfigFile(path, where)
     if not path.is_file():
         raise ModelFileError(
             f"{where}: resolves to {str(path)!r}, which is not a file (relative "
             "include URIs are taken from the working folder, relative mesh URIs "
-            "from the folder of the file that names them)"
+            "from the URDF's folder or the top SDF file's)"
         )
     return path
 
@@ -94,7 +98,8 @@ def _NamedFiles(root: ET.Element) -> list[tuple[str, str]]:
 def ModelFiles(path) -> list[Path]:
     """The model file `path` and every file it pulls in, in the order the
     parser meets them, each once."""
-    files, seen, pending = [], set(), [Path(path)]
+    top = Path(path)
+    files, seen, pending = [], set(), [top]
     while pending:
         current = pending.pop(0)
         if current.resolve() in seen:
@@ -110,7 +115,7 @@ def ModelFiles(path) -> list[Path]:
                 f"model file {str(current)!r} cannot be read: {error}"
             ) from None
         named = [
-            ResolveModelUri(uri, named_by=current, kind=kind)
+            ResolveModelUri(uri, named_by=current, kind=kind, top=top)
             for kind, uri in _NamedFiles(root)
         ]
         pending[:0] = named

@@ -12,6 +12,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
 
 from diagrams.scenario import Scenario
 from models import (
@@ -22,7 +25,7 @@ from models import (
 )
 from models.model_files import ModelFileError, ModelFiles
 from studies.engine import run_store
-from systems.free_flying_plant import MakeFreeFlyingPlant
+from systems.free_flying_plant import AddFreeFlyingPlant, MakeFreeFlyingPlant
 from systems.reduced_model_factory import LoadReducedModel
 
 PROJECT = Path(__file__).resolve().parent.parent
@@ -78,6 +81,55 @@ def test_an_included_file_is_found_where_drake_finds_it(tmp_path, monkeypatch, f
     assert found == [top, tmp_path / "extra.sdf", tmp_path / "extra.obj"]
     plant = MakeFreeFlyingPlant(top).plant  # Drake reads the same include.
     assert plant.GetBodyByName("extra_link").default_mass() == 2.0
+
+
+_LEAF_URDF = """<?xml version="1.0"?>
+<robot name="leaf">
+  <link name="leaf_link">
+    <inertial>
+      <mass value="1.0"/>
+      <inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/>
+    </inertial>
+    <visual><geometry><mesh filename="leaf.obj"/></geometry></visual>
+  </link>
+</robot>
+"""
+
+
+def test_meshes_are_found_where_drake_finds_them(tmp_path):
+    """A relative mesh URI of an included SDF file is taken from the folder of
+    the file Drake was given, one of a URDF file from the URDF's folder."""
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "leaf.urdf").write_text(_LEAF_URDF)
+    (sub / "leaf.obj").write_text(_OBJ)
+    top = _with_merged_include(tmp_path, str(sub / "extra.sdf"), visual=_MESH_VISUAL)
+    extra = (tmp_path / "extra.sdf").read_text()
+    (tmp_path / "extra.sdf").unlink()
+    (sub / "extra.sdf").write_text(
+        extra.replace(
+            "  </model>",
+            f"""    <include merge="true"><uri>{sub / "leaf.urdf"}</uri></include>
+    <joint name="leaf_weld" type="fixed">
+      <parent>extra_link</parent><child>leaf_link</child>
+    </joint>
+  </model>""",
+        )
+    )
+    assert ModelFiles(top) == [
+        top, sub / "extra.sdf", tmp_path / "extra.obj", sub / "leaf.urdf",
+        sub / "leaf.obj",
+    ]  # fmt: skip
+    loaded = AddFreeFlyingPlant(DiagramBuilder(), model_path=top, with_scene_graph=True)
+    # The four boxes of the planar model and the two meshes.
+    assert loaded.scene_graph.model_inspector().num_geometries() == 6
+    # Beside the included SDF file only, Drake does not find the mesh.
+    (tmp_path / "extra.obj").rename(sub / "extra.obj")
+    with pytest.raises(ModelFileError, match=r"mesh 'extra.obj'.*not a file"):
+        ModelFiles(top)
+    with pytest.raises(RuntimeError, match="extra.obj"):
+        plant, _ = AddMultibodyPlantSceneGraph(DiagramBuilder(), time_step=0.0)
+        Parser(plant).AddModels(str(top))
 
 
 def test_an_include_that_names_no_file_is_refused_by_name(tmp_path, monkeypatch):
