@@ -3,6 +3,7 @@ needs, as a dataclass that loads from YAML (`LoadScenario`)."""
 
 import copy
 import dataclasses
+import math
 import warnings
 from pathlib import Path
 
@@ -54,6 +55,7 @@ from systems.sensor_model import DelaySamples, SensorParameters
 
 __all__ = [
     "PAPER_CASES",
+    "TIME_RESOLUTION",
     "ExternalDisturbance",
     "DesiredTrajectory",
     "Scenario",
@@ -387,6 +389,7 @@ class Scenario:
                     f"Scenario.{name}={value!r} must be a finite number {bound}"
                 )
         _CheckSimulatorConfig(self.simulator_config)
+        _CheckTimeResolution(self)
         _CheckRealism(self)
 
     def WithController(self, controller) -> "Scenario":
@@ -509,6 +512,40 @@ def _CheckSimulatorConfig(config: SimulatorConfig) -> None:
             UserWarning,
             stacklevel=4,
         )
+
+
+#: The finest time step a run needs, as a fraction of its shortest period (the
+#: duration, max_step_size, the sampling and logging periods): the spacing of
+#: the floats from start_time to the end must be at most this fine.
+TIME_RESOLUTION = 1e-6
+
+
+def _CheckTimeResolution(scenario: "Scenario") -> None:
+    """Refuses a start_time at which the run's times cannot be told apart: the
+    end start_time + duration must be finite and the floats there spaced at
+    most TIME_RESOLUTION of the run's shortest period."""
+    start = scenario.simulator_config.start_time
+    end = start + scenario.duration
+    periods = [scenario.duration, scenario.simulator_config.max_step_size]
+    periods += [
+        scenario.logging_period,
+        getattr(scenario.controller, "sampling_period", 0),
+    ]
+    shortest = min(p for p in periods if 0.0 < p < math.inf)
+    spacing = math.ulp(max(abs(start), abs(end)))
+    if not math.isfinite(end) or spacing > TIME_RESOLUTION * shortest:
+        raise ValueError(
+            f"Scenario.simulator_config.start_time={start!r} s with duration="
+            f"{scenario.duration!r} s: times there are {spacing:.3g} s apart, "
+            f"coarser than {TIME_RESOLUTION:g} of the run's shortest period "
+            f"({shortest:g} s); use a start_time of magnitude below "
+            f"{_LargestStartTime(shortest):.3g} s (e.g. 0)"
+        )
+
+
+def _LargestStartTime(shortest: float) -> float:
+    """A magnitude below which start_time keeps TIME_RESOLUTION of `shortest`."""
+    return 2.0 ** math.floor(math.log2(TIME_RESOLUTION * shortest / 2**-52))
 
 
 def Revalidate(value):

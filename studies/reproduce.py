@@ -24,6 +24,7 @@ from studies.engine.command_line import RunFromCommandLine, Workers
 from studies.engine.common import ObserverConditionLine, RunAndSave
 from studies.engine.progress import FormatSeconds
 from studies.engine.run_engine import RunTasks, Task
+from studies.engine.scenarios import CombineFixedSettings
 from studies.engine.simulation import DEFAULT_OPTIONS, RunOptions
 from studies.engine.tables import MarkdownTable
 from studies.paper import comparison, fixed_time, sampled_data
@@ -38,6 +39,7 @@ __all__ = [
     "MAIN_FIGURES",
     "MAIN_TABLES",
     "SUMMARY_HEADER",
+    "FIXED",
 ]
 
 #: The studies of the main job, in the order they write their outputs.
@@ -47,6 +49,10 @@ STUDIES = {
     "sampled_data": sampled_data,
     "spatial": spatial,
 }
+
+#: What the job's studies set in their runs themselves: a field one of them
+#: sets is refused in the job's scenario settings (that study would drop it).
+FIXED = CombineFixedSettings(*(study.FIXED for study in STUDIES.values()))
 
 #: The main figures and tables, relative to the output folder.
 MAIN_FIGURES = (
@@ -228,6 +234,7 @@ def main(argv=None):
         argv,
         add_arguments=_AddArguments,
         run_arguments=lambda arguments: {"workers": arguments.workers},
+        fixed=FIXED,
     )
 
 

@@ -191,12 +191,16 @@ def test_the_study_command_line_reports_a_bad_override_on_one_line(capsys):
     assert err.count("\n") == 1
 
 
-def test_the_help_says_the_studies_set_controller_q0_v0(capsys):
+def test_the_help_says_what_a_study_sets_itself_and_refuses(capsys):
+    from studies.paper import comparison
+
+    epilog = command_line.StudyEpilog(comparison.FIXED)
     with pytest.raises(SystemExit):
-        command_line.ParseArguments("doc", ["--help"])
+        command_line.ParseArguments("doc", ["--help"], epilog=epilog)
     text = " ".join(capsys.readouterr().out.split())
     assert "--scenario NAME" in text and "--set KEY=VALUE" in text
-    assert "set controller, q0 and v0 per run" in text
+    assert "This study sets q0, v0, controller itself in every run" in text
+    assert "that changes them is refused" in text
 
 
 def test_the_paper_yaml_round_trips_through_the_overrides():

@@ -43,13 +43,19 @@ from pathlib import Path
 
 from studies.benchmark.running import run
 from studies.benchmark.sections import SECTIONS
-from studies.engine.command_line import DEFAULT_OUT, AddScenarioArguments, StudyParser
+from studies.engine.command_line import (
+    DEFAULT_OUT,
+    AddScenarioArguments,
+    CommandLineErrors,
+    StudyParser,
+)
+from studies.engine.run_store import PrepareOutputFolder
 from studies.engine.scenarios import LoadStudyScenario
 
 __all__ = ["main"]
 
 
-def main():
+def main(argv=None):
     parser = StudyParser(__doc__, prog="python -m studies.benchmark")
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT / "benchmark", metavar="DIR",
@@ -94,15 +100,27 @@ def main():
         action="store_true",
         help="do not report progress on stderr (default: progress)",
     )
-    arguments = parser.parse_args()
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error (default: a one-line error)",
+    )
+    arguments = parser.parse_args(argv)
+    with CommandLineErrors(debug=arguments.debug):
+        _Run(arguments)
+
+
+def _Run(arguments) -> None:
+    scenario = LoadStudyScenario(
+        arguments.config,
+        None,
+        scenario=arguments.scenario,
+        overrides=arguments.overrides,
+    )
     run(
-        scenario=LoadStudyScenario(
-            arguments.config,
-            None,
-            scenario=arguments.scenario,
-            overrides=arguments.overrides,
-        ),
-        out=arguments.out,
+        scenario=scenario,
+        # Checked before the benchmark's minutes, not when its results are written.
+        out=PrepareOutputFolder(arguments.out),
         short_horizon=arguments.short_horizon,
         full_horizon=arguments.full_horizon,
         wall_limit=arguments.wall_limit,

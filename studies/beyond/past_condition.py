@@ -44,9 +44,14 @@ from diagrams.scenario import (
 from models import ResolveModelPath
 from studies.beyond.spatial import CAPTURE, SpatialScenario
 from studies.engine import verification
-from studies.engine.command_line import StudyParser, Workers
+from studies.engine.command_line import (
+    AddQuietAndDebugArguments,
+    CommandLineErrors,
+    StudyParser,
+    Workers,
+)
 from studies.engine.run_engine import RunTasks, Task
-from studies.engine.run_store import WriteAtomically
+from studies.engine.run_store import PrepareOutputFolder, WriteAtomically
 from systems.reduced_model_factory import LoadReducedModel
 
 __all__ = [
@@ -324,8 +329,18 @@ def main(argv=None) -> None:
         "--kinds", nargs="+", choices=KINDS, default=list(KINDS),
         help="the benchmarks to measure (default: planar spatial)",
     )  # fmt: skip
+    AddQuietAndDebugArguments(parser, progress="progress")
     args = parser.parse_args(argv)
-    out = args.out / "past_condition"
+    with CommandLineErrors(
+        debug=args.debug,
+        interrupted="interrupted; the cases that ended are kept (a rerun resumes)",
+    ):
+        _Measure(args)
+
+
+def _Measure(args) -> None:
+    """Measures the cases `args` ask for into OUT/past_condition."""
+    out = PrepareOutputFolder(args.out / "past_condition")
     tasks = [
         Task(
             key=_CaseName(seed, kind, moving),
@@ -338,7 +353,7 @@ def main(argv=None) -> None:
         for seed, kind, moving in CASES
         if kind in args.kinds
     ]
-    records = RunTasks(tasks, store=out, workers=args.workers)
+    records = RunTasks(tasks, store=out, workers=args.workers, progress=not args.quiet)
     measured = [r["result"] for r in records.values() if r["status"] == "ok"]
     missing = [
         f"{r['key']} ({r['error']})" for r in records.values() if r["status"] != "ok"
@@ -348,7 +363,7 @@ def main(argv=None) -> None:
     print(text, end="")
     print(f"written: {out / 'summary.md'}", file=sys.stderr)
     if missing:
-        sys.exit(1)
+        raise SystemExit(1)
 
 
 if __name__ == "__main__":

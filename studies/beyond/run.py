@@ -3,8 +3,9 @@ written (its robot, initial state q0/v0, reference, disturbance, gains and
 integration; --config FILE, --scenario NAME and --set KEY=VALUE as in the other
 studies) with one or more controllers, e.g.
 
-    python -m studies.run --config my_robot.yaml --controller robust sliding_mode
+    python -m studies.run --config studies/paper.yaml --controller robust sliding_mode
 
+(studies/paper.yaml lists every key: a copy of it, edited, is your robot.)
 Writes one run per controller, <name>_<controller> (name: the config file's
 stem, else the --scenario name, else "paper"), into OUT/runs/ with its
 metrics.json entry, and, like the comparison study (Figures 4-7, Tables II and
@@ -18,7 +19,7 @@ import functools
 import re
 from pathlib import Path
 
-from diagrams.scenario import CONTROLLER_NAMES, Scenario
+from diagrams.scenario import CONTROLLER_NAMES, Scenario, ScenarioError
 from studies.engine.command_line import RunFromCommandLine
 from studies.engine.common import RunStudy
 from studies.engine.simulation import DEFAULT_OPTIONS, RunOptions
@@ -89,6 +90,14 @@ def run(
     controllers = Controllers(
         (scenario.controller.name,) if controllers is None else controllers
     )
+    own = scenario.controller
+    if own != Scenario().controller and own.name not in controllers:
+        # WithController would drop the scenario's own controller settings.
+        raise ScenarioError(
+            f"the scenario sets the controller {own.name!r} ({own}), which "
+            f"--controller {' '.join(controllers)} would replace; add {own.name} to "
+            "--controller or leave the scenario's controller out"
+        )
     runs = {f"{name}_{controller}": controller for controller in controllers}
     return RunStudy(
         out,

@@ -39,6 +39,7 @@ from diagrams.scenario import (
 from models import ResolveModelPath
 from studies.engine.command_line import RunFromCommandLine
 from studies.engine.common import LoadRun, RunStudy
+from studies.engine.scenarios import FixedSettings
 from studies.engine.simulation import DEFAULT_OPTIONS, RunOptions
 from studies.engine.tables import WriteTable
 from studies.paper.figures import (
@@ -72,9 +73,33 @@ __all__ = [
     "run",
     "main",
     "Runs",
+    "FIXED",
 ]
 
 MODES = ("free_flying", "free_floating")
+
+_SETS = "the spatial study sets {} to the spatial benchmark's"
+#: What the study sets in every run itself (refused in its scenario's settings).
+FIXED = FixedSettings(
+    {
+        field: _SETS.format(field)
+        for field in (
+            "plant_model",
+            "controller_model",
+            "base_joint",
+            "mode",
+            "base_pose0",
+            "q0",
+            "v0",
+            "desired",
+            "disturbance",
+        )
+    }  # fmt: skip
+    | {"controller": "the spatial study runs its three controllers"},
+    controllers=PAPER_CONTROLLERS,
+    instead="python -m studies.run, with a --config of the spatial models, which "
+    "simulates a scenario as written",
+)
 PLANT_MODEL = "spatial_free_flyer_actual.sdf"
 CONTROLLER_MODEL = "spatial_free_flyer_nominal.sdf"
 #: The arm's joint angles (rad) when the target is captured, and at berthing.
@@ -239,5 +264,5 @@ def run(
     )
 
 
-def main():
-    RunFromCommandLine(run, __doc__)
+def main(argv=None):
+    return RunFromCommandLine(run, __doc__, argv, fixed=FIXED)

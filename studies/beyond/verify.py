@@ -73,8 +73,7 @@ def main(argv=None):
             step=arguments.step,
             progress=not arguments.quiet,
         )
-    name = ScenarioLabel(arguments)
-    RecordVerification(out, name, result)
+        RecordVerification(out, ScenarioLabel(arguments), result)
     if not arguments.quiet:
         print(
             f"verify: {time.perf_counter() - start:.1f} s wall",

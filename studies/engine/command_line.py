@@ -16,7 +16,7 @@ from pathlib import Path
 import yaml
 
 from studies.engine.run_store import PrepareOutputFolder
-from studies.engine.scenarios import LoadStudyScenario, NamedScenarios
+from studies.engine.scenarios import FixedSettings, LoadStudyScenario, NamedScenarios
 from studies.engine.simulation import RunOptions, RunStoppedError
 
 __all__ = [
@@ -29,6 +29,8 @@ __all__ = [
     "ParseOverride",
     "AddScenarioArguments",
     "STUDY_EPILOG",
+    "StudyEpilog",
+    "SET_EXAMPLES",
     "ParseArguments",
     "RunFromCommandLine",
     "CommandLineErrors",
@@ -118,8 +120,16 @@ def ParseOverride(text: str) -> tuple[tuple[str, ...], object]:
     return keys, parsed
 
 
-def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
-    """--config FILE, --scenario NAME and --set KEY=VALUE (LoadStudyScenario)."""
+#: The --set examples of a study's help: settings every study honours.
+SET_EXAMPLES = ("observer.mu2=30", "simulator_config.accuracy=1e-6")
+
+
+def AddScenarioArguments(
+    parser: argparse.ArgumentParser, *, set_examples: tuple[str, ...] = SET_EXAMPLES
+) -> None:
+    """--config FILE, --scenario NAME and --set KEY=VALUE (LoadStudyScenario);
+    the help of --set shows `set_examples` (each one the study honours: the
+    tests run every example through the study's checks)."""
     parser.add_argument(
         "--config",
         type=Path,
@@ -146,19 +156,35 @@ def AddScenarioArguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="override one Scenario value, applied last (after --config and "
-        "--scenario); KEY is dotted, VALUE is YAML, e.g. --set observer.mu2=30 "
-        "--set simulator_config.accuracy=1e-6 --set q0=[0.1,0.2,0.3]; repeatable "
-        "(default: none)",
+        "--scenario); KEY is dotted, VALUE is YAML, e.g. "
+        + " ".join(f"--set {example}" for example in set_examples)
+        + "; repeatable (default: none)",
     )
 
 
-#: The epilog of the studies that set controller, q0 and v0 per run.
+#: How a study's scenario is built, the start of its epilog.
 STUDY_EPILOG = (
     "The scenario is --config FILE, then --scenario NAME, then each --set, over "
-    "the defaults (the paper's); the studies then set controller, q0 and v0 per "
-    "run (their cases), so --scenario case2 or --set q0=... changes nothing in "
-    "them (python -m studies.run simulates a scenario as written)."
+    "the defaults (the paper's)."
 )
+
+
+def StudyEpilog(fixed: FixedSettings | None) -> str:
+    """A study's epilog: STUDY_EPILOG and the fields the study sets itself
+    (`fixed`), whose settings it refuses."""
+    if fixed is None or not fixed.fields:
+        return STUDY_EPILOG
+    kept = (
+        f" (a setting of the controller is kept for the controllers it runs: "
+        f"{', '.join(fixed.controllers)})"
+        if "controller" in fixed.fields
+        else ""
+    )
+    return (
+        f"{STUDY_EPILOG} This study sets {', '.join(fixed.fields)} itself in every "
+        f"run, so a --config, --scenario or --set that changes them is refused"
+        f"{kept}; to simulate such a setting use {fixed.instead}."
+    )
 
 
 def AddQuietAndDebugArguments(parser: argparse.ArgumentParser, *, progress: str):
@@ -204,17 +230,18 @@ def ParseArguments(
     add_arguments=None,
     epilog: str = STUDY_EPILOG,
     run_checks: bool = True,
+    set_examples: tuple[str, ...] = SET_EXAMPLES,
 ) -> argparse.Namespace:
-    """A study's command line: --out, the scenario (AddScenarioArguments),
-    --duration, --max-wall, --verify and --animate (unless `run_checks` is
-    False: a study whose runs keep only their metrics), --quiet, --debug, and
-    what `add_arguments(parser)` adds."""
+    """A study's command line: --out, the scenario (AddScenarioArguments,
+    with `set_examples`), --duration, --max-wall, --verify and --animate
+    (unless `run_checks` is False: a study whose runs keep only their metrics),
+    --quiet, --debug, and what `add_arguments(parser)` adds."""
     parser = StudyParser(description, epilog=epilog)
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
         help="output folder: runs/, metrics.json, figures/, tables/",
     )  # fmt: skip
-    AddScenarioArguments(parser)
+    AddScenarioArguments(parser, set_examples=set_examples)
     if add_arguments is not None:
         add_arguments(parser)
     parser.add_argument(
@@ -259,21 +286,27 @@ def RunFromCommandLine(
     *,
     add_arguments=None,
     run_arguments=None,
-    epilog: str = STUDY_EPILOG,
+    epilog: str | None = "",
     run_checks: bool = True,
+    fixed: FixedSettings | None = None,
+    set_examples: tuple[str, ...] = SET_EXAMPLES,
 ):
     """A study's main(): parses --out, --config, --scenario, --set, --duration,
     --max-wall, --verify and --animate (with `run_checks`), --quiet, --debug
     (and what `add_arguments(parser)` adds) and
     calls `run(scenario=..., out=..., options=..., **run_arguments(arguments))`;
-    returns what `run` returns. An error is one line on stderr (exit status 1;
-    3 for a run stopped by --max-wall) unless --debug asks for the traceback."""
+    returns what `run` returns. The fields the study sets itself (`fixed`)
+    are refused in the scenario's settings (LoadStudyScenario) and named in the
+    epilog (StudyEpilog, unless `epilog` is given). An error is one line on
+    stderr (exit status 1; 3 for a run stopped by --max-wall; 130 for Ctrl-C)
+    unless --debug asks for the traceback."""
     arguments = ParseArguments(
         description,
         argv,
         add_arguments=add_arguments,
-        epilog=epilog,
+        epilog=StudyEpilog(fixed) if epilog == "" else epilog,
         run_checks=run_checks,
+        set_examples=set_examples,
     )
     with CommandLineErrors(
         debug=arguments.debug,
@@ -285,6 +318,7 @@ def RunFromCommandLine(
             arguments.duration,
             scenario=arguments.scenario,
             overrides=arguments.overrides,
+            fixed=fixed,
         )
         out = PrepareOutputFolder(arguments.out)
         options = RunOptions(
@@ -298,16 +332,16 @@ def RunFromCommandLine(
 
 
 @contextlib.contextmanager
-def CommandLineErrors(*, debug: bool, interrupted: str | None = None, status=None):
+def CommandLineErrors(*, debug: bool, interrupted: str = "interrupted", status=None):
     """A study script's error handling: an exception is one line on stderr
     ("error: ...", or its traceback with `debug`) and exit status
-    `status(error)` (default 1); with `interrupted`, Ctrl-C prints that message
-    and exits with status 130 (without it, Ctrl-C propagates)."""
+    `status(error)` (default 1); Ctrl-C prints `interrupted` (after the
+    traceback with `debug`) and exits with status 130."""
     try:
         yield
     except KeyboardInterrupt:
-        if interrupted is None:
-            raise
+        if debug:
+            traceback.print_exc()
         print(interrupted, file=sys.stderr)
         raise SystemExit(130) from None
     except Exception as error:

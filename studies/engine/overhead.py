@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-from studies.engine.command_line import StudyParser
+from studies.engine.command_line import CommandLineErrors, StudyParser
 from studies.engine.run_engine import RunTasks, Task
 from studies.engine.run_store import PrepareOutputFolder, WriteAtomically
 
@@ -66,7 +66,7 @@ def run(*, out: Path, tasks: int = 2000, progress: bool = False) -> dict:
     return {"runs": measured}
 
 
-def main():
+def main(argv=None):
     parser = StudyParser(__doc__)
     parser.add_argument(
         "--out",
@@ -77,8 +77,14 @@ def main():
     parser.add_argument(
         "--tasks", type=int, default=2000, help="trivial tasks per case"
     )
-    args = parser.parse_args()
-    run(out=args.out, tasks=args.tasks)
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error (default: a one-line error)",
+    )
+    args = parser.parse_args(argv)
+    with CommandLineErrors(debug=args.debug):
+        return run(out=args.out, tasks=args.tasks)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from pathlib import Path
 from diagrams.scenario import PAPER_CONTROLLERS, Robust, Scenario
 from studies.engine.command_line import RunFromCommandLine
 from studies.engine.common import LoadRun, RunStudy
-from studies.engine.scenarios import CaseScenario
+from studies.engine.scenarios import CaseScenario, FixedSettings
 from studies.engine.simulation import DEFAULT_OPTIONS, RunOptions
 from studies.engine.tables import WriteTable
 from studies.paper.figures import (
@@ -33,9 +33,22 @@ __all__ = [
     "FIGURES",
     "TABLES",
     "Runs",
+    "FIXED",
 ]
 
 RUNS = {f"case1_{controller}": controller for controller in PAPER_CONTROLLERS}
+
+#: What the study sets in every run itself (refused in its scenario's settings).
+FIXED = FixedSettings(
+    {
+        "q0": "the comparison study starts every run from case 1's q0",
+        "v0": "the comparison study starts every run from case 1's v0",
+        "controller": "the comparison study runs its three controllers",
+    },
+    controllers=PAPER_CONTROLLERS,
+    instead="python -m studies.run --controller robust pd_like sliding_mode, which "
+    "simulates a scenario as written",
+)
 
 
 #: The comparison's figures: which -> (file stem in figures/, title).
@@ -135,5 +148,5 @@ def run(
     )
 
 
-def main():
-    RunFromCommandLine(run, __doc__)
+def main(argv=None):
+    return RunFromCommandLine(run, __doc__, argv, fixed=FIXED)

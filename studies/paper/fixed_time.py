@@ -12,7 +12,7 @@ from pathlib import Path
 from diagrams.scenario import PAPER_CASES, Scenario
 from studies.engine.command_line import RunFromCommandLine
 from studies.engine.common import LoadRun, RunStudy
-from studies.engine.scenarios import CaseScenario
+from studies.engine.scenarios import CaseScenario, FixedSettings
 from studies.engine.simulation import DEFAULT_OPTIONS, RunOptions
 from studies.engine.tables import WriteTable
 from studies.paper.figures import CASE_STYLES, PlotTorques, PlotTracking, SaveFigure
@@ -24,9 +24,20 @@ __all__ = [
     "run",
     "main",
     "Runs",
+    "FIXED",
 ]
 
 RUNS = {f"{case}_robust": case for case in PAPER_CASES}
+
+#: What the study sets in every run itself (refused in its scenario's settings).
+FIXED = FixedSettings(
+    {
+        "q0": "the fixed-time study runs from the q0 of each of the paper's cases",
+        "v0": "the fixed-time study runs from the v0 of each of the paper's cases",
+        "controller": "the fixed-time study runs the robust controller",
+    },
+    controllers=("robust",),
+)
 
 
 def _Label(case: str) -> str:
@@ -93,5 +104,5 @@ def run(
     )
 
 
-def main():
-    RunFromCommandLine(run, __doc__)
+def main(argv=None):
+    return RunFromCommandLine(run, __doc__, argv, fixed=FIXED)

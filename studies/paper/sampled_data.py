@@ -15,7 +15,7 @@ from pathlib import Path
 from diagrams.scenario import SampledRobust, Scenario
 from studies.engine.command_line import RunFromCommandLine
 from studies.engine.common import LoadRun, RunStudy
-from studies.engine.scenarios import CaseScenario
+from studies.engine.scenarios import CaseScenario, FixedSettings
 from studies.engine.simulation import DEFAULT_OPTIONS, RunOptions
 from studies.engine.tables import WriteTable
 from studies.paper.figures import PlotTracking, SaveFigure
@@ -30,6 +30,7 @@ __all__ = [
     "WriteOutputs",
     "main",
     "Runs",
+    "FIXED",
 ]
 
 RATES = (1000, 200)
@@ -39,6 +40,18 @@ STYLES = {
     "case1_robust_sampled_1000Hz": dict(color="C3", linestyle="--"),
     "case1_robust_sampled_200Hz": dict(color="C2", linestyle=":"),
 }
+#: What the study sets in every run itself (refused in its scenario's settings).
+FIXED = FixedSettings(
+    {
+        "q0": "the sampled-data study starts every run from case 1's q0",
+        "v0": "the sampled-data study starts every run from case 1's v0",
+        "controller": "the sampled-data study runs the robust controller, "
+        "continuous and sampled at 1 kHz and 200 Hz",
+    },
+    controllers=("robust",),
+    instead="python -m studies.run --scenario sampled_1kHz (or a --config of "
+    "another sampling period), which simulates a scenario as written",
+)
 LABELS = {
     "case1_robust": "continuous time (event-driven)",
     "case1_robust_sampled_1000Hz": "sampled, 1 kHz",
@@ -122,5 +135,5 @@ def WriteOutputs(out: Path, records: dict[str, dict]) -> None:
     WriteTable(out / "tables", "sampled_data", header, rows)
 
 
-def main():
-    RunFromCommandLine(run, __doc__)
+def main(argv=None):
+    return RunFromCommandLine(run, __doc__, argv, fixed=FIXED)

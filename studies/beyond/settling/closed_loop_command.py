@@ -10,22 +10,37 @@ from studies.beyond.settling.closed_loop_report import (
     PlotClosedLoop,
     SummarizeClosedLoop,
 )
-from studies.engine.command_line import DEFAULT_OUT, StudyParser
+from studies.engine.command_line import (
+    DEFAULT_OUT,
+    AddQuietAndDebugArguments,
+    CommandLineErrors,
+    StudyParser,
+)
 from studies.engine.run_engine import RunTasks
-from studies.engine.run_store import Dumps, Jsonable, WriteAtomically
+from studies.engine.run_store import (
+    Dumps,
+    Jsonable,
+    PrepareOutputFolder,
+    WriteAtomically,
+)
 
 __all__ = ["run", "main"]
 
 
-def run(*, out: Path, quick: bool = False, workers: int | None = None) -> dict:
+def run(
+    *, out: Path, quick: bool = False, workers: int | None = None, progress=True
+) -> dict:
     """Runs the tasks (studies.engine.run_engine, records stored and reused under
     out/runs), writes records.json,
     summary.json, summary.md and the figures into `out`; returns the summary."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = PrepareOutputFolder(out)
     tasks = closed_loop.ClosedLoopTasks(quick=quick)
     records = RunTasks(
-        tasks, store=out / "runs", workers=workers, label="closed-loop settling runs"
+        tasks,
+        store=out / "runs",
+        workers=workers,
+        progress=progress,
+        label="closed-loop settling runs",
     )
     summary = SummarizeClosedLoop(records)
     WriteAtomically(out / "records.json", Dumps(Jsonable(records)).encode())
@@ -35,7 +50,7 @@ def run(*, out: Path, quick: bool = False, workers: int | None = None) -> dict:
     return summary
 
 
-def main():
+def main(argv=None):
     parser = StudyParser(closed_loop.__doc__)
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT / "settling_closed_loop",
@@ -49,7 +64,20 @@ def main():
         "--workers", type=int, default=None,
         help="worker processes (default: one per core; 1: serially in this process)",
     )  # fmt: skip
-    arguments = parser.parse_args()
-    summary = run(out=arguments.out, quick=arguments.quick, workers=arguments.workers)
-    print(MarkdownTable(summary))
-    print(json.dumps(summary["maxima"], indent=1))
+    AddQuietAndDebugArguments(parser, progress="progress")
+    arguments = parser.parse_args(argv)
+    if arguments.workers is not None and arguments.workers < 1:
+        parser.error(f"--workers {arguments.workers} must be >= 1")
+    with CommandLineErrors(
+        debug=arguments.debug,
+        interrupted="interrupted; the runs that ended are kept (a rerun resumes)",
+    ):
+        summary = run(
+            out=arguments.out,
+            quick=arguments.quick,
+            workers=arguments.workers,
+            progress=not arguments.quiet,
+        )
+        print(MarkdownTable(summary))
+        print(json.dumps(summary["maxima"], indent=1))
+    return summary

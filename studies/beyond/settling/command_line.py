@@ -22,13 +22,17 @@ import json
 from pathlib import Path
 
 from studies.beyond.settling.running import DEFAULT_OUT, run
-from studies.engine.command_line import StudyParser
+from studies.engine.command_line import (
+    AddQuietAndDebugArguments,
+    CommandLineErrors,
+    StudyParser,
+)
 from studies.engine.run_store import Jsonable
 
 __all__ = ["main"]
 
 
-def main():
+def main(argv=None):
     parser = StudyParser(__doc__)
     parser.add_argument(
         "--quick",
@@ -46,25 +50,27 @@ def main():
         "--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help="output folder"
     )
     parser.add_argument(
-        "--quiet", action="store_true",
-        help="no progress on stderr (default: progress)",
-    )  # fmt: skip
-    parser.add_argument(
         "--no-closed-loop",
         action="store_true",
         help="parts 1-2 only (the closed loop's runs are the costly ones) "
         "(default: all parts)",
     )
-    arguments = parser.parse_args()
+    AddQuietAndDebugArguments(parser, progress="progress")
+    arguments = parser.parse_args(argv)
     if arguments.workers is not None and arguments.workers < 1:
         parser.error(f"--workers {arguments.workers} must be >= 1")
-    summary = run(
-        out=arguments.out,
-        quick=arguments.quick,
-        workers=arguments.workers,
-        progress=not arguments.quiet,
-        closed_loop=not arguments.no_closed_loop,
-    )
-    print(f"wrote {arguments.out / 'settling_time' / 'summary.json'}")
-    theorem3 = summary["theorem3"]
-    print(json.dumps(Jsonable(theorem3), indent=1))
+    with CommandLineErrors(
+        debug=arguments.debug,
+        interrupted="interrupted; the runs that ended are kept (a rerun resumes)",
+    ):
+        summary = run(
+            out=arguments.out,
+            quick=arguments.quick,
+            workers=arguments.workers,
+            progress=not arguments.quiet,
+            closed_loop=not arguments.no_closed_loop,
+        )
+        print(f"wrote {arguments.out / 'settling_time' / 'summary.json'}")
+        theorem3 = summary["theorem3"]
+        print(json.dumps(Jsonable(theorem3), indent=1))
+    return summary
