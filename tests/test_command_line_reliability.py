@@ -305,3 +305,15 @@ def test_the_settling_sweep_refuses_a_bad_out_in_one_line_as_a_command(tmp_path)
     )  # fmt: skip
     assert result.returncode == 1, result.stderr
     assert result.stderr.count("\n") == 1 and str(blocker / "out") in result.stderr
+
+
+def test_a_config_file_that_changes_a_fixed_field_is_refused(
+    monkeypatch, capsys, tmp_path
+):
+    """A file that lists the defaults (studies/paper.yaml) is accepted above."""
+    config = tmp_path / "mine.yaml"
+    config.write_text("q0: [0.0, 0.0, 0.0]\nv0: [0.0, 0.0, 0.0]\n")
+    _Patch(monkeypatch, _PREPARE, _Reached())
+    arguments = ["--config", str(config), "--out", str(tmp_path)]
+    line = _OneLineExit(capsys, lambda: _Main(monkeypatch, "fixed_time", arguments), 1)
+    assert line.startswith(f"error: --config {config}: the fixed-time study ")
