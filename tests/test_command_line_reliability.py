@@ -61,6 +61,12 @@ SEAMS = {script: ([], _PREPARE) for script in SCENARIO_STUDIES} | {
     ),
     "verify": (["--seconds", "0.01"], "studies.beyond.verify:VerifyScenario"),
 }
+#: The scripts with the scenario's options (--config, --scenario, --set) ->
+#: the seam after their scenario is loaded and checked.
+SCENARIO_SEAMS = {script: _PREPARE for script in SCENARIO_STUDIES} | {
+    "benchmark.__main__": "studies.benchmark.command_line:run",
+    "verify": "studies.beyond.verify:VerifyScenario",
+}
 #: Seams to stop at when --out is bad (None: the real one must refuse it): the
 #: first thing after the output folder is prepared.
 OUT_GUARDS = (
@@ -151,13 +157,20 @@ def test_a_setting_of_the_initial_state_a_study_fixes_is_refused(
             "spatial study sets desired",
         ),
         ("run", ["--scenario", "sampled_1kHz", "--controller", "robust"], "replace"),
+        ("convergence", ["--set", "q0=[0, 0, 0]"], "the convergence study's paper"),
+        (
+            "convergence",
+            ["--sets", "broad", "--set", "desired.move_duration=3"],
+            "the convergence study's broader set sets desired",
+        ),
+        ("benchmark.__main__", ["--set", "v0=[0, 0, 0]"], "--set v0: the benchmark"),
     ],
 )
 def test_a_setting_a_study_would_drop_is_refused_by_name(
     monkeypatch, capsys, tmp_path, script, arguments, where
 ):
     # studies.run checks its --controller in run(), after the folder.
-    seam = "studies.beyond.run:RunStudy" if script == "run" else _PREPARE
+    seam = "studies.beyond.run:RunStudy" if script == "run" else SCENARIO_SEAMS[script]
     _Patch(monkeypatch, seam, _Reached())
     argv = [*arguments, "--out", str(tmp_path)]
     line = _OneLineExit(capsys, lambda: _Main(monkeypatch, script, argv), 1)
@@ -205,18 +218,21 @@ def test_every_example_of_a_studys_help_is_accepted(
     studies through that study's)."""
     text = _HelpText(monkeypatch, capsys, script)
     examples = []
-    if script in SCENARIO_STUDIES:
-        examples += [["--set", value] for value in _SET.findall(text)]
+    if script in SCENARIO_SEAMS:
+        examples += [(script, ["--set", value]) for value in _SET.findall(text)]
     for module, options in _COMMAND.findall(text):
-        name = module.removeprefix("studies").removeprefix(".") or "__main__"
         assert importlib.util.find_spec(module) is not None, module
-        if name in SCENARIO_STUDIES:
+        name = module.removeprefix("studies").removeprefix(".") or "__main__"
+        name = f"{name}.__main__" if f"{name}.__main__" in SCRIPTS else name
+        # A template's placeholder (--config FILE) is no example to run.
+        template = any(word.isupper() for word in options.split())
+        if name in SCENARIO_SEAMS and not template:
             examples.append((name, options.split()))
-    assert examples or script not in SCENARIO_STUDIES
+    assert examples or script not in SCENARIO_SEAMS
     monkeypatch.chdir(PROJECT)
-    _Patch(monkeypatch, _PREPARE, _Reached())
-    for example in examples:
-        name, arguments = (script, example) if example[0] == "--set" else example
+    for seam in set(SCENARIO_SEAMS.values()):
+        _Patch(monkeypatch, seam, _Reached())
+    for name, arguments in examples:
         with pytest.raises(_Reached):
             _Main(monkeypatch, name, [*arguments, "--out", str(tmp_path)])
 

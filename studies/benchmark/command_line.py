@@ -41,6 +41,7 @@ Prints a table with the ratios and writes benchmark.json into the output folder.
 
 from pathlib import Path
 
+from diagrams.scenario import PAPER_CONTROLLERS
 from studies.benchmark.running import run
 from studies.benchmark.sections import SECTIONS
 from studies.engine.command_line import (
@@ -50,9 +51,34 @@ from studies.engine.command_line import (
     StudyParser,
 )
 from studies.engine.run_store import PrepareOutputFolder
-from studies.engine.scenarios import LoadStudyScenario
+from studies.engine.scenarios import FixedSettings, LoadStudyScenario
 
-__all__ = ["main"]
+__all__ = ["main", "FIXED"]
+
+
+_SPATIAL = "the benchmark's spatial runs (cost against n) set {} to the spatial "
+#: What the benchmark's runs set themselves (refused in its scenario settings).
+FIXED = FixedSettings(
+    {
+        "q0": "the benchmark runs from the q0 of the paper's cases",
+        "v0": "the benchmark runs from the v0 of the paper's cases",
+        "controller": "the benchmark runs the paper's three controllers and the "
+        "sampled-data one",
+    }
+    | {
+        field: _SPATIAL.format(field) + "benchmark's"
+        for field in (
+            "plant_model",
+            "controller_model",
+            "base_joint",
+            "mode",
+            "base_pose0",
+            "desired",
+            "disturbance",
+        )
+    },  # fmt: skip
+    controllers=(*PAPER_CONTROLLERS, "sampled_robust"),
+)
 
 
 def main(argv=None):
@@ -116,6 +142,7 @@ def _Run(arguments) -> None:
         None,
         scenario=arguments.scenario,
         overrides=arguments.overrides,
+        fixed=FIXED,
     )
     run(
         scenario=scenario,

@@ -288,23 +288,26 @@ def RunFromCommandLine(
     run_arguments=None,
     epilog: str | None = "",
     run_checks: bool = True,
-    fixed: FixedSettings | None = None,
+    fixed=None,
     set_examples: tuple[str, ...] = SET_EXAMPLES,
 ):
     """A study's main(): parses --out, --config, --scenario, --set, --duration,
     --max-wall, --verify and --animate (with `run_checks`), --quiet, --debug
     (and what `add_arguments(parser)` adds) and
     calls `run(scenario=..., out=..., options=..., **run_arguments(arguments))`;
-    returns what `run` returns. The fields the study sets itself (`fixed`)
-    are refused in the scenario's settings (LoadStudyScenario) and named in the
-    epilog (StudyEpilog, unless `epilog` is given). An error is one line on
-    stderr (exit status 1; 3 for a run stopped by --max-wall; 130 for Ctrl-C)
-    unless --debug asks for the traceback."""
+    returns what `run` returns. The fields the study sets itself (`fixed`, a
+    FixedSettings or a function of the parsed arguments that returns one) are
+    refused in the scenario's settings (LoadStudyScenario) and named in the
+    epilog (StudyEpilog, unless `epilog` is given or `fixed` is a function).
+    An error is one line on stderr (exit status 1; 3 for a run stopped by
+    --max-wall; 130 for Ctrl-C) unless --debug asks for the traceback."""
     arguments = ParseArguments(
         description,
         argv,
         add_arguments=add_arguments,
-        epilog=StudyEpilog(fixed) if epilog == "" else epilog,
+        epilog=StudyEpilog(None if callable(fixed) else fixed)
+        if epilog == ""
+        else epilog,
         run_checks=run_checks,
         set_examples=set_examples,
     )
@@ -318,7 +321,7 @@ def RunFromCommandLine(
             arguments.duration,
             scenario=arguments.scenario,
             overrides=arguments.overrides,
-            fixed=fixed,
+            fixed=fixed(arguments) if callable(fixed) else fixed,
         )
         out = PrepareOutputFolder(arguments.out)
         options = RunOptions(

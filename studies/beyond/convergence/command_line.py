@@ -41,6 +41,8 @@ import argparse
 import math
 import time
 
+from diagrams.scenario import PAPER_CONTROLLERS
+from studies.beyond import spatial
 from studies.beyond.convergence.reporting import Report
 from studies.beyond.convergence.running import run
 from studies.beyond.convergence.sets import (
@@ -52,9 +54,11 @@ from studies.beyond.convergence.sets import (
 )
 from studies.engine.command_line import RunFromCommandLine, Workers
 from studies.engine.progress import FormatSeconds
+from studies.engine.scenarios import CombineFixedSettings, FixedSettings
 from studies.engine.simulation import RunOptions
+from studies.paper import comparison, fixed_time
 
-__all__ = ["main"]
+__all__ = ["main", "BROAD_FIXED"]
 
 
 def _Positive(text: str) -> float:
@@ -106,6 +110,44 @@ def _RunArguments(arguments: argparse.Namespace) -> dict:
     )
 
 
+_BROAD = "the convergence study's broader set "
+#: What the broader set sets in its runs (the paper and spatial sets: what
+#: their studies set).
+BROAD_FIXED = FixedSettings(
+    {
+        "q0": _BROAD + "starts its runs from case 1's q0 (or a multiple of it)",
+        "v0": _BROAD + "starts its runs from case 1's v0 (or a multiple of it)",
+        "desired": _BROAD + "sets desired in its moving-reference runs",
+        "disturbance": _BROAD + "sets disturbance near and past the observer's "
+        "condition",
+        "controller": _BROAD + "runs its three controllers",
+    },
+    controllers=PAPER_CONTROLLERS,
+)
+
+
+def _InThisStudy(fixed: FixedSettings, study: str, which: str) -> FixedSettings:
+    """`fixed` of the study `study` (its words), said of this study's set."""
+    words = f"the convergence study's {which} set (the {study} study's runs)"
+    return FixedSettings(
+        {k: v.replace(f"the {study} study", words) for k, v in fixed.fields.items()},
+        fixed.controllers,
+    )
+
+
+def _Fixed(arguments: argparse.Namespace) -> FixedSettings:
+    """What the sets of --sets set in their runs themselves."""
+    by_set = {
+        "paper": (
+            _InThisStudy(comparison.FIXED, "comparison", "paper"),
+            _InThisStudy(fixed_time.FIXED, "fixed-time", "paper"),
+        ),
+        "broad": (BROAD_FIXED,),
+        "spatial": (_InThisStudy(spatial.FIXED, "spatial", "spatial"),),
+    }
+    return CombineFixedSettings(*(f for s in arguments.sets for f in by_set[s]))
+
+
 def _RunAndReport(*, scenario, out, options: RunOptions, **arguments) -> dict:
     """`run`, then the few lines of `Report` and the wall time."""
     start = time.perf_counter()
@@ -129,4 +171,5 @@ def main(argv=None):
         run_arguments=_RunArguments,
         epilog=None,
         run_checks=False,
+        fixed=_Fixed,
     )
