@@ -7,7 +7,9 @@ study is stopped at a seam (monkeypatched) once its command line is checked."""
 
 import importlib
 import importlib.util
+import os
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -333,3 +335,28 @@ def test_a_config_file_that_changes_a_fixed_field_is_refused(
     arguments = ["--config", str(config), "--out", str(tmp_path)]
     line = _OneLineExit(capsys, lambda: _Main(monkeypatch, "fixed_time", arguments), 1)
     assert line.startswith(f"error: --config {config}: the fixed-time study ")
+
+
+@pytest.mark.slow
+def test_ctrl_c_of_the_settling_sweep_is_one_line_and_status_130(tmp_path):
+    """A terminal's Ctrl-C (SIGINT to the process group: the study and its
+    workers) once the sweep's runs are under way."""
+    command = [sys.executable, "-m", "studies.settling_time", "--quick",
+               "--workers", "2", "--out", str(tmp_path)]  # fmt: skip
+    study = subprocess.Popen(
+        command, cwd=PROJECT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, start_new_session=True,
+    )  # fmt: skip
+    try:
+        progress = [study.stderr.readline()]
+        while progress[-1] and not progress[-1].startswith("settling time: "):
+            progress.append(study.stderr.readline())
+        os.killpg(study.pid, signal.SIGINT)
+        _, err = study.communicate(timeout=120)
+    finally:
+        if study.poll() is None:
+            os.killpg(study.pid, signal.SIGKILL)
+    assert study.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith(
+        "interrupted"
+    ), err
