@@ -2,10 +2,11 @@
 # diagrams.scenario.Scenario, as in studies/paper.yaml), applied to the defaults
 # (the paper's) or to a --config file. Use them as
 #   python -m studies.verify --scenario case2
-#   python -m studies --scenario sampled_1kHz --set observer.mu2=30
-# (or studies.engine.scenarios.LoadNamedScenario(name)). The studies set controller, q0
-# and v0 per run, so the case scenarios matter only where one scenario is run
-# as given (studies.verify, LoadNamedScenario).
+#   python -m studies.run --scenario sampled_1kHz --set observer.mu2=30
+# (or studies.engine.scenarios.LoadNamedScenario(name)). The paper's studies set
+# controller, q0 and v0 per run and refuse a scenario that changes them, so the
+# case scenarios are for where one scenario is run as given (studies.run,
+# studies.verify, LoadNamedScenario).
 
 # The paper's Section 4.1 benchmark: the defaults.
 paper: {}
