@@ -41,15 +41,47 @@ Prints a table with the ratios and writes benchmark.json into the output folder.
 
 from pathlib import Path
 
+from diagrams.scenario import PAPER_CONTROLLERS
 from studies.benchmark.running import run
 from studies.benchmark.sections import SECTIONS
-from studies.engine.command_line import DEFAULT_OUT, AddScenarioArguments, StudyParser
-from studies.engine.scenarios import LoadStudyScenario
+from studies.engine.command_line import (
+    DEFAULT_OUT,
+    AddScenarioArguments,
+    CommandLineErrors,
+    StudyParser,
+)
+from studies.engine.run_store import PrepareOutputFolder
+from studies.engine.scenarios import FixedSettings, LoadStudyScenario
 
-__all__ = ["main"]
+__all__ = ["main", "FIXED"]
 
 
-def main():
+_SPATIAL = "the benchmark's spatial runs (cost against n) set {} to the spatial "
+#: What the benchmark's runs set themselves (refused in its scenario settings).
+FIXED = FixedSettings(
+    {
+        "q0": "the benchmark runs from the q0 of the paper's cases",
+        "v0": "the benchmark runs from the v0 of the paper's cases",
+        "controller": "the benchmark runs the paper's three controllers and the "
+        "sampled-data one",
+    }
+    | {
+        field: _SPATIAL.format(field) + "benchmark's"
+        for field in (
+            "plant_model",
+            "controller_model",
+            "base_joint",
+            "mode",
+            "base_pose0",
+            "desired",
+            "disturbance",
+        )
+    },  # fmt: skip
+    controllers=(*PAPER_CONTROLLERS, "sampled_robust"),
+)
+
+
+def main(argv=None):
     parser = StudyParser(__doc__, prog="python -m studies.benchmark")
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT / "benchmark", metavar="DIR",
@@ -94,15 +126,28 @@ def main():
         action="store_true",
         help="do not report progress on stderr (default: progress)",
     )
-    arguments = parser.parse_args()
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error (default: a one-line error)",
+    )
+    arguments = parser.parse_args(argv)
+    with CommandLineErrors(debug=arguments.debug):
+        _Run(arguments)
+
+
+def _Run(arguments) -> None:
+    scenario = LoadStudyScenario(
+        arguments.config,
+        None,
+        scenario=arguments.scenario,
+        overrides=arguments.overrides,
+        fixed=FIXED,
+    )
     run(
-        scenario=LoadStudyScenario(
-            arguments.config,
-            None,
-            scenario=arguments.scenario,
-            overrides=arguments.overrides,
-        ),
-        out=arguments.out,
+        scenario=scenario,
+        # Checked before the benchmark's minutes, not when its results are written.
+        out=PrepareOutputFolder(arguments.out),
         short_horizon=arguments.short_horizon,
         full_horizon=arguments.full_horizon,
         wall_limit=arguments.wall_limit,
