@@ -169,8 +169,19 @@ def _Rows(path: Path) -> list[dict]:
     return rows
 
 
+def _RunsCsv(folder: Path) -> Path:
+    """folder/runs.csv, or the one of the study's own folder (folder/<study
+    label>/runs.csv) in the trees that keep each study's outputs apart."""
+    own = sorted(folder.glob("seed*_*runs_*/runs.csv"))
+    return (
+        own[0]
+        if not (folder / "runs.csv").is_file() and len(own) == 1
+        else (folder / "runs.csv")
+    )
+
+
 def _CompareRows(a: Path, b: Path, differences: list[str]) -> int:
-    rows_a, rows_b = _Rows(a / "runs.csv"), _Rows(b / "runs.csv")
+    rows_a, rows_b = _Rows(_RunsCsv(a)), _Rows(_RunsCsv(b))
     if len(rows_a) != len(rows_b):
         differences.append(f"{a.parent.name}: {len(rows_a)} rows != {len(rows_b)}")
     compared = 0

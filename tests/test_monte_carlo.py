@@ -24,7 +24,12 @@ from studies.beyond.monte_carlo.distributions import (
 )
 from studies.beyond.monte_carlo.metrics import MovingAverage, ObserverConvergenceTime
 from studies.beyond.monte_carlo.rows import TIMING_COLUMNS
-from studies.beyond.monte_carlo.run_one import RUN_FUNCTION, RunOne, RunTask
+from studies.beyond.monte_carlo.run_one import (
+    RUN_FUNCTION,
+    RunEnvironmentError,
+    RunOne,
+    RunTask,
+)
 from studies.beyond.monte_carlo.sampling import FlatInputs, SampleInputs
 from studies.beyond.monte_carlo.study import MakeExecutor
 from studies.beyond.monte_carlo.summary import Summarize, WilsonInterval
@@ -167,7 +172,8 @@ def test_rows_are_the_same_for_one_and_two_workers(serial, config, tmp_path):
             assert row[f"max_abs_tau_applied_{i}"] <= limit * (1 + 1e-12)
     # Each run's actual plant is its own SDF, the nominal model stays the paper's.
     assert len({row["plant_model"] for row in rows}) == RUNS
-    folder = out / "monte_carlo"
+    folder = study["folder"]
+    assert folder.parent == out / "monte_carlo"
     names = ("runs.csv", "summary.json", "summary.md",
              "figures/settling_time_ecdf.png", "figures/worst_runs.png")  # fmt: skip
     for name in names:
@@ -225,10 +231,11 @@ def test_failing_runs_are_recorded_and_the_others_kept(config, tmp_path):
             assert "m0=-60.0 must be > 0" in row["reason"]
             assert row["settled"] is False
     assert study["summary"]["failure"]["k"] >= sum(expected)
-    # A wall limit of ~0 s stops the run: failed, with the reason.
-    row = RunOne(3, 0, config=config, duration=0.3,
-                 models=tmp_path / "models", max_wall=1e-9)  # fmt: skip
-    assert row["status"] == "failed" and row["reason"].startswith("wall limit")
+    # A wall limit of ~0 s stops the run: it could not run (no row), with the
+    # reason.
+    with pytest.raises(RunEnvironmentError, match="^wall limit"):
+        RunOne(3, 0, config=config, duration=0.3, models=tmp_path / "models",
+               max_wall=1e-9)  # fmt: skip
 
 
 def test_a_diverging_run_is_stopped_at_the_bound_and_recorded(config, tmp_path):

@@ -33,11 +33,20 @@ from pathlib import Path
 from studies.beyond.monte_carlo.configuration import CONTROLLERS, LoadConfig
 from studies.beyond.monte_carlo.run_one import RunOne
 from studies.beyond.monte_carlo.study import MakeExecutor, run
-from studies.beyond.monte_carlo.summary import SummaryMarkdown
+from studies.beyond.monte_carlo.summary import NOT_RUN, SummaryMarkdown
 from studies.engine.command_line import AddQuietAndDebugArguments, StudyParser
 from studies.engine.run_store import PrepareOutputFolder
 
-__all__ = ["main"]
+__all__ = ["MAX_RUNS", "CPU_SECONDS_PER_QUICK_RUN", "main"]
+
+#: The most runs a study takes: beyond it, only building its tasks takes
+#: minutes, and running them years.
+MAX_RUNS = 1_000_000
+#: CPU seconds of one run of the quick study (12 s simulated, sampled_robust),
+#: measured with --only-run on a loaded two-core machine: 7 s; the estimate of
+#: a refused run count scales it by the horizon.
+CPU_SECONDS_PER_QUICK_RUN = 7.0
+_QUICK_HORIZON = 12.0
 
 
 def _AddStudyOptions(parser) -> None:
@@ -110,7 +119,26 @@ def _ParseArguments(argv):
                         ("--max-wall", arguments.max_wall)):  # fmt: skip
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"{flag} {value} must be a finite number > 0")
+    if arguments.runs < 1:
+        parser.error(f"--runs {arguments.runs} must be >= 1")
+    if arguments.runs > MAX_RUNS:
+        parser.error(_TooManyRuns(arguments))
     return arguments
+
+
+def _TooManyRuns(arguments) -> str:
+    """The refusal of --runs above MAX_RUNS, with an estimate of its time."""
+    from studies.engine.workers import Cores
+
+    horizon = arguments.duration or (_QUICK_HORIZON if arguments.quick else 30.0)
+    seconds = arguments.runs * CPU_SECONDS_PER_QUICK_RUN * horizon / _QUICK_HORIZON
+    days = seconds / Cores() / 86400
+    return (
+        f"--runs {arguments.runs} would take about {days:.3g} days on this "
+        f"machine's {Cores()} cores ({CPU_SECONDS_PER_QUICK_RUN:g} CPU s per "
+        f"{_QUICK_HORIZON:g} s run, measured on the quick study, scaled to "
+        f"{horizon:g} s); at most {MAX_RUNS} runs per study"
+    )
 
 
 def _OnlyRun(arguments, config, duration: float) -> dict:
@@ -151,6 +179,14 @@ def _RunStudy(arguments, config, duration: float) -> dict:
             progress=not arguments.quiet,
         )
         print(SummaryMarkdown(result["summary"]))
+        could_not_run = result["summary"]["could_not_run"]
+        if could_not_run:
+            first = next(r for r in result["rows"] if r["status"] == NOT_RUN)
+            raise RuntimeError(
+                f"{could_not_run} of {arguments.runs} runs could not run (run "
+                f"{first['run_index']}: {first['reason']}); the summary leaves them "
+                "out; run the study again to retry them"
+            )
         return result
     finally:
         if client is not None:

@@ -2,7 +2,9 @@
 default monte_carlo.yaml next to this module, which documents the format and
 the default ranges), validated into a StudyConfig."""
 
+import copy
 import dataclasses
+import math
 from pathlib import Path
 
 import yaml
@@ -22,6 +24,7 @@ __all__ = [
     "PLANT_FACTORS",
     "FAULT_KINDS",
     "LAYOUT",
+    "SUPPORTS",
     "StudyConfig",
     "ParseConfig",
     "LoadConfig",
@@ -74,6 +77,18 @@ LAYOUT = {
     },
 }
 _TOP = ("scenario", "horizon", "max_wall", *LAYOUT)
+
+#: What the values of an input must be (what the Scenario accepts): every value
+#: its distribution can draw is checked at load.
+SUPPORTS = {
+    ("actuator", "torque_limit"): (lambda x: x > 0, "> 0 (N m)"),
+    ("actuator", "rate_limit"): (lambda x: x > 0, "> 0 (N m/s)"),
+    ("sensor", "q_noise_std"): (lambda x: x >= 0, ">= 0 (rad)"),
+    ("sensor", "v_noise_std"): (lambda x: x >= 0, ">= 0 (rad/s)"),
+    ("sensor", "q_quantization"): (lambda x: x >= 0, ">= 0 (rad; 0: none)"),
+    ("sensor", "v_quantization"): (lambda x: x >= 0, ">= 0 (rad/s; 0: none)"),
+    ("fault", "effectiveness"): (lambda x: 0 <= x <= 1, "in [0, 1]"),
+}
 
 
 def _ParseVector(where: str, value) -> list[Distribution]:
@@ -201,12 +216,57 @@ def _CheckValues(sections: dict, source: str) -> None:
             raise ConfigError(f"{source}: fault.{key} must be a choice or a constant")
 
 
+def _Extremes(distribution: Distribution) -> tuple:
+    """The least and the greatest value `distribution` can draw (a normal of
+    std > 0: -inf and inf)."""
+    p = distribution.parameters
+    if distribution.kind in ("uniform", "log_uniform"):
+        return p[0], p[1]
+    if distribution.kind == "normal":
+        return (p[0], p[0]) if p[1] == 0 else (-math.inf, math.inf)
+    if not all(IsNumber(v) for v in p):
+        return p
+    return min(p), max(p)
+
+
+def _CheckSupports(sections: dict) -> None:
+    """Every value the distributions of SUPPORTS can draw is one the Scenario
+    accepts (a negative noise level or torque limit is refused here, not in
+    every run)."""
+    for (section, key), (accepts, expected) in SUPPORTS.items():
+        given = sections[section][key]
+        for distribution in given if isinstance(given, list) else [given]:
+            for value in _Extremes(distribution):
+                if not (IsNumber(value) and accepts(value)):
+                    raise ConfigError(
+                        f"{distribution.where}: {distribution.kind} "
+                        f"{list(distribution.parameters)!r} can draw {value!r}; "
+                        f"expected values {expected}"
+                    )
+
+
+def _CheckScenario(document: dict, source: str) -> None:
+    """The scenario overrides make a Scenario with either controller (a typo or
+    an out-of-range gain is refused here, not in every run)."""
+    from diagrams.scenario import OverrideScenario, Scenario
+
+    try:
+        base = OverrideScenario(Scenario(), copy.deepcopy(document["scenario"]))
+        for controller in CONTROLLERS:
+            base.WithController(controller)
+    except (ValueError, TypeError) as error:
+        problem = str(error).splitlines()[0]
+        raise ConfigError(f"{source}: scenario: {problem}") from None
+
+
 def ParseConfig(document, *, source: str = "monte_carlo.yaml") -> StudyConfig:
     """Validates a parsed distributions file; a ConfigError names the file, the
     key and the value."""
     _CheckTop(document, source)
     sections = {section: _ParseSection(document, section, source) for section in LAYOUT}
     _CheckValues(sections, source)
+    _CheckSupports(sections)
+    _CheckScenario(document, source)
     return StudyConfig(document=document, sections=sections, source=source)
 
 

@@ -106,7 +106,8 @@ def _WorstRuns(plt, worst: dict[int, dict]):
         axes[1].plot(t, np.max(np.abs(arrays["tau"]), axis=1), color=f"C{k}")
     axes[0].axhline(1e-3, color="k", linestyle=":", linewidth=0.8)
     axes[0].set_ylabel("max_i |q_e,i| (rad)")
-    axes[0].legend(fontsize=8)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=8)
     axes[1].set_ylabel("max_i |tau_i| commanded (N m)")
     axes[1].set_xlabel("t (s)")
     axes[0].set_title("The worst runs, re-simulated from their rows")
@@ -114,10 +115,11 @@ def _WorstRuns(plt, worst: dict[int, dict]):
     return figure
 
 
-def WriteFigures(folder: Path, rows: list[dict], worst: dict[int, dict]) -> None:
+def WriteFigures(folder: Path, rows: list[dict], worst: dict[int, dict]) -> list[str]:
     """folder/figures/: settling_time_ecdf, histograms, settling_time_scatter
     and (when `worst`, run index -> row with its arrays, is not empty)
-    worst_runs."""
+    worst_runs. A figure that cannot be drawn (e.g. an input at overflow scale
+    on its axis) is left out; returns a note for each."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -126,11 +128,21 @@ def WriteFigures(folder: Path, rows: list[dict], worst: dict[int, dict]) -> None
     from studies.paper.figures import SaveFigure
 
     figures = folder / "figures"
+    ran = [row for row in rows if row["status"] != "not_run"] or rows
     duration = max(row["duration"] for row in rows)
-    SaveFigure(_SettlingTimeEcdf(plt, rows, duration), figures, "settling_time_ecdf")
-    SaveFigure(_Histograms(plt, rows), figures, "histograms")
-    SaveFigure(
-        _SettlingTimeScatter(plt, rows, duration), figures, "settling_time_scatter"
-    )
+    drawings = {
+        "settling_time_ecdf": lambda: _SettlingTimeEcdf(plt, ran, duration),
+        "histograms": lambda: _Histograms(plt, ran),
+        "settling_time_scatter": lambda: _SettlingTimeScatter(plt, ran, duration),
+    }
     if worst:
-        SaveFigure(_WorstRuns(plt, worst), figures, "worst_runs")
+        drawings["worst_runs"] = lambda: _WorstRuns(plt, worst)
+    notes = []
+    for name, Draw in drawings.items():
+        try:
+            SaveFigure(Draw(), figures, name)
+        except Exception as error:
+            plt.close("all")
+            problem = f"{type(error).__name__}: {error}".splitlines()[0]
+            notes.append(f"figure {name} left out: {problem}")
+    return notes

@@ -1,7 +1,12 @@
 """One Monte Carlo run: its row from (seed, index) alone (RunOne), and the run
 engine's task that computes it in a worker (RunTask, registered by its path
-RUN_FUNCTION)."""
+RUN_FUNCTION). A run that fails because of its inputs is a row; one that could
+not run because of its environment raises RunEnvironmentError (the engine's
+record is then never reused)."""
 
+import os
+import re
+import tempfile
 import time
 import traceback
 import warnings
@@ -14,12 +19,32 @@ from studies.beyond.monte_carlo.scenario import RunScenario
 
 __all__ = [
     "RUN_FUNCTION",
+    "MAX_WALL_VARIABLE",
+    "RunEnvironmentError",
     "RunOne",
     "RunTask",
 ]
 
 #: The run function the engine imports in its workers.
 RUN_FUNCTION = "studies.beyond.monte_carlo.run_one:RunTask"
+#: The environment variable that gives the workers the wall limit per run (s):
+#: it cannot change a result, so it is no part of the task's arguments (its
+#: identity).
+MAX_WALL_VARIABLE = "MONTE_CARLO_MAX_WALL"
+
+
+class RunEnvironmentError(RuntimeError):
+    """A run that could not run because of its environment (the wall limit, an
+    I/O error, memory), not because of its inputs: never a row, retried by the
+    next study."""
+
+
+def _Failure(error: BaseException) -> str:
+    if isinstance(error, SystemExit):
+        # "Failure at <Drake header>:<line> in SetVelocities(): condition ...".
+        where = re.sub(r"^Failure at \S+ in ", "", str(error))
+        return f"Drake assertion: {where}".splitlines()[0]
+    return f"{type(error).__name__}: {error}".splitlines()[0]
 
 
 def _Simulate(scenario, config: StudyConfig, max_wall: float):
@@ -53,8 +78,10 @@ def RunOne(
     """Row `index` of study `seed`: its inputs (drawn from
     default_rng([seed, index])) and metrics. A run that fails (a parameter the
     model refuses, a Drake error, the wall limit) or diverges is a row with its
-    status and reason, never an exception. With keep_arrays, the row also has
-    "arrays" (t, q, q_d, tau: for figures; not JSON-able)."""
+    status and reason (a Drake assertion included), never an exception; one
+    stopped by the wall limit or by an I/O or memory error raises
+    RunEnvironmentError. With keep_arrays, the row also has "arrays" (t, q,
+    q_d, tau: for figures; not JSON-able)."""
     start, cpu = time.perf_counter(), time.process_time()
     inputs = SampleInputs(config, seed=seed, index=index)
     row = {"run_index": index, "seed": seed, "controller": controller,
@@ -67,6 +94,8 @@ def RunOne(
                                duration=duration, models=models)  # fmt: skip
         row["plant_model"] = Path(scenario.plant_model).name
         result, messages, diverged = _Simulate(scenario, config, max_wall)
+        if diverged is None and not result.complete:
+            raise RunEnvironmentError(f"wall limit: {result.stopped}")
         row |= RunMetrics(result, config, diverged)
         # Whether a limit was active: the command went beyond it at some time.
         row["saturation_reached"] = bool(row["saturated"]) and any(
@@ -77,8 +106,14 @@ def RunOne(
             arrays = {"t": result.t} | {
                 k: result.signals[k] for k in ("q", "q_d", "tau")
             }
-    except Exception as error:
-        reason = f"{type(error).__name__}: {error}".splitlines()[0]
+    except RunEnvironmentError:
+        raise
+    except (OSError, MemoryError) as error:
+        raise RunEnvironmentError(_Failure(error)) from error
+    except (Exception, SystemExit) as error:
+        # pydrake raises a failed Drake assertion (a non-finite state from
+        # inputs at overflow scale) as SystemExit: the run's failure, not an exit.
+        reason = _Failure(error)
         row |= {"status": "failed", "settled": False, "reason": reason}
         row["traceback"] = "".join(traceback.format_exception(error)[-3:])
     row["wall_seconds"] = time.perf_counter() - start
@@ -88,16 +123,20 @@ def RunOne(
     return row
 
 
-def RunTask(*, seed, index, config, controller, duration, models, max_wall) -> dict:
+def RunTask(*, seed, index, config, controller, duration) -> dict:
     """The engine's task: RunOne from JSON arguments (`config` the parsed
-    distributions document). The engine's run identity covers this package's
-    modules."""
-    return RunOne(
-        seed,
-        index,
-        config=ParseConfig(config),
-        controller=controller,
-        duration=duration,
-        models=Path(models),
-        max_wall=max_wall,
-    )
+    distributions document without its horizon and wall limit, which cannot
+    change a row), its SDF in a folder of its own that is removed after it, its
+    wall limit from MAX_WALL_VARIABLE (default: 600 s). The engine's run
+    identity covers this package's modules."""
+    max_wall = float(os.environ.get(MAX_WALL_VARIABLE, "600"))
+    horizon = {"full": duration, "quick": duration}
+    document = config | {"horizon": horizon, "max_wall": max_wall}
+    try:
+        models = tempfile.TemporaryDirectory(prefix="monte_carlo_models_")
+    except OSError as error:
+        raise RunEnvironmentError(_Failure(error)) from error
+    with models:
+        return RunOne(seed, index, config=ParseConfig(document),
+                      controller=controller, duration=duration,
+                      models=Path(models.name), max_wall=max_wall)  # fmt: skip

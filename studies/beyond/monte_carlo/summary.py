@@ -8,6 +8,7 @@ import re
 import numpy as np
 
 __all__ = [
+    "NOT_RUN",
     "Z95",
     "WilsonInterval",
     "Failed",
@@ -16,6 +17,9 @@ __all__ = [
     "SummaryMarkdown",
 ]
 
+#: The status of a run that could not run because of its environment (the
+#: wall limit, I/O, memory, a lost worker): no part of the failure rate.
+NOT_RUN = "not_run"
 #: 1.96: the two-sided 95% normal quantile of the Wilson interval.
 Z95 = 1.959963984540054
 
@@ -93,18 +97,21 @@ def _Breakdowns(rows) -> dict:
 
 def Summarize(rows: list[dict], *, study: dict | None = None) -> dict:
     """The summary of `rows`: status counts, the failure rate (not settled to
-    1e-3 rad, failed or diverged) with its 95% Wilson interval, percentiles of
-    the settling times and peak torques over the settled runs, per-factor
-    breakdowns of the settled fraction."""
-    settled = [row for row in rows if row.get("settled")]
+    1e-3 rad, failed or diverged) of the runs that ran with its 95% Wilson
+    interval, how many could not run (NOT_RUN), percentiles of the settling
+    times and peak torques over the settled runs, per-factor breakdowns of the
+    settled fraction."""
     statuses = {}
     for row in rows:
         statuses[row["status"]] = statuses.get(row["status"], 0) + 1
+    rows = [row for row in rows if row["status"] != NOT_RUN]
+    settled = [row for row in rows if row.get("settled")]
     breakdowns = _Breakdowns(rows)
     return {
         **(study or {}),
-        "runs": len(rows),
+        "runs": sum(statuses.values()),
         "status": statuses,
+        "could_not_run": statuses.get(NOT_RUN, 0),
         "failure": _Rate(rows, Failed),
         "settling_time_1e-3": _Percentiles(r["settling_time_1e-3"] for r in settled),
         "settling_time_1e-4": _Percentiles(r["settling_time_1e-4"] for r in settled),
@@ -129,6 +136,8 @@ def _Reasons(rows) -> dict:
     (so that "final max |q_e| = 6.25 rad" and "= 8.77 rad" count together)."""
     reasons = {}
     for row in rows:
+        if row["status"] == NOT_RUN:
+            continue
         if row["status"] != "ok":
             reason = _NUMBER.sub("#", row.get("reason", ""))[:120]
             reasons[reason] = reasons.get(reason, 0) + 1
@@ -162,6 +171,16 @@ def _Heading(summary: dict) -> list[str]:
         f"diverged): {failure['k']}/{failure['n']} = {_Format(failure['rate'])} "
         f"(95% Wilson interval [{low:.3g}, {high:.3g}]).",
         "",
+    ]
+    could_not_run = summary.get("could_not_run", 0)
+    if could_not_run:
+        lines += [
+            f"{could_not_run} runs could not run (their environment failed: the "
+            "wall limit, I/O, memory or a lost worker; see runs.csv): not in the "
+            "failure rate; running the study again retries them.",
+            "",
+        ]
+    lines += [
         "| metric (settled runs) | n | p5 | p25 | p50 | p75 | p95 | p99 | max |",
         "|---|--:|--:|--:|--:|--:|--:|--:|--:|",
     ]
