@@ -17,13 +17,19 @@ robust law at 1 kHz with the sampled actuator and sensor models and faults
 ideal actuators and sensors (the paper's setting; the actuator, sensor and
 fault inputs are drawn but not applied).
 
-Writes DIR/monte_carlo/: runs.csv (one row per run: inputs and metrics; also
-runs.parquet when pyarrow is importable), summary.json and summary.md
-(percentiles, the failure rate with its 95% Wilson interval, per-factor
-breakdowns, throughput), figures/ (ECDF of the settling time, histograms, the
-worst runs' trajectories re-simulated from their rows, settling time against
-the sampled parameters), models/ (each run's actual SDF, named by its content
-hash) and runs/ (the run engine's store: an interrupted study resumes).
+Writes DIR/monte_carlo/LABEL/ (LABEL, e.g.
+seed1_sampled_robust_1000runs_full_1a2b3c4d: seed, controller, runs, horizon,
+the configuration's hash; the study of make monte-carlo also DIR/monte_carlo/):
+runs.csv (one row per run: inputs and metrics; also runs.parquet when pyarrow
+is importable), summary.json and summary.md (percentiles, the failure rate with
+its 95% Wilson interval, per-factor breakdowns, throughput), figures/ (ECDF of
+the settling time, histograms, the worst runs' trajectories re-simulated from
+their rows, settling time against the sampled parameters). Shared by every
+study in DIR/monte_carlo/: models/ (each run's actual SDF, named by its content
+hash) and runs/ (the run engine's store, every record under its full identity:
+an interrupted study resumes, studies that differ keep each other's records).
+A run that could not run (the wall limit, I/O, memory, a lost worker) is left
+out of the failure rate; the study then exits 1 and the next one retries it.
 """
 
 import json
@@ -31,7 +37,7 @@ import math
 from pathlib import Path
 
 from studies.beyond.monte_carlo.configuration import CONTROLLERS, LoadConfig
-from studies.beyond.monte_carlo.run_one import RunOne
+from studies.beyond.monte_carlo.run_one import RunOne, SetWallLimit
 from studies.beyond.monte_carlo.study import MakeExecutor, run
 from studies.beyond.monte_carlo.summary import NOT_RUN, SummaryMarkdown
 from studies.engine.command_line import AddQuietAndDebugArguments, StudyParser
@@ -165,6 +171,10 @@ def _RunStudy(arguments, config, duration: float) -> dict:
         executor = None
         if arguments.scheduler is not None:
             client, executor = MakeExecutor(arguments.scheduler)
+            # The wall limit is no part of a task (of its identity): every
+            # worker gets it from the client.
+            max_wall = arguments.max_wall or config.document["max_wall"]
+            client.run(SetWallLimit, max_wall)
         result = run(
             runs=arguments.runs,
             seed=arguments.seed,

@@ -21,6 +21,7 @@ __all__ = [
     "RUN_FUNCTION",
     "MAX_WALL_VARIABLE",
     "RunEnvironmentError",
+    "SetWallLimit",
     "RunOne",
     "RunTask",
 ]
@@ -37,6 +38,12 @@ class RunEnvironmentError(RuntimeError):
     """A run that could not run because of its environment (the wall limit, an
     I/O error, memory), not because of its inputs: never a row, retried by the
     next study."""
+
+
+def SetWallLimit(seconds: float) -> None:
+    """Gives this process's runs the wall limit `seconds` (a Dask worker's, from
+    the client: Client.run(SetWallLimit, seconds))."""
+    os.environ[MAX_WALL_VARIABLE] = repr(float(seconds))
 
 
 def _Failure(error: BaseException) -> str:
