@@ -200,3 +200,18 @@ def test_an_absurd_run_count_is_refused_before_any_task(capsys, monkeypatch):
     error = capsys.readouterr().err
     assert "--runs 1000000000" in error and "days" in error
     assert f"at most {command_line.MAX_RUNS}" in error
+
+
+def test_the_default_study_is_also_where_the_docs_read_it(tmp_path, monkeypatch):
+    import studies.beyond.monte_carlo.layout as layout
+
+    default = layout.DEFAULT_STUDY | {"runs": 2, "horizon": f"{DURATION:g}s"}
+    monkeypatch.setattr(layout, "DEFAULT_STUDY", default)
+    result = _Study(tmp_path)
+    top = tmp_path / "monte_carlo"
+    assert (top / "summary.md").read_text() == (
+        result["folder"] / "summary.md"
+    ).read_text()
+    # Another seed is not the default study: the top stays the default's.
+    _Study(tmp_path, seed=2)
+    assert "seed 1" in (top / "summary.md").read_text()
