@@ -17,13 +17,19 @@ robust law at 1 kHz with the sampled actuator and sensor models and faults
 ideal actuators and sensors (the paper's setting; the actuator, sensor and
 fault inputs are drawn but not applied).
 
-Writes DIR/monte_carlo/: runs.csv (one row per run: inputs and metrics; also
-runs.parquet when pyarrow is importable), summary.json and summary.md
-(percentiles, the failure rate with its 95% Wilson interval, per-factor
-breakdowns, throughput), figures/ (ECDF of the settling time, histograms, the
-worst runs' trajectories re-simulated from their rows, settling time against
-the sampled parameters), models/ (each run's actual SDF, named by its content
-hash) and runs/ (the run engine's store: an interrupted study resumes).
+Writes DIR/monte_carlo/LABEL/ (LABEL, e.g.
+seed1_sampled_robust_1000runs_full_1a2b3c4d: seed, controller, runs, horizon,
+the configuration's hash; the study of make monte-carlo also DIR/monte_carlo/):
+runs.csv (one row per run: inputs and metrics; also runs.parquet when pyarrow
+is importable), summary.json and summary.md (percentiles, the failure rate with
+its 95% Wilson interval, per-factor breakdowns, throughput), figures/ (ECDF of
+the settling time, histograms, the worst runs' trajectories re-simulated from
+their rows, settling time against the sampled parameters). Shared by every
+study in DIR/monte_carlo/: models/ (each run's actual SDF, named by its content
+hash) and runs/ (the run engine's store, every record under its full identity:
+an interrupted study resumes, studies that differ keep each other's records).
+A run that could not run (the wall limit, I/O, memory, a lost worker) is left
+out of the failure rate; the study then exits 1 and the next one retries it.
 """
 
 import json
@@ -31,13 +37,22 @@ import math
 from pathlib import Path
 
 from studies.beyond.monte_carlo.configuration import CONTROLLERS, LoadConfig
-from studies.beyond.monte_carlo.run_one import RunOne
+from studies.beyond.monte_carlo.run_one import RunOne, SetWallLimit
 from studies.beyond.monte_carlo.study import MakeExecutor, run
-from studies.beyond.monte_carlo.summary import SummaryMarkdown
+from studies.beyond.monte_carlo.summary import NOT_RUN, SummaryMarkdown
 from studies.engine.command_line import AddQuietAndDebugArguments, StudyParser
 from studies.engine.run_store import PrepareOutputFolder
 
-__all__ = ["main"]
+__all__ = ["MAX_RUNS", "CPU_SECONDS_PER_QUICK_RUN", "main"]
+
+#: The most runs a study takes: beyond it, only building its tasks takes
+#: minutes, and running them years.
+MAX_RUNS = 1_000_000
+#: CPU seconds of one run of the quick study (12 s simulated, sampled_robust),
+#: measured with --only-run on a loaded two-core machine: 7 s; the estimate of
+#: a refused run count scales it by the horizon.
+CPU_SECONDS_PER_QUICK_RUN = 7.0
+_QUICK_HORIZON = 12.0
 
 
 def _AddStudyOptions(parser) -> None:
@@ -110,7 +125,26 @@ def _ParseArguments(argv):
                         ("--max-wall", arguments.max_wall)):  # fmt: skip
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"{flag} {value} must be a finite number > 0")
+    if arguments.runs < 1:
+        parser.error(f"--runs {arguments.runs} must be >= 1")
+    if arguments.runs > MAX_RUNS:
+        parser.error(_TooManyRuns(arguments))
     return arguments
+
+
+def _TooManyRuns(arguments) -> str:
+    """The refusal of --runs above MAX_RUNS, with an estimate of its time."""
+    from studies.engine.workers import Cores
+
+    horizon = arguments.duration or (_QUICK_HORIZON if arguments.quick else 30.0)
+    seconds = arguments.runs * CPU_SECONDS_PER_QUICK_RUN * horizon / _QUICK_HORIZON
+    days = seconds / Cores() / 86400
+    return (
+        f"--runs {arguments.runs} would take about {days:.3g} days on this "
+        f"machine's {Cores()} cores ({CPU_SECONDS_PER_QUICK_RUN:g} CPU s per "
+        f"{_QUICK_HORIZON:g} s run, measured on the quick study, scaled to "
+        f"{horizon:g} s); at most {MAX_RUNS} runs per study"
+    )
 
 
 def _OnlyRun(arguments, config, duration: float) -> dict:
@@ -137,6 +171,10 @@ def _RunStudy(arguments, config, duration: float) -> dict:
         executor = None
         if arguments.scheduler is not None:
             client, executor = MakeExecutor(arguments.scheduler)
+            # The wall limit is no part of a task (of its identity): every
+            # worker gets it from the client.
+            max_wall = arguments.max_wall or config.document["max_wall"]
+            client.run(SetWallLimit, max_wall)
         result = run(
             runs=arguments.runs,
             seed=arguments.seed,
@@ -151,6 +189,14 @@ def _RunStudy(arguments, config, duration: float) -> dict:
             progress=not arguments.quiet,
         )
         print(SummaryMarkdown(result["summary"]))
+        could_not_run = result["summary"]["could_not_run"]
+        if could_not_run:
+            first = next(r for r in result["rows"] if r["status"] == NOT_RUN)
+            raise RuntimeError(
+                f"{could_not_run} of {arguments.runs} runs could not run (run "
+                f"{first['run_index']}: {first['reason']}); the summary leaves them "
+                "out; run the study again to retry them"
+            )
         return result
     finally:
         if client is not None:
