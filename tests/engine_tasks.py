@@ -63,3 +63,52 @@ def Stamp(*, folder, name):
     with open(Path(folder, "order"), "a") as file:
         file.write(f"{name}\n")
     return {"name": name}
+
+
+def _EnvironmentError(kind):
+    import errno
+
+    from studies.engine.workers import CouldNotRunError
+
+    return {
+        "PermissionError": lambda: PermissionError(13, "Permission denied", "models"),
+        "ENOSPC": lambda: OSError(errno.ENOSPC, "No space left on device"),
+        "MemoryError": lambda: MemoryError(),
+        "CouldNotRunError": lambda: CouldNotRunError("wall limit: 3 s"),
+    }[kind]()
+
+
+def Flaky(*, folder, name, error):
+    """Fails with the environment's `error` while folder/broken exists; leaves a
+    file per call in `folder` (as Counted)."""
+    Path(folder, f"{name}.{uuid.uuid4().hex}").touch()
+    if Path(folder, "broken").exists():
+        raise _EnvironmentError(error)
+    return {"value": name}
+
+
+def Exit(*, code):
+    import sys
+
+    sys.exit(code)
+
+
+def Signal(*, name):
+    """Ends its own process with signal `name` (SIGSEGV as a crash would)."""
+    import signal
+    import time
+
+    os.kill(os.getpid(), getattr(signal, name))
+    time.sleep(10)
+    return {}
+
+
+def Block(*, folder, name):
+    """Writes folder/<name>.pid (atomically), then sleeps a minute."""
+    import time
+
+    partial = Path(folder, f".{name}.pid")
+    partial.write_text(str(os.getpid()))
+    partial.rename(Path(folder, f"{name}.pid"))
+    time.sleep(60)
+    return {"name": name}

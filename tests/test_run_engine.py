@@ -142,7 +142,7 @@ def test_store_reuses_and_reruns_what_changed(tmp_path, capsys, monkeypatch):
     assert [Calls(calls, name) for name in values] == [2, 3, 3]
 
 
-def test_failed_records_are_stored_and_rerun_by_default(tmp_path):
+def test_failed_records_are_stored_and_reused_by_default(tmp_path):
     calls, store = tmp_path / "calls", tmp_path / "store"
     calls.mkdir()
     tasks = CountedTasks(calls, {"ok": 1, "bad": None})
@@ -151,11 +151,12 @@ def test_failed_records_are_stored_and_rerun_by_default(tmp_path):
     assert json.loads((store / "bad.json").read_text())["record"]["status"] == (
         "failed"
     )
-    RunTasks(tasks, store=store, workers=1, progress=False)
-    assert (Calls(calls, "ok"), Calls(calls, "bad")) == (1, 2)
-    kept = RunTasks(tasks, store=store, workers=1, progress=False, rerun_failed=False)
-    assert (Calls(calls, "ok"), Calls(calls, "bad")) == (1, 2)
+    # A failure of the inputs is what they give: reused.
+    kept = RunTasks(tasks, store=store, workers=1, progress=False)
+    assert (Calls(calls, "ok"), Calls(calls, "bad")) == (1, 1)
     assert kept["bad"]["reused"] and kept["bad"]["status"] == "failed"
+    RunTasks(tasks, store=store, workers=1, progress=False, rerun_failed=True)
+    assert (Calls(calls, "ok"), Calls(calls, "bad")) == (1, 2)
 
 
 def test_an_interrupted_study_resumes_where_it_stopped(tmp_path):

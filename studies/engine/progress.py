@@ -1,6 +1,6 @@
 """Progress lines on stderr: durations as they read ('42 s', '7 min'), the
-run engine's one line for all its tasks (done/total, failed, reused, elapsed,
-the time left) and its reports of stored records run again."""
+run engine's one line for all its tasks (done/total, failed, could not run,
+reused, elapsed, the time left) and its reports of records run again."""
 
 import math
 import sys
@@ -11,10 +11,12 @@ __all__ = ["FormatSeconds", "TaskProgress", "StoreReports"]
 
 #: Names reported one by one on stderr per reason before a count.
 _REPORTED_NAMES = 20
+_YEAR = 365.25 * 86400
 
 
 def FormatSeconds(seconds: float) -> str:
-    """A duration for progress lines: '42 s', '7 min', '1.5 h', '3 days', '? s'."""
+    """A duration for progress lines: '42 s', '7 min', '1.5 h', '3 days', '32
+    years', '? s'."""
     if not math.isfinite(seconds):
         return "? s"
     if seconds < 120:
@@ -23,11 +25,14 @@ def FormatSeconds(seconds: float) -> str:
         return f"{seconds / 60:.0f} min"
     if seconds < 172800:
         return f"{seconds / 3600:.1f} h"
-    return f"{seconds / 86400:.0f} days"
+    if seconds < 2 * _YEAR:
+        return f"{seconds / 86400:.0f} days"
+    return f"{seconds / _YEAR:.0f} years"
 
 
 class TaskProgress:
-    """One line on stderr: done/total, failed, reused, elapsed and the time left
+    """One line on stderr: done/total, failed (their inputs), could not run (their
+    environment; only when there are some), reused, elapsed and the time left
     for all the runs. On a terminal it is rewritten in place (every second, also
     while no run ends); otherwise it is printed at every tenth of the runs, at
     most every `interval` s as runs end, and every `heartbeat` s while none does.
@@ -53,7 +58,7 @@ class TaskProgress:
         self._interval, self._heartbeat = interval, heartbeat
         self._start = self._last = time.perf_counter()
         self._next_tenth = 1
-        self.done = self.failed = self.reused = 0
+        self.done = self.failed = self.not_run = self.reused = 0
         self._cost_left = sum(costs.values())
         self._wall = self._run_cost = 0.0
         self._estimate, self._estimated_at = math.inf, self._start
@@ -82,6 +87,7 @@ class TaskProgress:
             cost = self._costs[record["key"]]
             self.done += 1
             self.failed += record["status"] == "failed"
+            self.not_run += record["status"] == "not_run"
             self._cost_left -= cost
             if record["reused"]:
                 self.reused += 1
@@ -108,9 +114,11 @@ class TaskProgress:
 
     def Line(self) -> str:
         now = time.perf_counter()
+        not_run = f"{self.not_run} could not run, " if self.not_run else ""
         return (
             f"{self._label}: {self.done}/{self._total} done, {self.failed} failed, "
-            f"{self.reused} reused, {FormatSeconds(now - self._start)} elapsed, "
+            f"{not_run}{self.reused} reused, {FormatSeconds(now - self._start)} "
+            "elapsed, "
             f"about {FormatSeconds(self.Remaining(now))} left"
         )
 
@@ -149,16 +157,20 @@ class TaskProgress:
 
 
 class StoreReports:
-    """Names reported on stderr, per reason, up to _REPORTED_NAMES each."""
+    """Names reported on stderr, per reason, up to _REPORTED_NAMES each (with
+    their detail: a file, an error)."""
 
     def __init__(self, label: str):
         self._label, self._names = label, {}
 
-    def Add(self, reason: str, name: str) -> None:
+    def Add(self, reason: str, name: str, *, detail: str | None = None) -> None:
         names = self._names.setdefault(reason, [])
         names.append(name)
         if len(names) <= _REPORTED_NAMES:
-            print(f"{self._label}: {name}: {reason}", file=sys.stderr, flush=True)
+            line = f"{self._label}: {name}: {reason}"
+            if detail:
+                line += f": {detail}"
+            print(line, file=sys.stderr, flush=True)
 
     def Close(self) -> None:
         for reason, names in self._names.items():

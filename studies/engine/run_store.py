@@ -23,7 +23,6 @@ import contextlib
 import dataclasses
 import fcntl
 import hashlib
-import importlib.metadata
 import io
 import json
 import math
@@ -36,6 +35,7 @@ import numpy as np
 
 from diagrams.scenario import DumpScenario, Scenario
 from models import ResolveModelPath
+from studies.engine.code_identity import SourceHash
 
 __all__ = [
     "RUN_FORMAT",
@@ -65,21 +65,10 @@ __all__ = [
 #: Bumped when the layout of a run file changes (old files are then not reused).
 RUN_FORMAT = 2
 
-_PROJECT = Path(__file__).resolve().parents[2]
-#: The packages whose code decides what a simulation computes.
-_CODE_PACKAGES = ("systems", "diagrams", "models")
-
 
 def Warn(message: str) -> None:
     """A warning the user must see, on stderr (whatever --quiet says)."""
     print(f"warning: {message}", file=sys.stderr, flush=True)
-
-
-def _DrakeVersion() -> str:
-    try:
-        return importlib.metadata.version("drake")
-    except importlib.metadata.PackageNotFoundError:
-        return "unknown"
 
 
 def _FileHash(path: Path) -> str:
@@ -92,16 +81,10 @@ _code_hash = None
 def CodeHash() -> str:
     """sha256 of the project's simulation code (systems/, diagrams/, models/ and
     the model files there) and the Drake version: a run made by other code is
-    stale."""
+    stale (studies.engine.code_identity.SourceHash, computed once)."""
     global _code_hash
     if _code_hash is None:
-        digest = hashlib.sha256(_DrakeVersion().encode())
-        for package in _CODE_PACKAGES:
-            for path in sorted((_PROJECT / package).rglob("*")):
-                if path.suffix in (".py", ".sdf", ".urdf") and path.is_file():
-                    digest.update(str(path.relative_to(_PROJECT)).encode())
-                    digest.update(path.read_bytes())
-        _code_hash = digest.hexdigest()
+        _code_hash = SourceHash()
     return _code_hash
 
 

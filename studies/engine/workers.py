@@ -1,26 +1,111 @@
-"""What the run engine's workers run, and the pools that run it.
+"""What the run engine's workers run, and how a failure is told apart.
 
 A worker imports a task's callable by name and calls it with arguments decoded
 from their canonical JSON; this module is kept free of heavy imports (every
-worker imports it). A pool that breaks (a worker process died) is replaced,
-and the chunks that were in flight are run again one at a time, so that the
-one that kills its worker is found (studies.engine.run_engine).
+worker imports it). A record's status says what ended its run:
+
+- "ok" (OK): the callable returned a dict, the record's result;
+- "failed" (FAILED): the run failed because of its inputs: any exception the
+  callable raised (a ValueError, a RuntimeError of a Drake assertion,
+  SystemExit) but those below, or a worker that died of it (an exit, a crash
+  signal). It is stored with its reason and reused;
+- "not_run" (NOT_RUN): the run could not be made because of its environment:
+  an OSError (a permission, a full disk, a lost connection), a MemoryError,
+  CouldNotRunError (raised by a task, e.g. on a wall-time limit), an exception
+  raised from one of these, a KeyboardInterrupt in a worker, a worker killed
+  from outside (SIGKILL, SIGTERM, SIGINT, SIGHUP), a cancelled future, a worker
+  whose code differs. It is never stored: the next call runs it again.
+
+The pools that run workers are in studies.engine.pools.
 """
 
-import concurrent.futures
+import builtins
 import importlib
 import json
 import math
 import multiprocessing
+import multiprocessing.connection
 import os
+import signal
+import threading
 import time
 import traceback
-from concurrent.futures.process import BrokenProcessPool
 
-__all__ = ["CanonicalJson", "RunChunk", "RunInPool", "RunInExecutor", "Cores"]
+from studies.engine import code_identity
+
+__all__ = [
+    "OK",
+    "FAILED",
+    "NOT_RUN",
+    "STATUSES",
+    "CouldNotRunError",
+    "StoppedBySignal",
+    "IsEnvironmentFailure",
+    "IsEnvironmentError",
+    "CanonicalJson",
+    "RunChunk",
+    "RunWorkerChunk",
+    "StartWorker",
+    "Cores",
+]
+
+OK, FAILED, NOT_RUN = "ok", "failed", "not_run"
+#: Every status a record may have; only OK and FAILED records are stored.
+STATUSES = (OK, FAILED, NOT_RUN)
 
 #: Lines of the traceback kept in a failed record's error.
 _TRACEBACK_LINES = 6
+
+
+class CouldNotRunError(Exception):
+    """Raised by a task whose run could not be made for a reason of its
+    environment (e.g. a wall-time limit on a busy machine): its record is
+    "not_run", never stored, and the next call runs it again."""
+
+
+class StoppedBySignal(SystemExit):
+    """SIGTERM or SIGHUP of a study (studies.engine.pools.StopOnSignals): ends
+    it with status 128 + the signal's number."""
+
+    def __init__(self, signum: int):
+        super().__init__(128 + signum)
+        self.signum = signum
+
+
+_ENVIRONMENT_TYPES = (OSError, MemoryError, CouldNotRunError)
+#: Errors of the environment known by name only (not imported here).
+_ENVIRONMENT_NAMES = {"CancelledError", "KeyboardInterrupt"}
+#: The names of every error of the environment (for the errors of stored
+#: records: an older engine stored some of them as failures).
+_ENVIRONMENT_ERROR_NAMES = (
+    _ENVIRONMENT_NAMES
+    | {"CouldNotRunError"}
+    | {
+        name
+        for name, value in vars(builtins).items()
+        if isinstance(value, type) and issubclass(value, (OSError, MemoryError))
+    }
+)
+
+
+def IsEnvironmentFailure(error: BaseException) -> bool:
+    """Whether `error`, or an exception it was raised from (`raise ... from`),
+    says that the run's environment failed, not its inputs (see the module's
+    statuses)."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        seen.add(id(error))
+        names = {kind.__name__ for kind in type(error).__mro__}
+        if isinstance(error, _ENVIRONMENT_TYPES) or names & _ENVIRONMENT_NAMES:
+            return True
+        error = error.__cause__
+    return False
+
+
+def IsEnvironmentError(error: str | None) -> bool:
+    """Whether a record's `error` text names an error of the environment."""
+    name = (error or "").partition(":")[0].strip()
+    return name in _ENVIRONMENT_ERROR_NAMES
 
 
 def CanonicalJson(value) -> str:
@@ -63,7 +148,7 @@ def _Error(error: BaseException) -> str:
     return "\n".join([f"{type(error).__name__}: {error}", *tail])
 
 
-def _RunOne(key: str, function: str, arguments_json: str) -> dict:
+def _RunOne(key: str, function: str, arguments_json: str, *, in_worker: bool) -> dict:
     start = time.perf_counter()
     try:
         result = _Import(function)(**json.loads(arguments_json))
@@ -74,9 +159,16 @@ def _RunOne(key: str, function: str, arguments_json: str) -> dict:
         # The record holds what its JSON file would: the same whether it was
         # computed here or in another process, stored or not.
         result = json.loads(CanonicalJson(_Plain(result)))
-        status, error = "ok", None
-    except Exception as caught:
-        status, result, error = "failed", None, _Error(caught)
+        status, error = OK, None
+    except StoppedBySignal:
+        raise
+    except KeyboardInterrupt as caught:
+        if not in_worker:
+            raise  # Ctrl-C of the study itself
+        status, result, error = NOT_RUN, None, _Error(caught)
+    except BaseException as caught:  # SystemExit and Drake's errors alike
+        status = NOT_RUN if IsEnvironmentFailure(caught) else FAILED
+        result, error = None, _Error(caught)
     return {
         "key": key,
         "status": status,
@@ -88,125 +180,58 @@ def _RunOne(key: str, function: str, arguments_json: str) -> dict:
 
 
 def RunChunk(items: list[tuple[str, str, str]]) -> list[dict]:
-    """Records of (key, function, arguments JSON) items, in order."""
-    return [_RunOne(*item) for item in items]
+    """Records of (key, function, arguments JSON) items, in order, run in this
+    process (a KeyboardInterrupt ends them)."""
+    return [_RunOne(*item, in_worker=False) for item in items]
 
 
-def _DeadWorker(key: str, error: BaseException) -> dict:
+_code_hash = None
+_module_hashes = {}
+
+
+def _ModuleHash(function: str) -> str | None:
+    if function not in _module_hashes:
+        try:
+            _module_hashes[function] = code_identity.ModuleHash(function)
+        except ValueError:
+            _module_hashes[function] = None
+    return _module_hashes[function]
+
+
+def RunWorkerChunk(items: list[tuple[str, str, str]]) -> dict:
+    """RunChunk in a worker: {"records", "code", "drake", "modules": {function:
+    hash}}, the records with the identity of the code that made them (the
+    client refuses records of other code)."""
+    global _code_hash
+    records = [_RunOne(*item, in_worker=True) for item in items]
+    if _code_hash is None:
+        _code_hash = code_identity.SourceHash()
     return {
-        "key": key,
-        "status": "failed",
-        "result": None,
-        "error": f"{type(error).__name__}: its worker process died while running "
-        f"it ({error})",
-        "wall_seconds": 0.0,
-        "reused": False,
+        "records": records,
+        "code": _code_hash,
+        "drake": code_identity.DrakeVersion(),
+        "modules": {item[1]: _ModuleHash(item[1]) for item in items},
     }
 
 
-def _Failed(key: str, error: BaseException) -> dict:
-    return {
-        "key": key,
-        "status": "failed",
-        "result": None,
-        "error": f"{type(error).__name__}: the executor could not run it ({error})",
-        "wall_seconds": 0.0,
-        "reused": False,
-    }
+def _ExitWithParent() -> None:
+    """Ends this process as soon as its parent dies (even by SIGKILL)."""
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def Watch():
+        multiprocessing.connection.wait([parent.sentinel])
+        os._exit(1)
+
+    threading.Thread(target=Watch, name="parent watch", daemon=True).start()
 
 
-def _NewPool(workers: int) -> concurrent.futures.ProcessPoolExecutor:
-    return concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, mp_context=multiprocessing.get_context("spawn")
-    )
-
-
-def _StopPool(pool: concurrent.futures.ProcessPoolExecutor) -> None:
-    """Stops `pool` without waiting for the runs in flight (on Ctrl-C)."""
-    # The executor has no public way to stop its workers' current tasks.
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-
-
-def RunInPool(chunks: list[list], workers: int, finish) -> None:
-    """Runs `chunks` in a spawn pool of `workers`, at most 2 * workers chunks in
-    flight; `finish`(record) is called for each record as it comes."""
-    pending = list(reversed(chunks))  # popped from the end, in order
-    suspects = []  # chunks in flight when a worker died: run one at a time
-    pool = _NewPool(workers)
-    try:
-        while pending or suspects:
-            if suspects:
-                chunk = suspects.pop()
-                future = pool.submit(RunChunk, chunk)
-                try:
-                    records = future.result()
-                except BrokenProcessPool as error:
-                    pool.shutdown(wait=True)
-                    pool = _NewPool(workers)
-                    if len(chunk) == 1:
-                        finish(_DeadWorker(chunk[0][0], error))
-                    else:
-                        suspects.extend([item] for item in reversed(chunk))
-                    continue
-                for record in records:
-                    finish(record)
-                continue
-            in_flight = {}
-            broken = None
-            while (pending or in_flight) and broken is None:
-                while pending and len(in_flight) < 2 * workers:
-                    chunk = pending.pop()
-                    in_flight[pool.submit(RunChunk, chunk)] = chunk
-                done, _ = concurrent.futures.wait(
-                    in_flight, return_when=concurrent.futures.FIRST_COMPLETED
-                )
-                for future in done:
-                    chunk = in_flight.pop(future)
-                    try:
-                        records = future.result()
-                    except BrokenProcessPool as error:
-                        broken = error
-                        suspects.append(chunk)
-                        continue
-                    for record in records:
-                        finish(record)
-            if broken is not None:
-                # Every chunk in flight is lost with the pool; which one killed
-                # its worker is found by running them one at a time.
-                suspects.extend(in_flight.values())
-                suspects.reverse()
-                pool.shutdown(wait=True)
-                pool = _NewPool(workers)
-    except BaseException:
-        _StopPool(pool)
-        raise
-    pool.shutdown(wait=True)
-
-
-def RunInExecutor(chunks: list[list], executor, finish) -> None:
-    """Runs `chunks` on a caller's executor (not shut down here); a chunk whose
-    future fails (a lost worker, a broken pool) ends as failed records."""
-    futures = {}
-    for chunk in chunks:
-        try:
-            futures[executor.submit(RunChunk, chunk)] = chunk
-        except Exception as error:
-            for item in chunk:
-                finish(_Failed(item[0], error))
-    for future in concurrent.futures.as_completed(futures):
-        chunk = futures[future]
-        try:
-            records = future.result()
-        except Exception as error:
-            for item in chunk:
-                finish(_Failed(item[0], error))
-            continue
-        for record in records:
-            finish(record)
+def StartWorker() -> None:
+    """The initializer of a pool's worker process: Ctrl-C is the study's to
+    handle (it stops its workers), and the worker ends with its parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _ExitWithParent()
 
 
 def Cores() -> int:
