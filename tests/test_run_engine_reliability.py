@@ -159,6 +159,20 @@ def test_a_worker_killed_from_outside_is_not_stored(tmp_path):
     assert not (store / "killed.json").exists()
 
 
+def test_an_interrupt_inside_a_worker_is_not_stored(tmp_path):
+    calls, store = tmp_path / "calls", tmp_path / "store"
+    calls.mkdir()
+    tasks = [Task("stop", "engine_tasks:InterruptOnce", {"folder": str(calls)}),
+             Task("square", "engine_tasks:Square", {"x": 2})]  # fmt: skip
+    first = RunTasks(tasks, store=store, workers=2, progress=False)
+    assert first["stop"]["status"] == NOT_RUN
+    assert first["stop"]["error"].startswith("KeyboardInterrupt")
+    assert first["square"]["status"] == "ok"
+    assert sorted(path.name for path in store.glob("*.json")) == ["square.json"]
+    again = RunTasks(tasks, store=store, workers=1, progress=False)
+    assert again["stop"]["result"] == {"interrupted": True}
+
+
 class KilledWorker(Exception):  # noqa: N818 (named as Dask's)
     """Named as Dask's: the task killed every worker it ran on."""
 
