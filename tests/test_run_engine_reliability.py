@@ -185,7 +185,7 @@ class FaultyExecutor(concurrent.futures.ThreadPoolExecutor):
         super().__init__(2)
         self.cancelled, self.killer, self.submitted = set(cancelled), killer, []
 
-    def submit(self, function, chunk):
+    def submit(self, function, chunk, *arguments):
         keys = [item[0] for item in chunk]
         self.submitted.append(keys)
         if self.killer in keys:
@@ -198,7 +198,7 @@ class FaultyExecutor(concurrent.futures.ThreadPoolExecutor):
             future.cancel()
             future.set_running_or_notify_cancel()  # as Dask's executor does
             return future
-        return super().submit(function, chunk)
+        return super().submit(function, chunk, *arguments)
 
 
 def test_a_cancelled_future_is_retried_and_a_killer_fails_alone():
@@ -218,9 +218,9 @@ def test_a_future_cancelled_twice_could_not_run():
     tasks = [Task(f"square_{i}", "engine_tasks:Square", {"x": i}) for i in range(2)]
 
     class AlwaysCancelled(FaultyExecutor):
-        def submit(self, function, chunk):
+        def submit(self, function, chunk, *arguments):
             self.cancelled = {"square_1"}
-            return super().submit(function, chunk)
+            return super().submit(function, chunk, *arguments)
 
     with AlwaysCancelled() as executor:
         records = RunTasks(tasks, executor=executor, progress=False)
@@ -355,3 +355,29 @@ def test_a_signal_to_a_study_ends_its_workers(tmp_path, stop):
             study.kill()
         for pid in _Children(study.pid):
             os.kill(pid, signal.SIGKILL)
+
+
+@pytest.mark.slow
+def test_a_worker_death_on_dask_fails_only_its_task():
+    distributed = pytest.importorskip(
+        "distributed", reason="the montecarlo extra (dask[distributed]) is missing"
+    )
+    import dask
+
+    tasks = [Task(f"square_{i}", "engine_tasks:Square", {"x": i}) for i in range(4)]
+    tasks.insert(1, Task("die", "engine_tasks:Die", {"code": 3}))
+    with (
+        dask.config.set({"distributed.scheduler.allowed-failures": 0}),
+        distributed.LocalCluster(
+            n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        records = RunTasks(
+            tasks, executor=client.get_executor(), chunk_size=2, progress=False
+        )
+    assert records["die"]["status"] == "failed"
+    assert records["die"]["error"].startswith("KilledWorker")
+    for i in range(4):
+        assert records[f"square_{i}"]["status"] == "ok", records[f"square_{i}"]
+        assert records[f"square_{i}"]["result"]["square"] == i * i

@@ -12,10 +12,11 @@ records this process makes for tasks that did not end in a worker,
   (os._exit, SIGSEGV, SIGABRT), "not_run" if it was killed from outside
   (SIGKILL, as the out-of-memory killer does, SIGTERM, SIGINT, SIGHUP); the
   others end as they would have.
-- On a caller's executor, a task whose future says it killed its workers (Dask's
-  KilledWorker) is "failed", after its chunk is split to run its tasks alone; a
-  future cancelled or lost for another reason is submitted again once, then is
-  "not_run".
+- On a caller's executor, the tasks of a future that says it killed its
+  workers (Dask's KilledWorker, which also blames the tasks that shared a worker
+  with the one that killed it) run again one at a time after the others: one
+  that kills its workers alone is "failed"; a future cancelled or lost for
+  another reason is submitted again once (its tasks alone), then is "not_run".
 - StopOnSignals turns SIGTERM and SIGHUP into StoppedBySignal, so that the
   workers are stopped (and the futures cancelled) on the way out; the workers
   of the pool also end when this process dies (studies.engine.workers.StartWorker).
@@ -23,6 +24,7 @@ records this process makes for tasks that did not end in a worker,
 
 import concurrent.futures
 import contextlib
+import itertools
 import multiprocessing
 import signal
 import threading
@@ -199,30 +201,32 @@ def _KilledItsWorkers(error: BaseException) -> bool:
     return "KilledWorker" in {kind.__name__ for kind in type(error).__mro__}
 
 
-def _Retry(error: Exception, chunk: list, attempt: int, submit, deliver) -> None:
+def _Retry(error: Exception, chunk: list, attempt: int, retry) -> dict | None:
     """What follows a chunk's failed future: its tasks alone again (so that no
-    other is blamed), once; then a failed record for a task that killed its
-    workers, not_run for any other."""
-    killer = _KilledItsWorkers(error)
+    other is blamed), once; then not_run records (returned)."""
     if len(chunk) > 1:
         for item in chunk:
-            submit([item], attempt if killer else attempt + 1)
-    elif killer:
-        deliver({"records": [_Record(chunk[0][0], FAILED, _Message(error))]})
+            retry([item], attempt + 1)
     elif attempt == 0:
-        submit(chunk, 1)
+        retry(chunk, 1)
     else:
-        deliver(_NotRun(chunk, error, "the executor could not run it"))
+        return _NotRun(chunk, error, "the executor could not run it")
+    return None
 
 
-def RunInExecutor(chunks: list[list], executor, deliver) -> None:
-    """Runs `chunks` on a caller's executor (not shut down here); `deliver` as
-    RunInPool's. Futures left when this ends by an exception are cancelled."""
+def _RunOnExecutor(
+    chunks: list[list], executor, deliver, suspects, submissions
+) -> None:
+    """Runs `chunks` at once; the tasks of a chunk whose future says it killed
+    its workers (Dask's KilledWorker, which also blames the tasks that were on
+    a worker killed by another) are `suspects`, to run alone; with `suspects`
+    None, they are failed."""
     futures = {}
 
     def Submit(chunk: list, attempt: int) -> None:
         try:
-            futures[executor.submit(RunWorkerChunk, chunk)] = (chunk, attempt)
+            future = executor.submit(RunWorkerChunk, chunk, next(submissions))
+            futures[future] = (chunk, attempt)
         except Exception as error:
             deliver(_NotRun(chunk, error, "the executor refused it"))
 
@@ -238,13 +242,31 @@ def RunInExecutor(chunks: list[list], executor, deliver) -> None:
                 try:
                     payload = future.result()
                 except Exception as error:
-                    _Retry(error, chunk, attempt, Submit, deliver)
-                    continue
-                deliver(payload)
+                    if not _KilledItsWorkers(error):
+                        payload = _Retry(error, chunk, attempt, Submit)
+                    elif suspects is not None:
+                        suspects.extend(chunk)
+                        payload = None
+                    else:
+                        records = [_Record(chunk[0][0], FAILED, _Message(error))]
+                        payload = {"records": records}
+                if payload is not None:
+                    deliver(payload)
     except BaseException:
         for future in futures:
             future.cancel()
         raise
+
+
+def RunInExecutor(chunks: list[list], executor, deliver) -> None:
+    """Runs `chunks` on a caller's executor (not shut down here); `deliver` as
+    RunInPool's. The tasks blamed for killing workers run again one at a time,
+    after the others, so that only one that kills its worker alone is failed.
+    Futures left when this ends by an exception are cancelled."""
+    suspects, submissions = [], itertools.count()  # each submission a new call
+    _RunOnExecutor(chunks, executor, deliver, suspects, submissions)
+    for item in suspects:
+        _RunOnExecutor([[item]], executor, deliver, None, submissions)
 
 
 @contextlib.contextmanager

@@ -74,7 +74,7 @@ from studies.engine.workers import (
     CanonicalJson,
     Cores,
     CouldNotRunError,
-    IsEnvironmentError,
+    IsEnvironmentErrorText,
     IsEnvironmentFailure,
     RunChunk,
     StoppedBySignal,
@@ -502,7 +502,7 @@ def _ReadStore(tasks: list, client: _Client, rerun_failed, check_result) -> None
                 "stored record made from other inputs; running it again", task.key
             )
         elif document["record"]["status"] == FAILED and (
-            rerun_failed or IsEnvironmentError(document["record"]["error"])
+            rerun_failed or IsEnvironmentErrorText(document["record"]["error"])
         ):
             reports.Add("stored record failed; running it again", task.key)
         else:

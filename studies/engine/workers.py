@@ -41,7 +41,7 @@ __all__ = [
     "CouldNotRunError",
     "StoppedBySignal",
     "IsEnvironmentFailure",
-    "IsEnvironmentError",
+    "IsEnvironmentErrorText",
     "CanonicalJson",
     "RunChunk",
     "RunWorkerChunk",
@@ -102,7 +102,7 @@ def IsEnvironmentFailure(error: BaseException) -> bool:
     return False
 
 
-def IsEnvironmentError(error: str | None) -> bool:
+def IsEnvironmentErrorText(error: str | None) -> bool:
     """Whether a record's `error` text names an error of the environment."""
     name = (error or "").partition(":")[0].strip()
     return name in _ENVIRONMENT_ERROR_NAMES
@@ -193,15 +193,17 @@ def _ModuleHash(function: str) -> str | None:
     if function not in _module_hashes:
         try:
             _module_hashes[function] = code_identity.ModuleHash(function)
-        except ValueError:
-            _module_hashes[function] = None
+        except Exception:  # a module that cannot be found or imported: the
+            _module_hashes[function] = None  # records say why already
     return _module_hashes[function]
 
 
-def RunWorkerChunk(items: list[tuple[str, str, str]]) -> dict:
+def RunWorkerChunk(items: list[tuple[str, str, str]], submission: int = 0) -> dict:
     """RunChunk in a worker: {"records", "code", "drake", "modules": {function:
     hash}}, the records with the identity of the code that made them (the
-    client refuses records of other code)."""
+    client refuses records of other code). `submission` changes nothing but
+    the call, so that an executor that keeps results by call (Dask) runs a
+    chunk submitted again."""
     global _code_hash
     records = [_RunOne(*item, in_worker=True) for item in items]
     if _code_hash is None:
