@@ -177,7 +177,7 @@ def run(
         tasks, workers=workers, progress=options.progress, label="paper runs"
     )
     walls = {"simulation": time.perf_counter() - start}
-    failed = {k: r["error"] for k, r in results.items() if r["status"] == "failed"}
+    failed = {k: r["error"] for k, r in results.items() if r["status"] != "ok"}
     # The studies find their runs in `out` (simulated above) and only draw; the
     # brute-force check and the animations, if asked for, happen here.
     study_options = RunOptions(

@@ -16,6 +16,7 @@ from studies.beyond.monte_carlo.configuration import N, ParseConfig, StudyConfig
 from studies.beyond.monte_carlo.metrics import DivergenceMonitor, RunMetrics
 from studies.beyond.monte_carlo.sampling import FlatInputs, SampleInputs
 from studies.beyond.monte_carlo.scenario import RunScenario
+from studies.engine.run_engine import CouldNotRunError
 
 __all__ = [
     "RUN_FUNCTION",
@@ -34,10 +35,10 @@ RUN_FUNCTION = "studies.beyond.monte_carlo.run_one:RunTask"
 MAX_WALL_VARIABLE = "MONTE_CARLO_MAX_WALL"
 
 
-class RunEnvironmentError(RuntimeError):
+class RunEnvironmentError(CouldNotRunError, RuntimeError):
     """A run that could not run because of its environment (the wall limit, an
     I/O error, memory), not because of its inputs: never a row, retried by the
-    next study."""
+    next study (the engine's CouldNotRunError: never stored)."""
 
 
 def SetWallLimit(seconds: float) -> None:
