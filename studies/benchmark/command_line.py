@@ -46,6 +46,7 @@ from studies.benchmark.running import run
 from studies.benchmark.sections import SECTIONS
 from studies.engine.command_line import (
     DEFAULT_OUT,
+    AddQuietAndDebugArguments,
     AddScenarioArguments,
     CommandLineErrors,
     StudyParser,
@@ -121,16 +122,7 @@ def main(argv=None):
         help="the yardstick's kind: compiled C (auto: if a C compiler is "
         "available) or pure Python",
     )
-    parser.add_argument(
-        "--quiet",
-        action="store_true",
-        help="do not report progress on stderr (default: progress)",
-    )
-    parser.add_argument(
-        "--debug",
-        action="store_true",
-        help="show the full traceback of an error (default: a one-line error)",
-    )
+    AddQuietAndDebugArguments(parser, progress="progress")
     arguments = parser.parse_args(argv)
     with CommandLineErrors(debug=arguments.debug):
         _Run(arguments)

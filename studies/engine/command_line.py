@@ -24,6 +24,7 @@ __all__ = [
     "HelpFormatter",
     "StudyParser",
     "AddQuietAndDebugArguments",
+    "AddDebugArgument",
     "DEFAULT_OUT",
     "Workers",
     "ParseOverride",
@@ -189,12 +190,17 @@ def StudyEpilog(fixed: FixedSettings | None) -> str:
 
 def AddQuietAndDebugArguments(parser: argparse.ArgumentParser, *, progress: str):
     """--quiet (no progress on stderr; `progress` says what is reported
-    otherwise) and --debug (a full traceback instead of a one-line error)."""
+    otherwise) and --debug (`AddDebugArgument`)."""
     parser.add_argument(
         "--quiet",
         action="store_true",
         help=f"do not report progress on stderr (default: {progress})",
     )
+    AddDebugArgument(parser)
+
+
+def AddDebugArgument(parser: argparse.ArgumentParser) -> None:
+    """--debug: a full traceback instead of a one-line error."""
     parser.add_argument(
         "--debug",
         action="store_true",

@@ -7,7 +7,11 @@ import json
 import time
 from pathlib import Path
 
-from studies.engine.command_line import CommandLineErrors, StudyParser
+from studies.engine.command_line import (
+    AddDebugArgument,
+    CommandLineErrors,
+    StudyParser,
+)
 from studies.engine.run_engine import RunTasks, Task
 from studies.engine.run_store import PrepareOutputFolder, WriteAtomically
 
@@ -77,11 +81,7 @@ def main(argv=None):
     parser.add_argument(
         "--tasks", type=int, default=2000, help="trivial tasks per case"
     )
-    parser.add_argument(
-        "--debug",
-        action="store_true",
-        help="show the full traceback of an error (default: a one-line error)",
-    )
+    AddDebugArgument(parser)
     args = parser.parse_args(argv)
     with CommandLineErrors(debug=args.debug):
         return run(out=args.out, tasks=args.tasks)

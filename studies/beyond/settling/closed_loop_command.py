@@ -15,6 +15,7 @@ from studies.engine.command_line import (
     AddQuietAndDebugArguments,
     CommandLineErrors,
     StudyParser,
+    Workers,
 )
 from studies.engine.run_engine import RunTasks
 from studies.engine.run_store import (
@@ -61,13 +62,11 @@ def main(argv=None):
         help="a handful of runs (default: the full sweep)",
     )  # fmt: skip
     parser.add_argument(
-        "--workers", type=int, default=None,
+        "--workers", type=Workers, default=None,
         help="worker processes (default: one per core; 1: serially in this process)",
     )  # fmt: skip
     AddQuietAndDebugArguments(parser, progress="progress")
     arguments = parser.parse_args(argv)
-    if arguments.workers is not None and arguments.workers < 1:
-        parser.error(f"--workers {arguments.workers} must be >= 1")
     with CommandLineErrors(
         debug=arguments.debug,
         interrupted="interrupted; the runs that ended are kept (a rerun resumes)",

@@ -26,6 +26,7 @@ from studies.engine.command_line import (
     AddQuietAndDebugArguments,
     CommandLineErrors,
     StudyParser,
+    Workers,
 )
 from studies.engine.run_store import Jsonable
 
@@ -42,7 +43,7 @@ def main(argv=None):
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=Workers,
         default=None,
         help="worker processes (default: one per core)",
     )
@@ -57,8 +58,6 @@ def main(argv=None):
     )
     AddQuietAndDebugArguments(parser, progress="progress")
     arguments = parser.parse_args(argv)
-    if arguments.workers is not None and arguments.workers < 1:
-        parser.error(f"--workers {arguments.workers} must be >= 1")
     with CommandLineErrors(
         debug=arguments.debug,
         interrupted="interrupted; the runs that ended are kept (a rerun resumes)",
