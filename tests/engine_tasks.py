@@ -68,6 +68,7 @@ def Stamp(*, folder, name):
 def _EnvironmentError(kind):
     import errno
 
+    from studies.engine.simulation import RunStoppedError
     from studies.engine.workers import CouldNotRunError
 
     return {
@@ -75,6 +76,7 @@ def _EnvironmentError(kind):
         "ENOSPC": lambda: OSError(errno.ENOSPC, "No space left on device"),
         "MemoryError": lambda: MemoryError(),
         "CouldNotRunError": lambda: CouldNotRunError("wall limit: 3 s"),
+        "RunStoppedError": lambda: RunStoppedError("case1_robust: stopped after 3 s"),
     }[kind]()
 
 

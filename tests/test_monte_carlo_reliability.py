@@ -5,6 +5,7 @@ row, an absurd run count is refused before any task is built."""
 
 import copy
 import shutil
+from pathlib import Path
 
 import pytest
 import yaml
@@ -215,3 +216,37 @@ def test_the_default_study_is_also_where_the_docs_read_it(tmp_path, monkeypatch)
     # Another seed is not the default study: the top stays the default's.
     _Study(tmp_path, seed=2)
     assert "seed 1" in (top / "summary.md").read_text()
+
+
+def test_two_studies_at_once_in_one_folder_lose_nothing(tmp_path):
+    """Two studies (seeds 1 and 2) started together into the same --out: both
+    finish, each has its own rows, summary and runs, and a rerun of either
+    reuses every one of its runs (before, each replaced the other's)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "output"
+
+    def Start(seed):
+        arguments = _Arguments(out)
+        arguments[arguments.index("--seed") + 1] = str(seed)
+        return subprocess.Popen(
+            [sys.executable, "-m", "studies.monte_carlo", *arguments],
+            cwd=Path(__file__).resolve().parents[1],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+
+    studies = [Start(1), Start(2)]
+    for study in studies:
+        _, err = study.communicate(timeout=300)
+        assert study.returncode == 0, err
+    one = _Study(out, seed=1, quick=True)
+    two = _Study(out, seed=2, quick=True)
+    assert one["folder"] != two["folder"]
+    for study in (one, two):
+        assert all(row["reused"] for row in study["rows"]), study["folder"]
+        assert (study["folder"] / "runs.csv").read_text().count("\n") == 3
+        assert (study["folder"] / "summary.md").exists()
+    assert _Inputs(one["rows"]) != _Inputs(two["rows"])

@@ -39,7 +39,7 @@ def FlakyTasks(folder, error):
 
 
 @pytest.mark.parametrize("error", ["PermissionError", "ENOSPC", "MemoryError",
-                                   "CouldNotRunError"])  # fmt: skip
+                                   "CouldNotRunError", "RunStoppedError"])  # fmt: skip
 def test_an_environment_failure_is_never_stored_and_runs_again(tmp_path, capsys, error):
     calls, store = tmp_path / "calls", tmp_path / "store"
     calls.mkdir()

@@ -12,6 +12,7 @@ from pydrake.systems.framework import EventStatus
 from diagrams.closed_loop import SimulationResult
 from diagrams.scenario import DumpScenario, Scenario
 from studies.engine.progress import FormatSeconds
+from studies.engine.workers import CouldNotRunError
 from systems.arguments import IsFinitePositive
 
 __all__ = [
@@ -77,8 +78,10 @@ class RunOptions:
 DEFAULT_OPTIONS = RunOptions()
 
 
-class RunStoppedError(RuntimeError):
-    """A run hit its wall-clock limit; what it computed was kept."""
+class RunStoppedError(CouldNotRunError, RuntimeError):
+    """A run hit its wall-clock limit; what it computed was kept. A limit met on
+    a busy machine says nothing of the run's inputs: the run engine never
+    stores it as a result (CouldNotRunError), and the next study runs it again."""
 
 
 class ProgressReporter:
