@@ -406,8 +406,12 @@ def test_a_convergence_simulation_stopped_by_max_wall_stops_the_study(tmp_path):
         sets=("paper",),
         workers=1,
     )
-    with pytest.raises(simulation.RunStoppedError, match="12 of 12 simulations failed"):
+    with pytest.raises(simulation.RunStoppedError) as stopped:
         convergence.run(**arguments, options=RunOptions(progress=False, max_wall=1e-9))
+    # A wall limit says nothing of the inputs: none failed, none is stored.
+    assert "12 of 12 simulations have no result" in str(stopped.value)
+    assert "12 could not run (their environment" in str(stopped.value)
+    assert "failed (their inputs" not in str(stopped.value)
     # The stopped ones are run again (and end) without the limit.
     summary = convergence.run(**arguments, options=QUIET)
     assert [row["is_reference"] for row in summary["sets"]["paper"]["rows"]] == [

@@ -18,6 +18,7 @@ from studies.engine import code_identity, run_engine, run_store
 from studies.engine.run_engine import (
     NOT_RUN,
     CheckTaskCount,
+    DescribeUnfinished,
     RunTasks,
     SplitRecords,
     Task,
@@ -381,3 +382,19 @@ def test_a_worker_death_on_dask_fails_only_its_task():
     for i in range(4):
         assert records[f"square_{i}"]["status"] == "ok", records[f"square_{i}"]
         assert records[f"square_{i}"]["result"]["square"] == i * i
+
+
+def test_the_records_without_a_result_are_described_by_their_kind():
+    records = {
+        "a": {"key": "a", "status": "ok", "error": None},
+        "b": {"key": "b", "status": "failed", "error": "ValueError: q0 is not finite"},
+        "c": {"key": "c", "status": NOT_RUN, "error": "MemoryError: \nmore"},
+    }
+    text = DescribeUnfinished(records, what="simulations", store="runs/")
+    assert text == (
+        "1 simulations failed (their inputs, stored in runs/) and 1 could not run "
+        "(their environment; a rerun runs them again): b: ValueError: q0 is not "
+        "finite; c: MemoryError: "
+    )
+    with pytest.raises(ValueError, match="status 'lost'"):
+        DescribeUnfinished([{"key": "d", "status": "lost", "error": ""}])

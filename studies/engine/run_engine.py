@@ -94,6 +94,7 @@ __all__ = [
     "CheckTaskCount",
     "RecordsByStatus",
     "SplitRecords",
+    "DescribeUnfinished",
     "RunTasks",
 ]
 
@@ -305,6 +306,27 @@ def SplitRecords(records) -> RecordsByStatus:
             )
         getattr(split, record["status"]).append(record)
     return split
+
+
+def DescribeUnfinished(records, *, what: str = "runs", store=None) -> str:
+    """One line for the records without a result: how many failed (their
+    inputs; stored, in `store` if given) and how many could not run (their
+    environment; a rerun runs them again), with the first reasons."""
+    split = SplitRecords(records)
+    parts = []
+    if split.failed:
+        kept = f", stored in {store}" if store is not None else ""
+        parts.append(f"{len(split.failed)} {what} failed (their inputs{kept})")
+    if split.not_run:
+        parts.append(
+            f"{len(split.not_run)} could not run (their environment; a rerun runs "
+            "them again)"
+        )
+    reasons = [
+        f"{r['key']}: {(r['error'] or '').splitlines()[0]}"
+        for r in (split.failed + split.not_run)[:5]
+    ]
+    return " and ".join(parts) + (": " + "; ".join(reasons) if reasons else "")
 
 
 def _Workers(workers: int | None, executor) -> int:

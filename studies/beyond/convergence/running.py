@@ -21,7 +21,7 @@ from studies.beyond.convergence.sets import (
 from studies.beyond.convergence.simulations import Simulations, SimulationTasks
 from studies.beyond.convergence.summary import Summarize
 from studies.engine import run_store
-from studies.engine.run_engine import RunTasks
+from studies.engine.run_engine import DescribeUnfinished, RunTasks
 from studies.engine.run_store import Jsonable, PrepareOutputFolder, UpdateMetrics
 from studies.engine.simulation import DEFAULT_OPTIONS, RunOptions, RunStoppedError
 
@@ -72,10 +72,11 @@ def run(
     UpdateMetrics(folder, {s.run_name: done[s.key]["result"] for s in ok})
     if failed:
         stopped = all(e.startswith(RunStoppedError.__name__) for e in failed.values())
-        lines = [f"{key}: {error.splitlines()[0]}" for key, error in failed.items()]
+        unfinished = {key: done[key] for key in failed}
         message = (
-            f"{len(failed)} of {len(tasks)} simulations failed (the others are "
-            f"kept in {folder / 'runs'}):\n  " + "\n  ".join(lines[:10])
+            f"{len(failed)} of {len(tasks)} simulations have no result (the others "
+            f"are kept in {folder / 'runs'}): "
+            + DescribeUnfinished(unfinished, what="simulations")
         )
         raise (RunStoppedError if stopped else RuntimeError)(message)
     records: dict[str, dict[str, dict[str, dict]]] = {}

@@ -28,7 +28,7 @@ from studies.beyond.settling.sweep import (
     SweepSize,
     SweepTasks,
 )
-from studies.engine.run_engine import RunTasks
+from studies.engine.run_engine import DescribeUnfinished, RunTasks
 from studies.engine.run_store import Jsonable, PrepareOutputFolder, WriteAtomically
 
 __all__ = ["DEFAULT_OUT", "run"]
@@ -60,7 +60,7 @@ def run(
     # The closed loop's runs, the costliest (up to minutes each), first: no
     # worker is left with one of them at the end.
     records = RunTasks(closed_loop_tasks + tasks, label="settling time", **common)
-    failed = [k for k, r in records.items() if r["status"] != "ok"]
+    unfinished = {k: r for k, r in records.items() if r["status"] != "ok"}
     sweep = SummarizeSweep(records)
     convergence = SummarizeConvergence(
         RunTasks(
@@ -81,10 +81,10 @@ def run(
     if closed_loop:
         closed_records = {t.key: records[t.key] for t in closed_loop_tasks}
         closed_loop_figures = _SummarizeClosedLoop(summary, closed_records, folder)
-    summary["failed_runs"] = failed
+    summary["failed_runs"] = list(unfinished)
     _WriteOutputs(summary, folder, closed_loop_figures)
-    if failed:
-        raise RuntimeError(f"{len(failed)} runs failed (see {store}): {failed[:5]}")
+    if unfinished:
+        raise RuntimeError(DescribeUnfinished(unfinished, store=store))
     return summary
 
 
