@@ -44,6 +44,7 @@ from pathlib import Path
 from diagrams.scenario import PAPER_CONTROLLERS
 from studies.benchmark.running import run
 from studies.benchmark.sections import SECTIONS
+from studies.beyond.spatial import SPATIAL_FIELDS
 from studies.engine.command_line import (
     DEFAULT_OUT,
     AddQuietAndDebugArguments,
@@ -67,16 +68,10 @@ FIXED = FixedSettings(
         "sampled-data one",
     }
     | {
+        # q0 and v0 have their entries above.
         field: _SPATIAL.format(field) + "benchmark's"
-        for field in (
-            "plant_model",
-            "controller_model",
-            "base_joint",
-            "mode",
-            "base_pose0",
-            "desired",
-            "disturbance",
-        )
+        for field in SPATIAL_FIELDS
+        if field not in ("q0", "v0")
     },  # fmt: skip
     controllers=(*PAPER_CONTROLLERS, "sampled_robust"),
 )

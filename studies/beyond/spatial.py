@@ -74,27 +74,27 @@ __all__ = [
     "main",
     "Runs",
     "FIXED",
+    "SPATIAL_FIELDS",
 ]
 
 MODES = ("free_flying", "free_floating")
 
+#: The Scenario fields `SpatialScenario` sets to the spatial benchmark's.
+SPATIAL_FIELDS = (
+    "plant_model",
+    "controller_model",
+    "base_joint",
+    "mode",
+    "base_pose0",
+    "q0",
+    "v0",
+    "desired",
+    "disturbance",
+)
 _SETS = "the spatial study sets {} to the spatial benchmark's"
 #: What the study sets in every run itself (refused in its scenario's settings).
 FIXED = FixedSettings(
-    {
-        field: _SETS.format(field)
-        for field in (
-            "plant_model",
-            "controller_model",
-            "base_joint",
-            "mode",
-            "base_pose0",
-            "q0",
-            "v0",
-            "desired",
-            "disturbance",
-        )
-    }  # fmt: skip
+    {field: _SETS.format(field) for field in SPATIAL_FIELDS}  # fmt: skip
     | {"controller": "the spatial study runs its three controllers"},
     controllers=PAPER_CONTROLLERS,
     instead="python -m studies.run, with a --config of the spatial models, which "

@@ -24,6 +24,7 @@ import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
+from diagrams.past_condition import AllowedError
 from diagrams.scenario import Robust, RobustContinuous, Scenario
 from studies.engine.progress import FormatSeconds
 from studies.engine.run_store import Dumps, Locked, ReadJson, WriteAtomically
@@ -163,11 +164,12 @@ def _Compare(own, brute: list, scenario: Scenario) -> dict:
         names = ("max_abs_q_deviation", "max_abs_v_deviation") if key == (
             "deviation") else ("reference_q_error", "reference_v_error")  # fmt: skip
         result[f"max_{key}"] = max(max(result[name]) for name in names)
-    # What the scenario's own integration may deviate by: its accuracy (relative
-    # to the signals' size, at least 1) with a margin, plus the reference's error.
-    scale = max(1.0, float(np.abs(own["q"]).max()), float(np.abs(own["v"]).max()))
+    # What the scenario's own integration may deviate by (10 accuracy relative
+    # to the signals' size), plus the reference's error.
     accuracy = scenario.simulator_config.accuracy
-    result["allowed_deviation"] = 3.0 * result["max_error"] + 10.0 * accuracy * scale
+    result["allowed_deviation"] = 3.0 * result["max_error"] + AllowedError(
+        accuracy, own
+    )
     result["consistent"] = result["max_deviation"] <= result["allowed_deviation"]
     return result
 
