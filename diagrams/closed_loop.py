@@ -388,7 +388,7 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
         else (sensor.get_q_measured_output_port(), sensor.get_v_measured_output_port())
     )
     loop = LoopSignals(plant.actual, plant.nominal, q, v, plant.vdot,
-                       desired, disturbance)  # fmt: skip
+                       desired, disturbance, scenario.actuator)  # fmt: skip
     controller = AddController(
         scenario.controller, builder, loop, ControllerGains.FromScenario(scenario)
     )
@@ -396,6 +396,9 @@ def AddClosedLoop(builder: DiagramBuilder, scenario: Scenario) -> ClosedLoop:
     applied = (
         controller.tau if actuator is None else actuator.get_tau_applied_output_port()
     )
+    if controller.system.HasInputPort("tau_applied"):
+        # A controller that reads the applied torque (BoundedRobust).
+        builder.Connect(applied, controller.system.GetInputPort("tau_applied"))
     AddActuation(builder, plant, applied, disturbance.d)
     # The lumped disturbance is the one the observer estimates: relative to the
     # controller's command, so it includes the actuator's errors.

@@ -11,6 +11,9 @@ name (--controller)    variant               system `AddController` builds
                                              as a plain right-hand side
 "sampled_robust"       `SampledRobust`       SampledRobustFixedTimeController:
                                              torque held, implicit observer
+"bounded_robust"       `BoundedRobust`       BoundedRobustFixedTimeController:
+                                             (30) bounded, rate-limited,
+                                             anti-windup, stuck detection
 "pd_like"              `PdLike`              FixedTimePDController, law (17)
 "sliding_mode"         `SlidingMode`         SlidingModeController, (38)-(40)
 =====================  ====================  ==================================
@@ -35,6 +38,7 @@ __all__ = [
     "Robust",
     "RobustContinuous",
     "SampledRobust",
+    "BoundedRobust",
     "PdLike",
     "SlidingMode",
     "ControllerVariant",
@@ -116,6 +120,25 @@ class SampledRobust:
 
 
 @dataclasses.dataclass
+class BoundedRobust(SampledRobust):
+    """The sampled-data robust law made for real actuators: bounded by the
+    scenario's torque limits, rate-limited by its rate limits, its observer
+    driven by the torque the actuator can apply (anti-windup), a stuck
+    actuator detected (systems.bounded_robust_controller). A SampledRobust
+    (the realism options apply to it); without limits it is (30), sample for
+    sample."""
+
+    name: ClassVar[str] = "bounded_robust"
+    label: ClassVar[str] = (
+        "the bounded robust controller (BoundedRobust, "
+        "BoundedRobustFixedTimeController)"
+    )
+
+    def __post_init__(self):
+        RequireFinitePositive("BoundedRobust.sampling_period", self.sampling_period)
+
+
+@dataclasses.dataclass
 class PdLike:
     """The nominal fixed-time PD-like law (17) alone."""
 
@@ -140,9 +163,13 @@ class SlidingMode:
 
 #: The type of Scenario.controller (the first member is the default, which
 #: YAML writes untagged).
-ControllerVariant = Robust | RobustContinuous | SampledRobust | PdLike | SlidingMode
+ControllerVariant = (
+    Robust | RobustContinuous | SampledRobust | BoundedRobust | PdLike | SlidingMode
+)
 #: The variant classes, in ControllerVariant's order.
-CONTROLLER_VARIANTS = (Robust, RobustContinuous, SampledRobust, PdLike, SlidingMode)
+CONTROLLER_VARIANTS = (
+    Robust, RobustContinuous, SampledRobust, BoundedRobust, PdLike, SlidingMode,
+)  # fmt: skip
 #: Their names, the one vocabulary of command lines and run names.
 CONTROLLER_NAMES = tuple(variant.name for variant in CONTROLLER_VARIANTS)
 

@@ -35,6 +35,7 @@ from pydrake.systems.framework import Context, DiagramBuilder, OutputPort, Syste
 
 from diagrams.controller_variants import (
     CONTROLLER_NAMES,
+    BoundedRobust,
     ControllerFromName,
     PdLike,
     Robust,
@@ -44,6 +45,10 @@ from diagrams.controller_variants import (
 )
 from diagrams.sources import DesiredTrajectoryPorts, DisturbancePorts
 from systems.arguments import RequireInstance
+from systems.bounded_robust_controller import (
+    BoundedRobustFixedTimeController,
+    BoundedRobustParameters,
+)
 from systems.event_driven.plant_acceleration_model import PlantAccelerationModel
 from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.fixed_time_laws import (
@@ -100,6 +105,7 @@ __all__ = [
     "Robust",
     "RobustContinuous",
     "SampledRobust",
+    "BoundedRobust",
     "PdLike",
     "SlidingMode",
     "CONTROLLER_NAMES",
@@ -111,6 +117,7 @@ __all__ = [
     "AddRobustController",
     "AddRobustContinuousController",
     "AddSampledRobustController",
+    "AddBoundedRobustController",
     "AddPdLikeController",
     "AddSlidingModeController",
     "CONTROLLER_INPUTS",
@@ -182,6 +189,9 @@ class LoopSignals:
     vdot: OutputPort | None
     desired: DesiredTrajectoryPorts
     disturbance: DisturbancePorts | None
+    # The actuators' torque and rate limits the controller is told (an
+    # ActuatorParameters; None: unlimited). Only BoundedRobust reads them.
+    limits: object | None = None
 
 
 @dataclasses.dataclass
@@ -269,6 +279,28 @@ def AddSampledRobustController(controller: SampledRobust, builder, loop, gains):
         period=controller.sampling_period,
     )
     return _Ports(builder, builder.AddSystem(system), loop, _OBSERVER_OUTPUTS)
+
+
+@AddController.register
+def AddBoundedRobustController(controller: BoundedRobust, builder, loop, gains):
+    """The bounded robust law: a BoundedRobustFixedTimeController told the
+    loop's actuator limits; its tau_applied input is left for the caller to
+    connect (the actuator model's output, or its own tau_c without one)."""
+    limits = loop.limits
+    system = BoundedRobustFixedTimeController(
+        nominal=loop.nominal,
+        pd_parameters=gains.fixed_time_pd,
+        observer_parameters=gains.observer,
+        parameters=BoundedRobustParameters(
+            torque_limit=list(limits.torque_limit) if limits else [],
+            rate_limit=list(limits.rate_limit) if limits else [],
+        ),
+        period=controller.sampling_period,
+    )
+    return _Ports(
+        builder, builder.AddSystem(system), loop,
+        _OBSERVER_OUTPUTS + ("stuck", "authority_exceeded"),
+    )  # fmt: skip
 
 
 @AddController.register

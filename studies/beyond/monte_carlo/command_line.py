@@ -90,8 +90,9 @@ def _AddStudyOptions(parser) -> None:
         choices=CONTROLLERS,
         default="sampled_robust",
         help="sampled_robust (the sampled-data robust law at 1 kHz with actuators, "
-        "sensors, faults; the default) or robust (event-driven, exact, ideal "
-        "actuators and sensors)",
+        "sensors, faults; the default), robust (event-driven, exact, ideal "
+        "actuators and sensors) or bounded_robust (bounded, rate-limited, "
+        "anti-windup; the same rows as sampled_robust)",
     )
 
 
