@@ -118,6 +118,7 @@ __all__ = [
     "BoundedRobustParameters",
     "CalcBoundedAcceleration",
     "CalcBoundedTorque",
+    "ScaleFactor",
     "RateLimitedCommand",
     "AppliedTorqueDrift",
     "BoundedRobustFixedTimeController",
