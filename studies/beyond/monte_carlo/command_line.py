@@ -15,7 +15,9 @@ Controllers (--controller): "sampled_robust" (the default) is the sampled-data
 robust law at 1 kHz with the sampled actuator and sensor models and faults
 (what a flight computer runs); "robust" is the exact event-driven loop with
 ideal actuators and sensors (the paper's setting; the actuator, sensor and
-fault inputs are drawn but not applied).
+fault inputs are drawn but not applied); "bounded_robust" is the bounded,
+rate-limited, anti-windup law (docs/bounded_robust.md) on the same realistic
+rows as sampled_robust, so the two compare run by run.
 
 Writes DIR/monte_carlo/LABEL/ (LABEL, e.g.
 seed1_sampled_robust_1000runs_full_1a2b3c4d: seed, controller, runs, horizon,
