@@ -66,6 +66,7 @@ class Robust:
     desired_derivatives: ClassVar[int] = 3
     continuous_derivatives: ClassVar[int] = 2
     has_observer: ClassVar[bool] = True
+    sampled_data: ClassVar[bool] = False
 
     # Tolerances of the event-driven integration (see EventDrivenIntegration
     # for each one's unit and meaning). Default: far below the studies' error
@@ -96,6 +97,7 @@ class RobustContinuous:
     desired_derivatives: ClassVar[int] = 2
     continuous_derivatives: ClassVar[int] = 1
     has_observer: ClassVar[bool] = True
+    sampled_data: ClassVar[bool] = False
 
 
 @dataclasses.dataclass
@@ -111,6 +113,9 @@ class SampledRobust:
     desired_derivatives: ClassVar[int] = 2
     continuous_derivatives: ClassVar[int] = 1
     has_observer: ClassVar[bool] = True
+    # Sampled at the flight computer's rate: the realism options (actuator,
+    # sensor, fault models) act at its sampling instants.
+    sampled_data: ClassVar[bool] = True
 
     # Sampling period (s), a finite number > 0. Default 1e-3 s (1 kHz).
     sampling_period: float = 1e-3
@@ -120,19 +125,27 @@ class SampledRobust:
 
 
 @dataclasses.dataclass
-class BoundedRobust(SampledRobust):
+class BoundedRobust:
     """The sampled-data robust law made for real actuators: bounded by the
     scenario's torque limits, rate-limited by its rate limits, its observer
-    driven by the torque the actuator can apply (anti-windup), a stuck
-    actuator detected (systems.bounded_robust_controller). A SampledRobust
-    (the realism options apply to it); without limits it is (30), sample for
-    sample."""
+    driven by the torque the actuator applies (anti-windup), a stuck actuator
+    detected (systems.bounded_robust_controller). Sampled data, like
+    SampledRobust (the realism options apply to it), but not a subclass of it:
+    a Scenario's YAML names each variant by its own tag. Without limits or
+    faults it is (30), sample for sample."""
 
     name: ClassVar[str] = "bounded_robust"
     label: ClassVar[str] = (
         "the bounded robust controller (BoundedRobust, "
         "BoundedRobustFixedTimeController)"
     )
+    desired_derivatives: ClassVar[int] = 2
+    continuous_derivatives: ClassVar[int] = 1
+    has_observer: ClassVar[bool] = True
+    sampled_data: ClassVar[bool] = True
+
+    # Sampling period (s), a finite number > 0. Default 1e-3 s (1 kHz).
+    sampling_period: float = 1e-3
 
     def __post_init__(self):
         RequireFinitePositive("BoundedRobust.sampling_period", self.sampling_period)
@@ -148,6 +161,7 @@ class PdLike:
     desired_derivatives: ClassVar[int] = 2
     continuous_derivatives: ClassVar[int] = 1
     has_observer: ClassVar[bool] = False
+    sampled_data: ClassVar[bool] = False
 
 
 @dataclasses.dataclass
@@ -159,6 +173,7 @@ class SlidingMode:
     desired_derivatives: ClassVar[int] = 2
     continuous_derivatives: ClassVar[int] = 1
     has_observer: ClassVar[bool] = False
+    sampled_data: ClassVar[bool] = False
 
 
 #: The type of Scenario.controller (the first member is the default, which

@@ -299,7 +299,7 @@ def AddBoundedRobustController(controller: BoundedRobust, builder, loop, gains):
     )
     return _Ports(
         builder, builder.AddSystem(system), loop,
-        _OBSERVER_OUTPUTS + ("stuck", "authority_exceeded"),
+        _OBSERVER_OUTPUTS + ("stuck", "authority_exceeded", "effectiveness", "bias"),
     )  # fmt: skip
 
 

@@ -284,6 +284,8 @@ class Scenario:
     # `event_driven`); !RobustContinuous (30) as plain continuous systems;
     # !SampledRobust, the sampled-data robust law (torque held for
     # `sampling_period`, implicit observer: what a flight computer runs);
+    # !BoundedRobust, that law bounded and rate-limited by the actuator
+    # limits below, its observer driven by the applied torque;
     # !PdLike (17), the nominal law alone; !SlidingMode (39)-(40), the
     # conventional comparison. Default Robust(), the paper's proposal.
     controller: ControllerVariant = dataclasses.field(default_factory=Robust)
@@ -320,8 +322,8 @@ class Scenario:
     desired: DesiredTrajectory = dataclasses.field(default_factory=DesiredTrajectory)
     # Actuator limits: torque_limit and rate_limit, per coordinate (see
     # ActuatorParameters, systems.actuator_model). Default: none (ideal).
-    # Any realism option (actuator, sensor, fault) needs the SampledRobust
-    # controller.
+    # Any realism option (actuator, sensor, fault) needs a sampled-data
+    # controller (SampledRobust or BoundedRobust).
     actuator: ActuatorParameters = dataclasses.field(default_factory=ActuatorParameters)
     # Sensor noise, quantization and delay of the measured q, v (see
     # SensorParameters, systems.sensor_model). Default: none (ideal).
@@ -457,12 +459,12 @@ def _CheckRealism(scenario: "Scenario") -> None:
     options = RealismOptions(scenario)
     if not options:
         return
-    if not isinstance(scenario.controller, SampledRobust):
+    if not scenario.controller.sampled_data:
         raise ValueError(
             f"Scenario {', '.join(options)} (actuator, sensor and fault options act "
             "at the sampling instants) cannot be used with the controller "
             f"{type(scenario.controller).__name__} ({scenario.controller.name!r}); "
-            "use SampledRobust ('sampled_robust')"
+            "use SampledRobust ('sampled_robust') or BoundedRobust ('bounded_robust')"
         )
     try:
         DelaySamples(scenario.sensor.delay, scenario.controller.sampling_period)

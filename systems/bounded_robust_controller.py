@@ -99,14 +99,18 @@ from systems.arguments import (
     RequireNumberList,
     RequireSamplingPeriod,
 )
-from systems.fixed_time_laws import (
-    CalcComputedTorque,
-    CalcFixedTimePDAcceleration,
-    CalcRobustTorque,
-    FixedTimeObserverParameters,
-    FixedTimePDParameters,
-    sig,
+from systems.bounded_robust_laws import (
+    ActuatorFaultEstimate,
+    ActuatorFaultSums,
+    AppliedTorqueDrift,
+    CalcBoundedTorque,
+    DeliverableLimit,
+    FilteredEstimate,
+    InvertActuator,
+    RateLimitedCommand,
+    UpdateActuatorFaultSums,
 )
+from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
 from systems.nominal_terms import EvalFiniteInput
 from systems.ports import DeclareTrackingInputs
 from systems.reduced_model import ReducedModel
@@ -116,18 +120,26 @@ from systems.small_linalg import Solve
 
 __all__ = [
     "BoundedRobustParameters",
-    "CalcBoundedAcceleration",
-    "CalcBoundedTorque",
-    "ScaleFactor",
-    "RateLimitedCommand",
-    "AppliedTorqueDrift",
     "BoundedRobustFixedTimeController",
 ]
 
 
+def _RequireFraction(name: str, value) -> None:
+    if not (isinstance(value, float | int) and not isinstance(value, bool)
+            and 0.0 < value <= 1.0):  # fmt: skip
+        raise ValueError(f"{name}={value!r} must be a number in (0, 1]")
+
+
+def _RequireNonnegative(name: str, value) -> None:
+    if not (isinstance(value, float | int) and not isinstance(value, bool)
+            and np.isfinite(value) and value >= 0.0):  # fmt: skip
+        raise ValueError(f"{name}={value!r} must be a finite number >= 0")
+
+
 @dataclasses.dataclass
 class BoundedRobustParameters:
-    """The limits the controller is given and its stuck-actuator detector."""
+    """The limits the controller is given, its rate-limited design, its
+    actuator-fault estimate and its stuck-actuator detector."""
 
     # Per coordinate |tau_c,i| <= torque_limit_i (N m), finite > 0; empty:
     # unlimited (no saturation of the law).
@@ -139,6 +151,23 @@ class BoundedRobustParameters:
     # Per coordinate |dtau_c,i/dt| <= rate_limit_i (N m/s), finite > 0, applied
     # per sample; empty: unlimited.
     rate_limit: list[float] = dataclasses.field(default_factory=list)
+    # With a rate limit only (module docstring (b)): the widths (rad, rad/s) of
+    # the linear layers of (17)'s fractional powers sig^a1(q_e), sig^a2(v_e),
+    # finite >= 0 (0: none) ...
+    rate_layer: list[float] = dataclasses.field(default_factory=lambda: [1e-3, 1e-2])
+    # ... and the time constant (s, finite >= 0; 0: none) of the first-order
+    # filter of deltahat in the torque (the observer itself is not filtered).
+    rate_filter_time: float = 0.05
+    # The actuator-fault estimate (module docstring (c)): a coordinate's fit
+    # of tau_a = e tau_c + b starts at its first sample with |tau_a - tau_c| >
+    # fault_tolerance (1 + |tau_c|) (N m); older pairs are weighted by
+    # fault_forgetting in (0, 1] per sample; the prior e = 1, b = 0 has weight
+    # fault_prior_weight (N m^2, > 0); e is used no lower than
+    # fault_min_effectiveness in (0, 1].
+    fault_tolerance: float = 1e-9
+    fault_forgetting: float = 0.99
+    fault_prior_weight: float = 1.0
+    fault_min_effectiveness: float = 0.1
     # A coordinate is reported stuck after this many consecutive samples with
     # its applied torque unchanged (within stuck_tolerance, N m) while its
     # command changed by more than stuck_command_change (N m).
@@ -147,12 +176,22 @@ class BoundedRobustParameters:
     stuck_command_change: float = 1e-6
 
     def __post_init__(self):
+        owner = "BoundedRobustParameters"
         for name in ("torque_limit", "rate_limit"):
             RequireNumberList(
-                f"BoundedRobustParameters.{name}",
+                f"{owner}.{name}",
                 getattr(self, name),
                 check=lambda x: x > 0,
                 what="finite numbers > 0 (empty: unlimited)",
+            )
+        RequireNumberList(
+            f"{owner}.rate_layer", self.rate_layer, check=lambda x: x >= 0,
+            what="finite numbers >= 0",
+        )  # fmt: skip
+        if len(self.rate_layer) != 2:
+            raise ValueError(
+                f"{owner}.rate_layer={self.rate_layer!r} must have 2 entries (the "
+                "position and velocity widths)"
             )
         if not (
             isinstance(self.stuck_samples, int)
@@ -160,98 +199,27 @@ class BoundedRobustParameters:
             and self.stuck_samples >= 1
         ):
             raise ValueError(
-                f"BoundedRobustParameters.stuck_samples={self.stuck_samples!r} must "
-                "be an integer >= 1"
+                f"{owner}.stuck_samples={self.stuck_samples!r} must be an integer >= 1"
             )
-        RequireFinitePositive("BoundedRobustParameters.level_factor", self.level_factor)
-        RequireFinitePositive(
-            "BoundedRobustParameters.stuck_tolerance", self.stuck_tolerance
+        _RequireNonnegative(f"{owner}.rate_filter_time", self.rate_filter_time)
+        _RequireFraction(f"{owner}.fault_forgetting", self.fault_forgetting)
+        _RequireFraction(
+            f"{owner}.fault_min_effectiveness", self.fault_min_effectiveness
         )
-        RequireFinitePositive(
-            "BoundedRobustParameters.stuck_command_change", self.stuck_command_change
-        )
+        for name in ("level_factor", "fault_tolerance", "fault_prior_weight",
+                     "stuck_tolerance", "stuck_command_change"):  # fmt: skip
+            RequireFinitePositive(f"{owner}.{name}", getattr(self, name))
 
 
-def CalcBoundedAcceleration(
-    p: FixedTimePDParameters, q_e: np.ndarray, v_e: np.ndarray, level: float
-) -> np.ndarray:
-    """-(sat_level(k1 sig^a1(q_e) + h1 sig^b1(q_e)) + sat_level(k2 sig^a2(v_e)
-    + h2 sig^b2(v_e))): (17)'s acceleration with its position and velocity
-    parts saturated at `level` (>= 0; inf: (17) itself, bit for bit)."""
-    if level == np.inf:
-        return CalcFixedTimePDAcceleration(p, q_e, v_e)
-    alpha1, alpha2, beta1, beta2 = p.Exponents()
-    position = p.k1 * sig(q_e, alpha1) + p.h1 * sig(q_e, beta1)
-    velocity = p.k2 * sig(v_e, alpha2) + p.h2 * sig(v_e, beta2)
-    return -(np.clip(position, -level, level) + np.clip(velocity, -level, level))
-
-
-def CalcBoundedTorque(
-    p: FixedTimePDParameters,
-    M: np.ndarray,
-    bias: np.ndarray,
-    q_e: np.ndarray,
-    v_e: np.ndarray,
-    a_d: np.ndarray,
-    deltahat: np.ndarray,
-    torque_limit: np.ndarray | None,
-    level_factor: float = 2.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(tau_c, authority_exceeded): (30) with `CalcBoundedAcceleration` at the
-    level A = level_factor min_i s_i / M_ii, s = L - |tau_0|, tau_0 = M (a_d -
-    deltahat) + bias, its feedback M u then scaled by the largest lambda in
-    [0, 1] that keeps tau_0 + lambda M u within L (`ScaleFactor`), so |tau_c|
-    <= L whenever s > 0; where some s_i <= 0 the feedback is dropped, the
-    command is clipped to L and that coordinate is flagged (1.0).
-    torque_limit None: (30) unchanged, no flags."""
-    n = len(q_e)
-    if torque_limit is None:
-        u = CalcFixedTimePDAcceleration(p, q_e, v_e)
-        return CalcRobustTorque(M, CalcComputedTorque(M, bias, u, a_d), deltahat), (
-            np.zeros(n)
-        )
-    feedforward = M @ (a_d - deltahat) + bias
-    slack = torque_limit - np.abs(feedforward)
-    exceeded = (slack <= 0.0).astype(float)
-    level = level_factor * max(0.0, float(np.min(slack / np.diag(M))))
-    u = CalcBoundedAcceleration(p, q_e, v_e, level)
-    feedback = M @ u
-    tau_c = feedforward + ScaleFactor(feedforward, feedback, torque_limit) * feedback
-    tau_c = np.clip(tau_c, -torque_limit, torque_limit)
-    return tau_c, exceeded
-
-
-def ScaleFactor(
-    feedforward: np.ndarray, feedback: np.ndarray, torque_limit: np.ndarray
-) -> float:
-    """The largest lambda in [0, 1] with |feedforward + lambda feedback| <=
-    torque_limit per coordinate (0 where the feedforward alone exceeds it)."""
-    room = np.where(feedback > 0.0, torque_limit - feedforward,
-                    -torque_limit - feedforward)  # fmt: skip
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratios = np.where(feedback != 0.0, room / feedback, np.inf)
-    return float(np.clip(np.min(ratios, initial=1.0), 0.0, 1.0))
-
-
-def RateLimitedCommand(
-    tau: np.ndarray, previous: np.ndarray, max_step: np.ndarray | None
-) -> np.ndarray:
-    """previous + clip(tau - previous, -max_step, max_step) (None: tau)."""
-    if max_step is None:
-        return tau
-    return previous + np.clip(tau - previous, -max_step, max_step)
-
-
-def AppliedTorqueDrift(
-    drift_commanded: np.ndarray,
-    M_inverse: np.ndarray,
-    tau_c: np.ndarray,
-    tau_observed: np.ndarray,
-) -> np.ndarray:
-    """The observer's drift over the last interval with the torque tau_o it
-    takes as applied: M*^-1 (tau_o - C* v) - a_d = drift(tau_c) + M*^-1
-    (tau_o - tau_c) (exactly drift(tau_c) when tau_o = tau_c)."""
-    return drift_commanded + M_inverse @ (tau_observed - tau_c)
+#: The controller's output blocks (one discrete-state group each, of size n).
+_OUTPUTS = ("vhat_e", "deltahat", "tau_c", "stuck", "authority_exceeded",
+            "effectiveness", "bias")  # fmt: skip
+#: Its memory (one group), in order, with sizes in units of n; "mass" is M*
+#: (n x n, row-major) at the last sample.
+_MEMORY = (
+    ("drift", 1), ("mass", -1), ("applied", 1), ("stuck_counter", 1),
+    ("deltahat_filtered", 1), ("fault_active", 1), ("fault_sums", 5),
+)  # fmt: skip
 
 
 class BoundedRobustFixedTimeController(LeafSystem):
@@ -259,16 +227,19 @@ class BoundedRobustFixedTimeController(LeafSystem):
     `period` seconds (the torque held between samples, the observer (27)
     stepped implicitly as in `SampledRobustFixedTimeController`, driven by the
     applied torque). ``tau_applied`` is read at each sample: the torque applied
-    over the interval that ends there (connect the actuator model's output, or
-    the controller's own ``tau_c`` without one: no algebraic loop, tau_c is a
-    state output). ``stuck`` and ``authority_exceeded`` are 0/1 per
-    coordinate (stuck: latched).
+    over the interval that ends there (connect the actuator model's output, a
+    measured torque, or the controller's own ``tau_c`` without either: no
+    algebraic loop, tau_c is a state output). ``stuck`` and
+    ``authority_exceeded`` are 0/1 per coordinate (stuck: latched);
+    ``effectiveness`` and ``bias`` are the actuator-fault estimate (1 and 0
+    until a coordinate's actuator departs from its command).
 
     .. pydrake_system::
 
         name: BoundedRobustFixedTimeController
         input_ports: [q, v, q_d, v_d, a_d, tau_applied]
-        output_ports: [tau_c, deltahat, vhat_e, stuck, authority_exceeded]
+        output_ports: [tau_c, deltahat, vhat_e, stuck, authority_exceeded,
+                       effectiveness, bias]
     """
 
     def __init__(
@@ -304,29 +275,35 @@ class BoundedRobustFixedTimeController(LeafSystem):
             if parameters.torque_limit
             else None
         )
+        rate_limited = bool(parameters.rate_limit)
         self._max_step = (
             np.asarray(parameters.rate_limit, float) * self._period
-            if parameters.rate_limit
+            if rate_limited
             else None
         )
+        # The rate-limited design's layer and filter act only with a rate limit.
+        self._layer = tuple(parameters.rate_layer) if rate_limited else (0.0, 0.0)
+        self._filter_time = parameters.rate_filter_time if rate_limited else 0.0
         self._q, self._v, self._q_d, self._v_d, self._a_d = DeclareTrackingInputs(
             self, n
         )
         self._tau_applied = self.DeclareVectorInputPort("tau_applied", n)
-        # Blocks: 0 vhat_e, 1 deltahat, 2 tau_c, 3 drift (commanded), 4 M*^-1
-        # (n x n, row-major), 5 last applied torque, 6 stuck counter, 7 stuck,
-        # 8 authority exceeded.
-        sizes = (n, n, n, n, n * n, n, n, n, n)
-        self._groups = [self.DeclareDiscreteState(size) for size in sizes]
+        self._groups = {name: self.DeclareDiscreteState(n) for name in _OUTPUTS}
+        sizes = [n * n if size < 0 else size * n for _, size in _MEMORY]
+        ends = np.cumsum(sizes)
+        self._memory_slices = {
+            name: slice(int(end - size), int(end))
+            for (name, _), size, end in zip(_MEMORY, sizes, ends, strict=True)
+        }
+        self._memory = self.DeclareDiscreteState(int(ends[-1]))
         self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(
             self._period, self._period, self._Sample
         )
-        self._tau_c = self.DeclareStateOutputPort("tau_c", self._groups[2])
-        self.DeclareStateOutputPort("deltahat", self._groups[1])
-        self.DeclareStateOutputPort("vhat_e", self._groups[0])
-        self.DeclareStateOutputPort("stuck", self._groups[7])
-        self.DeclareStateOutputPort("authority_exceeded", self._groups[8])
+        self._tau_c = self.DeclareStateOutputPort("tau_c", self._groups["tau_c"])
+        for name in ("deltahat", "vhat_e", "stuck", "authority_exceeded",
+                     "effectiveness", "bias"):  # fmt: skip
+            self.DeclareStateOutputPort(name, self._groups[name])
 
     def period(self) -> float:
         return self._period
@@ -340,90 +317,160 @@ class BoundedRobustFixedTimeController(LeafSystem):
     def get_tau_applied_input_port(self) -> InputPort:
         return self._tau_applied
 
-    def _Block(self, context: Context, k: int) -> np.ndarray:
-        return context.get_discrete_state(self._groups[k]).value()
+    def _Block(self, context: Context, name: str) -> np.ndarray:
+        if name in self._groups:
+            return context.get_discrete_state(self._groups[name]).value()
+        memory = context.get_discrete_state(self._memory).value()
+        return memory[self._memory_slices[name]]
 
     def SetInitialEstimate(self, context: Context, *, vhat_e, deltahat) -> None:
         """Sets the observer part of the discrete state; the torque follows at
         the initialization event."""
         n = self._n
         values = ObserverEstimateVector(n, vhat_e=vhat_e, deltahat=deltahat)
-        context.SetDiscreteState(int(self._groups[0]), values[:n])
-        context.SetDiscreteState(int(self._groups[1]), values[n:])
+        context.SetDiscreteState(int(self._groups["vhat_e"]), values[:n])
+        context.SetDiscreteState(int(self._groups["deltahat"]), values[n:])
 
-    def _Torque(self, context: Context, deltahat, v, v_e, previous):
-        """(tau_c, drift, M^-1, authority exceeded) at the measurement and the
-        estimate; `previous`: the last command (None at initialization: the
-        stage at rest, 0)."""
+    def _Torque(self, context: Context, deltahat, v, v_e, previous, fault):
+        """(tau_c, drift, M*, authority exceeded) at the measurement, the
+        estimate to compensate and the fault estimate (effectiveness, bias,
+        active); `previous`: the last command (the stage at rest, 0, at
+        initialization)."""
         q = EvalFiniteInput(self, self._q, context)
         a_d = self._a_d.Eval(context)
         M, bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)
-        tau_c, exceeded = CalcBoundedTorque(
+        effectiveness, fault_bias, active = fault
+        limit = self._limit
+        if limit is not None and active.any():
+            limit = DeliverableLimit(limit, effectiveness, fault_bias)
+            limit = np.where(limit > 0.0, limit, np.finfo(float).tiny)
+        tau, exceeded = CalcBoundedTorque(
             self._pd, M, bias, q - self._q_d.Eval(context), v_e, a_d, deltahat,
-            self._limit, self._parameters.level_factor,
+            limit, self._parameters.level_factor, self._layer,
         )  # fmt: skip
-        tau_c = RateLimitedCommand(tau_c, previous, self._max_step)
+        if active.any():
+            tau = np.where(active, InvertActuator(tau, effectiveness, fault_bias), tau)
+            if self._limit is not None:
+                tau = np.clip(tau, -self._limit, self._limit)
+        tau_c = RateLimitedCommand(tau, previous, self._max_step)
+        # The drift with the command; the sample corrects it with the applied
+        # torque (AppliedTorqueDrift).
         drift = Solve(M, tau_c - bias) - a_d
-        return tau_c, drift, np.linalg.inv(M).ravel(), exceeded
+        return tau_c, drift, M, exceeded
 
     def _Write(self, discrete_state: DiscreteValues, values) -> None:
-        for k, value in values.items():
-            discrete_state.get_mutable_vector(int(self._groups[k])).SetFromVector(value)
+        """Writes every block: `values` maps each output and memory name."""
+        for name in _OUTPUTS:
+            discrete_state.get_mutable_vector(int(self._groups[name])).SetFromVector(
+                values[name]
+            )
+        memory = np.concatenate([np.ravel(values[name]) for name, _ in _MEMORY])
+        discrete_state.get_mutable_vector(int(self._memory)).SetFromVector(memory)
 
     def _Initialize(self, context: Context, discrete_state: DiscreteValues):
+        n = self._n
         v = EvalFiniteInput(self, self._v, context)
         v_e = v - self._v_d.Eval(context)
-        deltahat = self._Block(context, 1)
-        tau_c, drift, M_inverse, exceeded = self._Torque(
-            context, deltahat, v, v_e, np.zeros(self._n)
+        deltahat = self._Block(context, "deltahat")
+        fault = (np.ones(n), np.zeros(n), np.zeros(n, bool))
+        tau_c, drift, M, exceeded = self._Torque(
+            context, deltahat, v, v_e, np.zeros(n), fault
         )
-        self._Write(discrete_state, {2: tau_c, 3: drift, 4: M_inverse,
-                                     5: np.zeros(self._n), 8: exceeded})  # fmt: skip
+        self._Write(discrete_state, {
+            "vhat_e": self._Block(context, "vhat_e"), "deltahat": deltahat,
+            "tau_c": tau_c, "drift": drift, "mass": M, "stuck": np.zeros(n),
+            "stuck_counter": np.zeros(n), "applied": np.zeros(n),
+            "authority_exceeded": exceeded,
+            "deltahat_filtered": deltahat, "effectiveness": np.ones(n),
+            "bias": np.zeros(n), "fault_active": np.zeros(n),
+            "fault_sums": ActuatorFaultSums.Zero(n).Vector(),
+        })  # fmt: skip
         return EventStatus.Succeeded()
 
     def _DetectStuck(self, context: Context, applied: np.ndarray, tau_c_new):
         """(counter, stuck) after this sample."""
         p = self._parameters
-        previous_applied = self._Block(context, 5)
-        command_moved = np.abs(tau_c_new - self._Block(context, 2))
+        previous_applied = self._Block(context, "applied")
+        command_moved = np.abs(tau_c_new - self._Block(context, "tau_c"))
         frozen = (np.abs(applied - previous_applied) <= p.stuck_tolerance) & (
             command_moved > p.stuck_command_change
         )
-        counter = np.where(frozen, self._Block(context, 6) + 1.0, 0.0)
+        counter = np.where(frozen, self._Block(context, "stuck_counter") + 1.0, 0.0)
         stuck = np.maximum(
-            self._Block(context, 7), (counter >= p.stuck_samples).astype(float)
+            self._Block(context, "stuck"), (counter >= p.stuck_samples).astype(float)
         )
         return counter, stuck
+
+    def _EstimateFault(self, context: Context, tau_c_last, applied):
+        """(effectiveness, bias, active, sums) after the pair (tau_c_last,
+        applied): a coordinate's fit starts at its first departure (the sums
+        restart there), before it e = 1, b = 0 exactly."""
+        p = self._parameters
+        was_active = self._Block(context, "fault_active") > 0.0
+        departs = np.abs(applied - tau_c_last) > p.fault_tolerance * (
+            1.0 + np.abs(tau_c_last)
+        )
+        active = was_active | departs
+        if not active.any():
+            n = self._n
+            return np.ones(n), np.zeros(n), active, ActuatorFaultSums.Zero(n)
+        sums = ActuatorFaultSums.FromVector(self._Block(context, "fault_sums"))
+        sums = UpdateActuatorFaultSums(
+            sums, np.where(active, tau_c_last, 0.0), np.where(active, applied, 0.0),
+            p.fault_forgetting,
+        )  # fmt: skip
+        # A coordinate that starts now starts from its prior alone.
+        starts = active & ~was_active
+        fresh = UpdateActuatorFaultSums(
+            ActuatorFaultSums.Zero(self._n), tau_c_last, applied, 1.0
+        )
+        sums = ActuatorFaultSums.FromVector(
+            np.where(np.tile(starts, 5), fresh.Vector(), sums.Vector())
+        )
+        effectiveness, bias = ActuatorFaultEstimate(sums, p.fault_prior_weight)
+        effectiveness = np.where(
+            active, np.maximum(effectiveness, p.fault_min_effectiveness), 1.0
+        )
+        bias = np.where(active, bias, 0.0)
+        return effectiveness, bias, active, sums
 
     def _Sample(self, context: Context, discrete_state: DiscreteValues):
         n = self._n
         v = EvalFiniteInput(self, self._v, context)
         v_e = v - self._v_d.Eval(context)
         applied = self._tau_applied.Eval(context)
-        stuck_before = self._Block(context, 7) > 0.0
-        tau_c_last = self._Block(context, 2)
+        tau_c_last = self._Block(context, "tau_c")
         drift = AppliedTorqueDrift(
-            self._Block(context, 3),
-            self._Block(context, 4).reshape(n, n),
+            self._Block(context, "drift"),
+            self._Block(context, "mass").reshape(n, n),
             tau_c_last,
-            np.where(stuck_before, applied, tau_c_last),
+            applied,
         )
         vhat_e, deltahat, _ = ImplicitObserverStep(
-            self._observer, self._period, self._Block(context, 0),
-            self._Block(context, 1), drift, v_e,
+            self._observer, self._period, self._Block(context, "vhat_e"),
+            self._Block(context, "deltahat"), drift, v_e,
         )  # fmt: skip
-        tau_c, drift_next, M_inverse, exceeded = self._Torque(
-            context, deltahat, v, v_e, self._Block(context, 2)
+        compensated = FilteredEstimate(
+            self._Block(context, "deltahat_filtered"), deltahat, self._period,
+            self._filter_time,
+        )  # fmt: skip
+        effectiveness, bias, active, sums = self._EstimateFault(
+            context, tau_c_last, applied
+        )
+        tau_c, drift_next, M, exceeded = self._Torque(
+            context, compensated, v, v_e, tau_c_last, (effectiveness, bias, active)
         )
         counter, stuck = self._DetectStuck(context, applied, tau_c)
         if stuck.any():
             # Hold a stuck coordinate's command at its applied torque.
             held = np.where(stuck > 0.0, applied, tau_c)
-            drift_next = AppliedTorqueDrift(
-                drift_next, M_inverse.reshape(n, n), tau_c, held
-            )
+            drift_next = AppliedTorqueDrift(drift_next, M, tau_c, held)
             tau_c = held
-        self._Write(discrete_state, {0: vhat_e, 1: deltahat, 2: tau_c,
-                                     3: drift_next, 4: M_inverse, 5: applied,
-                                     6: counter, 7: stuck, 8: exceeded})  # fmt: skip
+        self._Write(discrete_state, {
+            "vhat_e": vhat_e, "deltahat": deltahat, "tau_c": tau_c,
+            "drift": drift_next, "mass": M, "applied": applied,
+            "stuck_counter": counter, "stuck": stuck, "authority_exceeded": exceeded,
+            "deltahat_filtered": compensated, "fault_active": active.astype(float),
+            "fault_sums": sums.Vector(), "effectiveness": effectiveness, "bias": bias,
+        })  # fmt: skip
         return EventStatus.Succeeded()

@@ -8,9 +8,9 @@ import pytest
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.controller_variants import BoundedRobust, ControllerFromName
 from diagrams.scenario import OverrideScenario, Scenario
-from systems.bounded_robust_controller import (
+from systems.bounded_robust_controller import BoundedRobustParameters
+from systems.bounded_robust_laws import (
     AppliedTorqueDrift,
-    BoundedRobustParameters,
     CalcBoundedAcceleration,
     CalcBoundedTorque,
     RateLimitedCommand,
@@ -109,14 +109,12 @@ def test_observer_drift_with_the_applied_torque_is_the_independent_one():
     M, bias, a_d = _RandomSpd(rng), rng.normal(size=3), rng.normal(size=3)
     tau_c, tau_a = rng.normal(scale=10, size=3), rng.normal(scale=10, size=3)
     drift_c = np.linalg.solve(M, tau_c - bias) - a_d
-    drift = AppliedTorqueDrift(drift_c, np.linalg.inv(M), tau_c, tau_a)
+    drift = AppliedTorqueDrift(drift_c, M, tau_c, tau_a)
     np.testing.assert_allclose(
         drift, np.linalg.solve(M, tau_a - bias) - a_d, rtol=1e-10
     )
     # No deficit: exactly the commanded drift (so no limit: (30) bit for bit).
-    assert np.array_equal(
-        AppliedTorqueDrift(drift_c, np.linalg.inv(M), tau_c, tau_c), drift_c
-    )
+    assert np.array_equal(AppliedTorqueDrift(drift_c, M, tau_c, tau_c), drift_c)
 
 
 def test_parameters_are_validated():

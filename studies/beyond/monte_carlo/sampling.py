@@ -5,7 +5,7 @@ and any chunking (SampleInputs), and flattened into the row's input columns
 
 import numpy as np
 
-from diagrams.controller_variants import ControllerFromName, SampledRobust
+from diagrams.controller_variants import ControllerFromName
 from studies.beyond.monte_carlo.configuration import LAYOUT, N, StudyConfig
 from studies.beyond.monte_carlo.distributions import Distribution
 
@@ -87,7 +87,7 @@ def FlatInputs(inputs: dict, *, controller: str) -> dict:
             for i, value in enumerate(values):
                 row[f"{prefix}_{i}"] = value
     # Only the sampled-data law runs with the actuator, sensor and fault models.
-    realistic = isinstance(ControllerFromName(controller), SampledRobust)
+    realistic = ControllerFromName(controller).sampled_data
     a, s, f = inputs["actuator"], inputs["sensor"], inputs["fault"]
     row["saturated"] = a["saturated"] and realistic
     row["rate_limited"] = a["rate_limited"] and realistic

@@ -117,7 +117,7 @@ def RunScenario(config: StudyConfig, inputs: dict, *, controller: str,
         raise ValueError(f"controller={controller!r} is not one of {CONTROLLERS}")
     plant_model = WriteActualModel(ActualParameters(inputs["plant"]), models)
     base = OverrideScenario(Scenario(), copy.deepcopy(config.document["scenario"]))
-    sampled = isinstance(ControllerFromName(controller), SampledRobust)
+    sampled = ControllerFromName(controller).sampled_data
     overrides = {
         "plant_model": str(plant_model),
         "controller_model": "planar_free_flyer_nominal.sdf",
