@@ -16,7 +16,13 @@ name (--controller)    variant               system `AddController` builds
                                              anti-windup, stuck detection
 "pd_like"              `PdLike`              FixedTimePDController, law (17)
 "sliding_mode"         `SlidingMode`         SlidingModeController, (38)-(40)
+"sampled_sliding_mode" `SampledSlidingMode`  SlidingModeController + a
+                                             ZeroOrderHold: (38)-(40) sampled
 =====================  ====================  ==================================
+
+The sampled-data variants (`sampled_data`: SampledRobust, BoundedRobust,
+SampledSlidingMode) are the ones the realism options (actuator, sensor, fault
+models) run with.
 
 A variant holds what only its controller uses (the event-driven tolerances,
 the sampling period); the gains stay in the Scenario's shared blocks
@@ -31,7 +37,12 @@ in run names and in the documentation; `ControllerFromName` reads it.
 import dataclasses
 from typing import ClassVar
 
-from systems.arguments import RequireFinitePositive, RequireInstance
+from systems.arguments import (
+    RequireFinitePositive,
+    RequireInstance,
+    ValidatedArgument,
+)
+from systems.bounded_robust_controller import BoundedRobustDesign
 from systems.event_driven.integration import EventDrivenIntegration
 
 __all__ = [
@@ -41,6 +52,7 @@ __all__ = [
     "BoundedRobust",
     "PdLike",
     "SlidingMode",
+    "SampledSlidingMode",
     "ControllerVariant",
     "CONTROLLER_VARIANTS",
     "CONTROLLER_NAMES",
@@ -146,9 +158,15 @@ class BoundedRobust:
 
     # Sampling period (s), a finite number > 0. Default 1e-3 s (1 kHz).
     sampling_period: float = 1e-3
+    # The design settings (see BoundedRobustDesign); the limits are the
+    # scenario's actuator limits. Default: docs/bounded_robust.md's.
+    design: BoundedRobustDesign = dataclasses.field(default_factory=BoundedRobustDesign)
 
     def __post_init__(self):
         RequireFinitePositive("BoundedRobust.sampling_period", self.sampling_period)
+        self.design = ValidatedArgument(
+            "BoundedRobust.design", self.design, BoundedRobustDesign
+        )
 
 
 @dataclasses.dataclass
@@ -176,14 +194,46 @@ class SlidingMode:
     sampled_data: ClassVar[bool] = False
 
 
+@dataclasses.dataclass
+class SampledSlidingMode:
+    """The sliding mode (38)-(40) sampled like the sampled-data robust law: its
+    torque computed from the sampled measurement and held for
+    `sampling_period` (a ZeroOrderHold), so that it runs with the same
+    actuator, sensor and fault models (the Monte Carlo study's baseline)."""
+
+    name: ClassVar[str] = "sampled_sliding_mode"
+    label: ClassVar[str] = (
+        "the sampled-data sliding-mode controller (38)-(40) (SampledSlidingMode)"
+    )
+    desired_derivatives: ClassVar[int] = 2
+    continuous_derivatives: ClassVar[int] = 1
+    has_observer: ClassVar[bool] = False
+    sampled_data: ClassVar[bool] = True
+
+    # Sampling period (s), a finite number > 0. Default 1e-3 s (1 kHz).
+    sampling_period: float = 1e-3
+
+    def __post_init__(self):
+        RequireFinitePositive(
+            "SampledSlidingMode.sampling_period", self.sampling_period
+        )
+
+
 #: The type of Scenario.controller (the first member is the default, which
 #: YAML writes untagged).
 ControllerVariant = (
-    Robust | RobustContinuous | SampledRobust | BoundedRobust | PdLike | SlidingMode
+    Robust
+    | RobustContinuous
+    | SampledRobust
+    | BoundedRobust
+    | PdLike
+    | SlidingMode
+    | SampledSlidingMode
 )
 #: The variant classes, in ControllerVariant's order.
 CONTROLLER_VARIANTS = (
     Robust, RobustContinuous, SampledRobust, BoundedRobust, PdLike, SlidingMode,
+    SampledSlidingMode,
 )  # fmt: skip
 #: Their names, the one vocabulary of command lines and run names.
 CONTROLLER_NAMES = tuple(variant.name for variant in CONTROLLER_VARIANTS)

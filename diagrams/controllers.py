@@ -15,10 +15,15 @@ variant                builder (the system it adds)
                        (RobustFixedTimeController)
 `SampledRobust`        `AddSampledRobustController`
                        (SampledRobustFixedTimeController)
+`BoundedRobust`        `AddBoundedRobustController`
+                       (BoundedRobustFixedTimeController)
 `PdLike`               `AddPdLikeController`
                        (FixedTimePDController)
 `SlidingMode`          `AddSlidingModeController`
                        (SlidingModeController)
+`SampledSlidingMode`   `AddSampledSlidingModeController`
+                       (SlidingModeController and a
+                       ZeroOrderHold)
 =====================  ===============================
 
 The gains come from `ControllerGains` (the Scenario's shared blocks
@@ -32,6 +37,7 @@ import functools
 
 import numpy as np
 from pydrake.systems.framework import Context, DiagramBuilder, OutputPort, System
+from pydrake.systems.primitives import ZeroOrderHold
 
 from diagrams.controller_variants import (
     CONTROLLER_NAMES,
@@ -41,14 +47,13 @@ from diagrams.controller_variants import (
     Robust,
     RobustContinuous,
     SampledRobust,
+    SampledSlidingMode,
     SlidingMode,
 )
 from diagrams.sources import DesiredTrajectoryPorts, DisturbancePorts
+from systems.actuator_model import ActuatorParameters
 from systems.arguments import RequireInstance
-from systems.bounded_robust_controller import (
-    BoundedRobustFixedTimeController,
-    BoundedRobustParameters,
-)
+from systems.bounded_robust_controller import BoundedRobustFixedTimeController
 from systems.event_driven.plant_acceleration_model import PlantAccelerationModel
 from systems.event_driven.robust_loop import EventDrivenRobustLoop
 from systems.fixed_time_laws import (
@@ -108,6 +113,7 @@ __all__ = [
     "BoundedRobust",
     "PdLike",
     "SlidingMode",
+    "SampledSlidingMode",
     "CONTROLLER_NAMES",
     "ControllerFromName",
     "ControllerGains",
@@ -120,6 +126,7 @@ __all__ = [
     "AddBoundedRobustController",
     "AddPdLikeController",
     "AddSlidingModeController",
+    "AddSampledSlidingModeController",
     "CONTROLLER_INPUTS",
     "TORQUE_OUTPUTS",
     "ControllerTorqueOutput",
@@ -259,6 +266,22 @@ def AddSlidingModeController(controller: SlidingMode, builder, loop, gains):
 
 
 @AddController.register
+def AddSampledSlidingModeController(controller: SampledSlidingMode, builder, loop,
+                                    gains):  # fmt: skip
+    """The sliding mode (38)-(40) sampled: a SlidingModeController whose torque a
+    ZeroOrderHold samples every period and holds (from t = 0)."""
+    system = SlidingModeController(nominal=loop.nominal, parameters=gains.sliding_mode)
+    builder.AddSystem(system)
+    hold = builder.AddNamedSystem(
+        "sliding_mode_hold",
+        ZeroOrderHold(controller.sampling_period, loop.nominal.num_reduced()),
+    )
+    ports = _Ports(builder, system, loop)
+    builder.Connect(ports.tau, hold.get_input_port())
+    return dataclasses.replace(ports, tau=hold.get_output_port())
+
+
+@AddController.register
 def AddRobustContinuousController(controller: RobustContinuous, builder, loop, gains):
     """(30) as plain continuous systems: a RobustFixedTimeController."""
     system = RobustFixedTimeController(
@@ -286,15 +309,12 @@ def AddBoundedRobustController(controller: BoundedRobust, builder, loop, gains):
     """The bounded robust law: a BoundedRobustFixedTimeController told the
     loop's actuator limits; its tau_applied input is left for the caller to
     connect (the actuator model's output, or its own tau_c without one)."""
-    limits = loop.limits
     system = BoundedRobustFixedTimeController(
         nominal=loop.nominal,
         pd_parameters=gains.fixed_time_pd,
         observer_parameters=gains.observer,
-        parameters=BoundedRobustParameters(
-            torque_limit=list(limits.torque_limit) if limits else [],
-            rate_limit=list(limits.rate_limit) if limits else [],
-        ),
+        limits=ActuatorParameters() if loop.limits is None else loop.limits,
+        design=controller.design,
         period=controller.sampling_period,
     )
     return _Ports(

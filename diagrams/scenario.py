@@ -15,7 +15,6 @@ from diagrams.controller_variants import (
     CONTROLLER_NAMES,
     CONTROLLER_VARIANTS,
     PAPER_CONTROLLERS,
-    BoundedRobust,
     ControllerFromName,
     ControllerVariant,
     ControllerVariantOf,
@@ -72,7 +71,6 @@ __all__ = [
     "Robust",
     "RobustContinuous",
     "SampledRobust",
-    "BoundedRobust",
     "PdLike",
     "SlidingMode",
     "CONTROLLER_NAMES",
@@ -284,10 +282,9 @@ class Scenario:
     # `event_driven`); !RobustContinuous (30) as plain continuous systems;
     # !SampledRobust, the sampled-data robust law (torque held for
     # `sampling_period`, implicit observer: what a flight computer runs);
-    # !BoundedRobust, that law bounded and rate-limited by the actuator
-    # limits below, its observer driven by the applied torque;
+    # !BoundedRobust, that law within the actuator limits below;
     # !PdLike (17), the nominal law alone; !SlidingMode (39)-(40), the
-    # conventional comparison. Default Robust(), the paper's proposal.
+    # conventional comparison (!SampledSlidingMode sampled). Default Robust().
     controller: ControllerVariant = dataclasses.field(default_factory=Robust)
     # Gains and exponents of the fixed-time PD-like law (17), used by the three
     # robust controllers and PdLike (see FixedTimePDParameters). Default:
@@ -323,7 +320,7 @@ class Scenario:
     # Actuator limits: torque_limit and rate_limit, per coordinate (see
     # ActuatorParameters, systems.actuator_model). Default: none (ideal).
     # Any realism option (actuator, sensor, fault) needs a sampled-data
-    # controller (SampledRobust or BoundedRobust).
+    # controller (SampledRobust, BoundedRobust, SampledSlidingMode).
     actuator: ActuatorParameters = dataclasses.field(default_factory=ActuatorParameters)
     # Sensor noise, quantization and delay of the measured q, v (see
     # SensorParameters, systems.sensor_model). Default: none (ideal).
@@ -464,7 +461,8 @@ def _CheckRealism(scenario: "Scenario") -> None:
             f"Scenario {', '.join(options)} (actuator, sensor and fault options act "
             "at the sampling instants) cannot be used with the controller "
             f"{type(scenario.controller).__name__} ({scenario.controller.name!r}); "
-            "use SampledRobust ('sampled_robust') or BoundedRobust ('bounded_robust')"
+            "use a sampled-data one: sampled_robust, bounded_robust or "
+            "sampled_sliding_mode"
         )
     try:
         DelaySamples(scenario.sensor.delay, scenario.controller.sampling_period)

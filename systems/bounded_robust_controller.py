@@ -93,11 +93,14 @@ from pydrake.systems.framework import (
     OutputPort,
 )
 
+from systems.actuator_model import ActuatorParameters
 from systems.arguments import (
     ObserverEstimateVector,
     RequireFinitePositive,
     RequireNumberList,
+    RequirePerCoordinate,
     RequireSamplingPeriod,
+    ValidatedArgument,
 )
 from systems.bounded_robust_laws import (
     ActuatorFaultEstimate,
@@ -108,6 +111,7 @@ from systems.bounded_robust_laws import (
     FilteredEstimate,
     InvertActuator,
     RateLimitedCommand,
+    ReallocatedTorque,
     UpdateActuatorFaultSums,
 )
 from systems.fixed_time_laws import FixedTimeObserverParameters, FixedTimePDParameters
@@ -119,7 +123,9 @@ from systems.sampled_robust_controller import ImplicitObserverStep
 from systems.small_linalg import Solve
 
 __all__ = [
-    "BoundedRobustParameters",
+    "BoundedRobustDesign",
+    "DetectStuck",
+    "EstimateActuatorFault",
     "BoundedRobustFixedTimeController",
 ]
 
@@ -137,20 +143,15 @@ def _RequireNonnegative(name: str, value) -> None:
 
 
 @dataclasses.dataclass
-class BoundedRobustParameters:
-    """The limits the controller is given, its rate-limited design, its
-    actuator-fault estimate and its stuck-actuator detector."""
+class BoundedRobustDesign:
+    """The bounded robust controller's design settings (its limits are given
+    apart, as an ActuatorParameters): the saturation level, the rate-limited
+    design, the actuator-fault estimate and the stuck-actuator detector."""
 
-    # Per coordinate |tau_c,i| <= torque_limit_i (N m), finite > 0; empty:
-    # unlimited (no saturation of the law).
-    torque_limit: list[float] = dataclasses.field(default_factory=list)
     # The saturation level of (17)'s position and velocity parts, as a factor
     # on the acceleration authority min_i s_i / M*_ii (module docstring (b)),
     # a finite number > 0.
     level_factor: float = 2.0
-    # Per coordinate |dtau_c,i/dt| <= rate_limit_i (N m/s), finite > 0, applied
-    # per sample; empty: unlimited.
-    rate_limit: list[float] = dataclasses.field(default_factory=list)
     # With a rate limit only (module docstring (b)): the widths (rad, rad/s) of
     # the linear layers of (17)'s fractional powers sig^a1(q_e), sig^a2(v_e),
     # finite >= 0 (0: none) ...
@@ -176,14 +177,7 @@ class BoundedRobustParameters:
     stuck_command_change: float = 1e-6
 
     def __post_init__(self):
-        owner = "BoundedRobustParameters"
-        for name in ("torque_limit", "rate_limit"):
-            RequireNumberList(
-                f"{owner}.{name}",
-                getattr(self, name),
-                check=lambda x: x > 0,
-                what="finite numbers > 0 (empty: unlimited)",
-            )
+        owner = "BoundedRobustDesign"
         RequireNumberList(
             f"{owner}.rate_layer", self.rate_layer, check=lambda x: x >= 0,
             what="finite numbers >= 0",
@@ -209,6 +203,46 @@ class BoundedRobustParameters:
         for name in ("level_factor", "fault_tolerance", "fault_prior_weight",
                      "stuck_tolerance", "stuck_command_change"):  # fmt: skip
             RequireFinitePositive(f"{owner}.{name}", getattr(self, name))
+
+
+def DetectStuck(design: "BoundedRobustDesign", *, counter, stuck, previous_applied,
+                applied, previous_command, command):  # fmt: skip
+    """(counter, stuck) after a sample: a coordinate's counter counts the
+    consecutive samples with its applied torque unchanged (within
+    stuck_tolerance) while its command moved (by more than
+    stuck_command_change); it is stuck (latched) from stuck_samples on."""
+    frozen = (np.abs(applied - previous_applied) <= design.stuck_tolerance) & (
+        np.abs(command - previous_command) > design.stuck_command_change
+    )
+    counter = np.where(frozen, counter + 1.0, 0.0)
+    return counter, np.maximum(stuck, (counter >= design.stuck_samples).astype(float))
+
+
+def EstimateActuatorFault(design: "BoundedRobustDesign", *, sums, was_active,
+                          command, applied):  # fmt: skip
+    """(effectiveness, bias, active, sums) after the pair (command, applied): a
+    coordinate's fit starts at its first departure |applied - command| >
+    fault_tolerance (1 + |command|) (its sums restart there, from the prior
+    alone); before it e = 1, b = 0 exactly."""
+    n = len(command)
+    departs = np.abs(applied - command) > design.fault_tolerance * (
+        1.0 + np.abs(command)
+    )
+    active = was_active | departs
+    if not active.any():
+        return np.ones(n), np.zeros(n), active, ActuatorFaultSums.Zero(n)
+    sums = UpdateActuatorFaultSums(
+        sums, np.where(active, command, 0.0), np.where(active, applied, 0.0),
+        design.fault_forgetting,
+    )  # fmt: skip
+    fresh = UpdateActuatorFaultSums(ActuatorFaultSums.Zero(n), command, applied, 1.0)
+    starts = np.tile(active & ~was_active, 5)
+    sums = ActuatorFaultSums.FromVector(np.where(starts, fresh.Vector(), sums.Vector()))
+    effectiveness, bias = ActuatorFaultEstimate(sums, design.fault_prior_weight)
+    effectiveness = np.where(
+        active, np.maximum(effectiveness, design.fault_min_effectiveness), 1.0
+    )
+    return effectiveness, np.where(active, bias, 0.0), active, sums
 
 
 #: The controller's output blocks (one discrete-state group each, of size n).
@@ -248,42 +282,37 @@ class BoundedRobustFixedTimeController(LeafSystem):
         nominal: ReducedModel,
         pd_parameters: FixedTimePDParameters,
         observer_parameters: FixedTimeObserverParameters,
-        parameters: BoundedRobustParameters,
+        limits: ActuatorParameters,
+        design: BoundedRobustDesign | None = None,
         period: float = 1e-3,
     ):
         super().__init__()
         self._nominal, self._pd, self._observer = ValidatedRobustArguments(
             nominal, pd_parameters, observer_parameters
         )
-        if not isinstance(parameters, BoundedRobustParameters):
-            raise TypeError(
-                f"parameters={parameters!r} must be a BoundedRobustParameters"
-            )
-        self._parameters = parameters = dataclasses.replace(parameters)
+        limits = ValidatedArgument("limits", limits, ActuatorParameters)
+        design = BoundedRobustDesign() if design is None else design
+        self._design = design = ValidatedArgument("design", design, BoundedRobustDesign)
         self._period = RequireSamplingPeriod(period)
         self.set_name("bounded_robust_fixed_time_controller")
         n = self._n = nominal.num_reduced()
-        for name in ("torque_limit", "rate_limit"):
-            values = getattr(parameters, name)
-            if values and len(values) != n:
-                raise ValueError(
-                    f"BoundedRobustParameters.{name} has {len(values)} entries; the "
-                    f"model has {n} reduced coordinates"
-                )
+        RequirePerCoordinate(
+            n, **{f"limits.{name}": getattr(limits, name)
+                  for name in ("torque_limit", "rate_limit")}
+        )  # fmt: skip
+        self._limits = limits
         self._limit = (
-            np.asarray(parameters.torque_limit, float)
-            if parameters.torque_limit
-            else None
+            np.asarray(limits.torque_limit, float) if limits.torque_limit else None
         )
-        rate_limited = bool(parameters.rate_limit)
+        rate_limited = bool(limits.rate_limit)
         self._max_step = (
-            np.asarray(parameters.rate_limit, float) * self._period
+            np.asarray(limits.rate_limit, float) * self._period
             if rate_limited
             else None
         )
         # The rate-limited design's layer and filter act only with a rate limit.
-        self._layer = tuple(parameters.rate_layer) if rate_limited else (0.0, 0.0)
-        self._filter_time = parameters.rate_filter_time if rate_limited else 0.0
+        self._layer = tuple(design.rate_layer) if rate_limited else (0.0, 0.0)
+        self._filter_time = design.rate_filter_time if rate_limited else 0.0
         self._q, self._v, self._q_d, self._v_d, self._a_d = DeclareTrackingInputs(
             self, n
         )
@@ -308,8 +337,11 @@ class BoundedRobustFixedTimeController(LeafSystem):
     def period(self) -> float:
         return self._period
 
-    def parameters(self) -> BoundedRobustParameters:
-        return dataclasses.replace(self._parameters)
+    def limits(self) -> ActuatorParameters:
+        return dataclasses.replace(self._limits)
+
+    def design(self) -> BoundedRobustDesign:
+        return dataclasses.replace(self._design)
 
     def get_tau_c_output_port(self) -> OutputPort:
         return self._tau_c
@@ -346,7 +378,7 @@ class BoundedRobustFixedTimeController(LeafSystem):
             limit = np.where(limit > 0.0, limit, np.finfo(float).tiny)
         tau, exceeded = CalcBoundedTorque(
             self._pd, M, bias, q - self._q_d.Eval(context), v_e, a_d, deltahat,
-            limit, self._parameters.level_factor, self._layer,
+            limit, self._design.level_factor, self._layer,
         )  # fmt: skip
         if active.any():
             tau = np.where(active, InvertActuator(tau, effectiveness, fault_bias), tau)
@@ -387,52 +419,22 @@ class BoundedRobustFixedTimeController(LeafSystem):
         })  # fmt: skip
         return EventStatus.Succeeded()
 
-    def _DetectStuck(self, context: Context, applied: np.ndarray, tau_c_new):
-        """(counter, stuck) after this sample."""
-        p = self._parameters
-        previous_applied = self._Block(context, "applied")
-        command_moved = np.abs(tau_c_new - self._Block(context, "tau_c"))
-        frozen = (np.abs(applied - previous_applied) <= p.stuck_tolerance) & (
-            command_moved > p.stuck_command_change
-        )
-        counter = np.where(frozen, self._Block(context, "stuck_counter") + 1.0, 0.0)
-        stuck = np.maximum(
-            self._Block(context, "stuck"), (counter >= p.stuck_samples).astype(float)
-        )
-        return counter, stuck
-
-    def _EstimateFault(self, context: Context, tau_c_last, applied):
-        """(effectiveness, bias, active, sums) after the pair (tau_c_last,
-        applied): a coordinate's fit starts at its first departure (the sums
-        restart there), before it e = 1, b = 0 exactly."""
-        p = self._parameters
-        was_active = self._Block(context, "fault_active") > 0.0
-        departs = np.abs(applied - tau_c_last) > p.fault_tolerance * (
-            1.0 + np.abs(tau_c_last)
-        )
-        active = was_active | departs
-        if not active.any():
-            n = self._n
-            return np.ones(n), np.zeros(n), active, ActuatorFaultSums.Zero(n)
-        sums = ActuatorFaultSums.FromVector(self._Block(context, "fault_sums"))
-        sums = UpdateActuatorFaultSums(
-            sums, np.where(active, tau_c_last, 0.0), np.where(active, applied, 0.0),
-            p.fault_forgetting,
+    def _Reallocate(self, context: Context, tau_c, drift, M, stuck, applied):
+        """(tau_c, drift) with the stuck coordinates' command held at their
+        applied torque and the healthy ones' reallocated (ReallocatedTorque:
+        their accelerations those of tau_c), within the limits and the rate
+        limit."""
+        q = EvalFiniteInput(self, self._q, context)
+        v = EvalFiniteInput(self, self._v, context)
+        bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)[1]
+        held = ReallocatedTorque(M, bias, tau_c, stuck, applied)
+        if self._limit is not None:
+            held = np.clip(held, -self._limit, self._limit)
+        held = np.where(
+            stuck, applied,
+            RateLimitedCommand(held, self._Block(context, "tau_c"), self._max_step),
         )  # fmt: skip
-        # A coordinate that starts now starts from its prior alone.
-        starts = active & ~was_active
-        fresh = UpdateActuatorFaultSums(
-            ActuatorFaultSums.Zero(self._n), tau_c_last, applied, 1.0
-        )
-        sums = ActuatorFaultSums.FromVector(
-            np.where(np.tile(starts, 5), fresh.Vector(), sums.Vector())
-        )
-        effectiveness, bias = ActuatorFaultEstimate(sums, p.fault_prior_weight)
-        effectiveness = np.where(
-            active, np.maximum(effectiveness, p.fault_min_effectiveness), 1.0
-        )
-        bias = np.where(active, bias, 0.0)
-        return effectiveness, bias, active, sums
+        return held, AppliedTorqueDrift(drift, M, tau_c, held)
 
     def _Sample(self, context: Context, discrete_state: DiscreteValues):
         n = self._n
@@ -454,18 +456,26 @@ class BoundedRobustFixedTimeController(LeafSystem):
             self._Block(context, "deltahat_filtered"), deltahat, self._period,
             self._filter_time,
         )  # fmt: skip
-        effectiveness, bias, active, sums = self._EstimateFault(
-            context, tau_c_last, applied
+        effectiveness, bias, active, sums = EstimateActuatorFault(
+            self._design,
+            sums=ActuatorFaultSums.FromVector(self._Block(context, "fault_sums")),
+            was_active=self._Block(context, "fault_active") > 0.0,
+            command=tau_c_last,
+            applied=applied,
         )
         tau_c, drift_next, M, exceeded = self._Torque(
             context, compensated, v, v_e, tau_c_last, (effectiveness, bias, active)
         )
-        counter, stuck = self._DetectStuck(context, applied, tau_c)
+        counter, stuck = DetectStuck(
+            self._design, counter=self._Block(context, "stuck_counter"),
+            stuck=self._Block(context, "stuck"),
+            previous_applied=self._Block(context, "applied"), applied=applied,
+            previous_command=tau_c_last, command=tau_c,
+        )  # fmt: skip
         if stuck.any():
-            # Hold a stuck coordinate's command at its applied torque.
-            held = np.where(stuck > 0.0, applied, tau_c)
-            drift_next = AppliedTorqueDrift(drift_next, M, tau_c, held)
-            tau_c = held
+            tau_c, drift_next = self._Reallocate(
+                context, tau_c, drift_next, M, stuck > 0.0, applied
+            )
         self._Write(discrete_state, {
             "vhat_e": vhat_e, "deltahat": deltahat, "tau_c": tau_c,
             "drift": drift_next, "mass": M, "applied": applied,

@@ -29,6 +29,7 @@ __all__ = [
     "ActuatorFaultEstimate",
     "InvertActuator",
     "DeliverableLimit",
+    "ReallocatedTorque",
 ]
 
 
@@ -216,3 +217,27 @@ def DeliverableLimit(
     """The torque an actuator that applies e clip(tau_c, +-L) + b delivers for
     any sign: e L - |b| per coordinate (<= 0: none in one direction)."""
     return effectiveness * torque_limit - np.abs(bias)
+
+
+def ReallocatedTorque(
+    M: np.ndarray,
+    bias: np.ndarray,
+    tau: np.ndarray,
+    stuck: np.ndarray,
+    held: np.ndarray,
+) -> np.ndarray:
+    """The torque with the stuck coordinates (boolean mask) at their `held`
+    torque and the healthy ones reallocated so that their accelerations are
+    those `tau` gives with every actuator: with a = M^-1 (tau - bias) and the
+    partition h (healthy), s (stuck), the second block row of M a' = tau' -
+    bias gives a'_s, and the first tau'_h = (M_hh - M_hs M_ss^-1 M_sh) a_h +
+    M_hs M_ss^-1 (held_s - bias_s) + bias_h (a Schur complement)."""
+    h, s = ~stuck, stuck
+    if not s.any():
+        return tau
+    a = Solve(M, tau - bias)
+    M_hs_over_ss = M[np.ix_(h, s)] @ np.linalg.inv(M[np.ix_(s, s)])
+    schur = M[np.ix_(h, h)] - M_hs_over_ss @ M[np.ix_(s, h)]
+    result = np.array(held, float)
+    result[h] = schur @ a[h] + M_hs_over_ss @ (held[s] - bias[s]) + bias[h]
+    return result

@@ -1,31 +1,58 @@
-"""The bounded robust controller (systems.bounded_robust_controller): its law
-against closed forms, its observer drift against an independent computation,
-and closed-loop runs of case 1 with the Monte Carlo study's torque limits."""
+"""The bounded robust controller (systems.bounded_robust_controller and
+systems.bounded_robust_laws): its laws against closed forms, its observer drift
+and fault estimate against independent computations, and closed-loop runs of
+case 1 behind the Monte Carlo study's lowest torque and rate limits, a lost
+effectiveness and a stuck actuator."""
+
+import re
 
 import numpy as np
 import pytest
 
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
-from diagrams.controller_variants import BoundedRobust, ControllerFromName
+from diagrams.controller_variants import (
+    CONTROLLER_NAMES,
+    BoundedRobust,
+    ControllerFromName,
+)
 from diagrams.scenario import OverrideScenario, Scenario
-from systems.bounded_robust_controller import BoundedRobustParameters
+from models import PLANAR_NOMINAL_SDF
+from systems.actuator_model import ActuatorParameters
+from systems.bounded_robust_controller import (
+    BoundedRobustDesign,
+    BoundedRobustFixedTimeController,
+)
 from systems.bounded_robust_laws import (
+    ActuatorFaultEstimate,
+    ActuatorFaultSums,
     AppliedTorqueDrift,
     CalcBoundedAcceleration,
     CalcBoundedTorque,
+    DeliverableLimit,
+    FilteredEstimate,
+    InvertActuator,
+    LinearLayerSig,
     RateLimitedCommand,
+    ReallocatedTorque,
     ScaleFactor,
+    UpdateActuatorFaultSums,
 )
 from systems.fixed_time_laws import (
     CalcComputedTorque,
     CalcFixedTimePDAcceleration,
     CalcRobustTorque,
+    FixedTimeObserverParameters,
     FixedTimePDParameters,
+    sig,
 )
+from systems.reduced_dynamics import ReducedDynamics
 
 # Case 1's torque limits at the low end of the Monte Carlo study's ranges
 # (studies/beyond/monte_carlo/monte_carlo.yaml: [40, 150], [30, 110], [15, 60]).
 LIMITS = [40.0, 30.0, 15.0]
+# The lowest rate limit of the Monte Carlo study (log-uniform in [200, 5000]
+# N m/s) on the base, as in its run 24, which drew [245, 2614, 2054].
+RATE_LIMITS = [245.0, 2614.0, 2054.0]
 
 
 def _RandomSpd(rng, n=3):
@@ -117,20 +144,129 @@ def test_observer_drift_with_the_applied_torque_is_the_independent_one():
     assert np.array_equal(AppliedTorqueDrift(drift_c, M, tau_c, tau_c), drift_c)
 
 
-def test_parameters_are_validated():
+def test_linear_layer_sig_closed_form():
+    rng = np.random.default_rng(4)
+    x = rng.normal(scale=0.05, size=2000)
+    for a, width in ((1 / 3, 1e-3), (0.5, 1e-2), (0.5, 0.2)):
+        layered = LinearLayerSig(x, a, width)
+        inside = np.abs(x) < width
+        np.testing.assert_array_equal(layered[~inside], sig(x[~inside], a))
+        np.testing.assert_allclose(layered[inside], width ** (a - 1) * x[inside])
+        # Continuous at +-width, and its slope is at most width^(a-1).
+        for edge in (-width, width):
+            np.testing.assert_allclose(
+                LinearLayerSig(np.array([edge]), a, width), sig(np.array([edge]), a)
+            )
+        order = np.argsort(x)
+        slopes = np.diff(layered[order]) / np.diff(x[order])
+        assert slopes.max() <= width ** (a - 1) * (1 + 1e-9)
+    assert np.array_equal(LinearLayerSig(x, 1 / 3, 0.0), sig(x, 1 / 3))
+    # The layered law is (17) outside the layers.
+    p = FixedTimePDParameters()
+    q, v = np.array([0.2, -0.3, 0.4]), np.array([0.04, 0.02, -0.03])
+    np.testing.assert_allclose(
+        CalcBoundedAcceleration(p, q, v, np.inf, (1e-3, 1e-2)),
+        CalcFixedTimePDAcceleration(p, q, v),
+        rtol=1e-14,
+    )
+
+
+def test_filtered_estimate_is_the_exact_first_order_step():
+    T, tc = 1e-3, 0.05
+    filtered, target = np.zeros(2), np.array([1.0, -2.0])
+    for _ in range(100):
+        filtered = FilteredEstimate(filtered, target, T, tc)
+    np.testing.assert_allclose(filtered, target * (1 - np.exp(-100 * T / tc)))
+    assert np.array_equal(FilteredEstimate(np.ones(2), target, T, 0.0), target)
+
+
+def test_the_actuator_fault_estimate_recovers_effectiveness_and_bias():
+    rng = np.random.default_rng(5)
+    e, b = np.array([0.4, 1.0, 0.7]), np.array([0.0, 1.5, -0.8])
+    sums = ActuatorFaultSums.Zero(3)
+    for k in range(300):
+        tau_c = 20 * np.sin(0.05 * k + np.arange(3)) + rng.normal(size=3)
+        sums = UpdateActuatorFaultSums(sums, tau_c, e * tau_c + b, 0.99)
+    e_hat, b_hat = ActuatorFaultEstimate(sums, 1.0)
+    np.testing.assert_allclose(e_hat, e, atol=2e-3)
+    np.testing.assert_allclose(b_hat, b, atol=2e-2)
+    # The same fit as an independent weighted least squares with the prior.
+    weights = 0.99 ** np.arange(299, -1, -1)
+    rng = np.random.default_rng(5)
+    rows, targets = [], []
+    for k in range(300):
+        tau_c = 20 * np.sin(0.05 * k + np.arange(3)) + rng.normal(size=3)
+        rows.append(tau_c)
+        targets.append(e * tau_c + b)
+    rows, targets = np.array(rows), np.array(targets)
+    for i in range(3):
+        A = np.vstack([np.c_[rows[:, i], np.ones(300)] * np.sqrt(weights)[:, None],
+                       [[1.0, 0.0], [0.0, 1.0]]])  # fmt: skip
+        y = np.r_[targets[:, i] * np.sqrt(weights), 1.0, 0.0]
+        np.testing.assert_allclose(
+            np.linalg.lstsq(A, y, rcond=None)[0], [e_hat[i], b_hat[i]], rtol=1e-9
+        )
+    # Its inverse turns the desired torque into the command the actuator
+    # turns back into it; the deliverable limit is e L - |b|.
+    tau = np.array([5.0, -3.0, 2.0])
+    np.testing.assert_allclose(e * InvertActuator(tau, e, b) + b, tau)
+    np.testing.assert_allclose(
+        DeliverableLimit(np.array(LIMITS), e, b), [16.0, 28.5, 9.7]
+    )
+
+
+def test_the_design_and_the_limits_are_validated():
+    for field, value in (
+        ("rate_layer", [1e-3]), ("rate_layer", [-1.0, 0.0]),
+        ("rate_filter_time", -0.1), ("fault_forgetting", 0.0),
+        ("fault_min_effectiveness", 1.5), ("stuck_samples", 0),
+        ("level_factor", 0.0), ("fault_prior_weight", float("nan")),
+    ):  # fmt: skip
+        with pytest.raises(ValueError, match=re.escape(f"{field}={value!r}")):
+            BoundedRobustDesign(**{field: value})
     with pytest.raises(ValueError, match="torque_limit"):
-        BoundedRobustParameters(torque_limit=[1.0, -1.0])
-    with pytest.raises(ValueError, match="stuck_samples"):
-        BoundedRobustParameters(stuck_samples=0)
-    with pytest.raises(ValueError, match="level_factor"):
-        BoundedRobustParameters(level_factor=0.0)
+        ActuatorParameters(torque_limit=[1.0, -1.0])
+    nominal = ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)
+    with pytest.raises(ValueError, match="limits.torque_limit=\\[1.0, 2.0\\]"):
+        BoundedRobustFixedTimeController(
+            nominal=nominal, pd_parameters=FixedTimePDParameters(),
+            observer_parameters=FixedTimeObserverParameters(),
+            limits=ActuatorParameters(torque_limit=[1.0, 2.0]),
+        )  # fmt: skip
+    with pytest.raises(TypeError, match="design"):
+        BoundedRobustFixedTimeController(
+            nominal=nominal, pd_parameters=FixedTimePDParameters(),
+            observer_parameters=FixedTimeObserverParameters(),
+            limits=ActuatorParameters(), design={"rate_filter_time": 0.1},
+        )  # fmt: skip
     assert isinstance(ControllerFromName("bounded_robust"), BoundedRobust)
 
 
-def _Run(controller, duration, **overrides):
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_every_controller_variant_survives_a_yaml_round_trip(name):
+    """A Scenario's YAML names each variant by its own tag (BoundedRobust was
+    once written as !SampledRobust, and ran as (30) after any override)."""
+    scenario = OverrideScenario(Scenario(), {"controller": name})
+    again = OverrideScenario(scenario, {"duration": 2.0})
+    assert type(again.controller) is type(scenario.controller)
+    assert again.controller == scenario.controller
+
+
+def test_the_bounded_design_is_set_from_a_scenario():
+    scenario = OverrideScenario(
+        OverrideScenario(Scenario(), {"controller": "bounded_robust"}),
+        {"controller": {"design": {"rate_filter_time": 0.1}}},
+    )
+    assert scenario.controller.design.rate_filter_time == 0.1
+    assert MakeClosedLoop(scenario).controller.design().rate_filter_time == 0.1
+
+
+def _Run(controller, duration, *, design=None, **overrides):
     scenario = OverrideScenario(
         Scenario(), {"controller": controller, "duration": duration, **overrides}
     )
+    if design is not None:
+        scenario = OverrideScenario(scenario, {"controller": {"design": design}})
     return SimulateClosedLoop(MakeClosedLoop(scenario))
 
 
@@ -182,3 +318,61 @@ def test_a_stuck_actuator_is_detected_and_reported():
     assert not stuck[t < 1.0, 2].any() and stuck[-1, 2] == 1.0
     first = t[np.argmax(stuck[:, 2] > 0)]
     assert 1.0 < first <= 1.0 + 25e-3
+
+
+def test_a_lost_effectiveness_on_the_base_diverges_with_30_and_is_absorbed():
+    """The base's actuator keeps 40 % of its torque from the start. (30) drives
+    its observer with the command, so the deficit enters the lumped
+    disturbance and the observer's own rate: measured, a 1,400 N m command and
+    3.9 rad at 5 s. BoundedRobust drives its observer with the applied torque
+    and inverts its fault estimate: settled (1e-3) at 6.6 s (measured)."""
+    fault = {"start_time": 0.0, "effectiveness": [0.4, 1.0, 1.0]}
+    paper = _Run("sampled_robust", 4.0, fault=fault)
+    assert _MaxError(paper)[-1] > 1.0
+    assert np.abs(paper.signals["tau"]).max() > 500.0
+    bounded = _Run("bounded_robust", 8.0, fault=fault)
+    assert bounded.metrics["settling_time_1e-3"] is not None
+    assert _MaxError(bounded)[-1] < 1e-5
+    # The estimate predicts the applied torque over the last second.
+    t = np.asarray(bounded.t)
+    late = t > 7.0
+    e, b = bounded.signals["effectiveness"], bounded.signals["bias"]
+    tau_c, tau_a = bounded.signals["tau"], bounded.signals["tau_applied"]
+    np.testing.assert_allclose((e * tau_c + b)[late], tau_a[late], atol=0.1)
+    assert np.all(e[late, 1:] == 1.0) and abs(e[-1, 0] - 0.4) < 0.1
+
+
+def test_a_rate_limit_behind_a_delay_needs_the_rate_design():
+    """The base's torque rate limited to 245 N m/s, the measurement one sample
+    late. Without its layers and filter the bounded law's unbounded gain at
+    zero error keeps a limit cycle of 1e-2 rad (measured: 0.016-0.038 rad from
+    6 s on); with them it settles (7.3 s, measured)."""
+    realism = {"actuator": {"rate_limit": RATE_LIMITS}, "sensor": {"delay": 1e-3}}
+    without = _Run(
+        "bounded_robust", 10.0, **realism,
+        design={"rate_layer": [0.0, 0.0], "rate_filter_time": 0.0},
+    )  # fmt: skip
+    t = np.asarray(without.t)
+    assert without.metrics["settling_time_1e-3"] is None
+    assert _MaxError(without)[t > 6.0].max() > 1e-2
+    with_design = _Run("bounded_robust", 10.0, **realism)
+    assert with_design.metrics["settling_time_1e-3"] is not None
+    assert _MaxError(with_design)[t > 8.5].max() < 1e-3
+    step = np.abs(np.diff(with_design.signals["tau"], axis=0))
+    assert np.all(step <= np.array(RATE_LIMITS) * 1e-3 * (1 + 1e-9))
+
+
+def test_the_reallocated_torque_keeps_the_healthy_accelerations():
+    rng = np.random.default_rng(6)
+    for stuck in ([False, False, True], [True, False, False], [False, True, True]):
+        stuck = np.array(stuck)
+        M, bias = _RandomSpd(rng), rng.normal(size=3)
+        tau, held = rng.normal(scale=10, size=3), rng.normal(scale=10, size=3)
+        result = ReallocatedTorque(M, bias, tau, stuck, held)
+        np.testing.assert_array_equal(result[stuck], held[stuck])
+        np.testing.assert_allclose(
+            np.linalg.solve(M, result - bias)[~stuck],
+            np.linalg.solve(M, tau - bias)[~stuck],
+            rtol=1e-10, atol=1e-12,
+        )  # fmt: skip
+    assert np.array_equal(ReallocatedTorque(M, bias, tau, np.zeros(3, bool), held), tau)

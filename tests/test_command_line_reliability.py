@@ -42,6 +42,10 @@ _PREPARE = "studies.engine.command_line:PrepareOutputFolder"
 #: script -> (its arguments, the seam its work starts at: where Ctrl-C is
 #: injected and where a test stops it once its command line is checked).
 SEAMS = {script: ([], _PREPARE) for script in SCENARIO_STUDIES} | {
+    "actuator_comparison": (
+        ["--quick", "--runs", "2"],
+        "studies.beyond.actuator_comparison:PrepareOutputFolder",
+    ),
     "animate": (["missing.npz"], "studies.beyond.animate:AnimateRunFile"),
     "benchmark.__main__": ([], "studies.benchmark.command_line:run"),
     "docs": ([], "studies.docs:run"),
@@ -76,6 +80,7 @@ OUT_GUARDS = (
     | {script: None for script in (*SCENARIO_STUDIES, "engine.overhead", "run_engine")}
     | {
         "settling_time": None,
+        "actuator_comparison": None,
         "monte_carlo": "studies.engine.run_engine:RunTasks",
     }
 )

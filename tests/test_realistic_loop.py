@@ -264,7 +264,7 @@ OPTIONS = {
     ],
 )
 def test_continuous_time_loops_refuse_every_option_naming_it(option, loop):
-    with pytest.raises(ValueError, match=rf"{option}.*use SampledRobust"):
+    with pytest.raises(ValueError, match=rf"{option}.*use a sampled-data one"):
         Scenario(**loop, **OPTIONS[option])
 
 

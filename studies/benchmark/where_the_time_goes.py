@@ -52,6 +52,8 @@ PROFILE_CATEGORIES = {
             "exact_sliding_observer",
             "robust_arguments",
             "sampled_robust_controller",
+            "bounded_robust_controller",
+            "bounded_robust_laws",
             "robust_controller",
             "disturbance_observer",
             "fixed_time_laws",

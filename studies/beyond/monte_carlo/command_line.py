@@ -16,8 +16,9 @@ robust law at 1 kHz with the sampled actuator and sensor models and faults
 (what a flight computer runs); "robust" is the exact event-driven loop with
 ideal actuators and sensors (the paper's setting; the actuator, sensor and
 fault inputs are drawn but not applied); "bounded_robust" is the bounded,
-rate-limited, anti-windup law (docs/bounded_robust.md) on the same realistic
-rows as sampled_robust, so the two compare run by run.
+rate-limited, anti-windup law (docs/bounded_robust.md) and
+"sampled_sliding_mode" the sliding mode (38)-(40) sampled at 1 kHz, both on the
+same realistic rows as sampled_robust, so that they compare run by run.
 
 Writes DIR/monte_carlo/LABEL/ (LABEL, e.g.
 seed1_sampled_robust_1000runs_full_1a2b3c4d: seed, controller, runs, horizon,
@@ -93,8 +94,9 @@ def _AddStudyOptions(parser) -> None:
         default="sampled_robust",
         help="sampled_robust (the sampled-data robust law at 1 kHz with actuators, "
         "sensors, faults; the default), robust (event-driven, exact, ideal "
-        "actuators and sensors) or bounded_robust (bounded, rate-limited, "
-        "anti-windup; the same rows as sampled_robust)",
+        "actuators and sensors), bounded_robust (bounded, rate-limited, "
+        "anti-windup) or sampled_sliding_mode (38)-(40) at 1 kHz (both on the "
+        "same rows as sampled_robust)",
     )
 
 

@@ -9,7 +9,12 @@ from pathlib import Path
 
 import yaml
 
-from diagrams.controller_variants import BoundedRobust, Robust, SampledRobust
+from diagrams.controller_variants import (
+    BoundedRobust,
+    Robust,
+    SampledRobust,
+    SampledSlidingMode,
+)
 from studies.beyond.monte_carlo.distributions import (
     ConfigError,
     Distribution,
@@ -36,9 +41,11 @@ DEFAULT_CONFIG = Path(__file__).with_name("monte_carlo.yaml")
 N = 3
 #: The controllers a study runs (--controller): the sampled-data robust law at
 #: 1 kHz with the actuator, sensor and fault models, or the exact event-driven
-#: loop with ideal actuators and sensors, or the bounded robust law (the same
-#: realistic rows as sampled_robust, run by run).
-CONTROLLERS = (SampledRobust.name, Robust.name, BoundedRobust.name)
+#: loop with ideal actuators and sensors, or the bounded robust law or the
+#: sampled sliding mode (the same realistic rows as sampled_robust, run by run).
+CONTROLLERS = (
+    SampledRobust.name, Robust.name, BoundedRobust.name, SampledSlidingMode.name,
+)  # fmt: skip
 #: The plant parameters that are sampled (factors on the nominal ones).
 PLANT_FACTORS = ("m0", "m1", "m2", "mt", "I0", "I1", "I2", "It", "a3")
 FAULT_KINDS = ("effectiveness", "bias", "stuck")

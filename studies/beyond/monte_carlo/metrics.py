@@ -102,13 +102,16 @@ def RunMetrics(result, config: StudyConfig, diverged: str | None = None) -> dict
         "iae_v": float(sum(m["iae_v"])) if "iae_v" in m else None,
         **_Torques(m, signals.get("tau_applied")),
         "final_error": final,
+        # None for a controller without an observer (the sliding mode).
         "observer_convergence_time": ObserverConvergenceTime(
             result.t,
             signals["delta"],
             signals["deltahat"],
             config.sections["metrics"]["observer_tolerance"],
             window=config.sections["metrics"]["observer_window"],
-        ),
+        )
+        if "deltahat" in signals
+        else None,
         # Logged by the event-driven loop only (None: not checked).
         "observer_condition_violation_time": (
             None
@@ -117,6 +120,32 @@ def RunMetrics(result, config: StudyConfig, diverged: str | None = None) -> dict
         ),
         "simulated_seconds": float(result.t[-1] - result.t[0]),
         "steps": result.integrator["steps"],
+        **_BoundedReports(result.t, signals),
+    }
+
+
+def _BoundedReports(t, signals) -> dict:
+    """What the bounded robust controller reports (None for the others): the
+    coordinate it reported stuck first (-1: none) and when, the final max
+    |q_e| over the other coordinates (the ones it still controls), and the
+    fraction of the logged samples at which its limits could not hold the
+    disturbance."""
+    if "stuck" not in signals:
+        return {"stuck_reported": None, "stuck_report_time": None,
+                "final_error_others": None,
+                "authority_exceeded_fraction": None}  # fmt: skip
+    stuck = np.asarray(signals["stuck"]) > 0.0
+    first = int(np.argmax(stuck.any(axis=1))) if stuck.any() else None
+    coordinate = int(np.argmax(stuck[first])) if first is not None else -1
+    q_e = np.abs(np.asarray(signals["q"][-1]) - np.asarray(signals["q_d"][-1]))
+    exceeded = np.asarray(signals["authority_exceeded"]) > 0.0
+    return {
+        "stuck_reported": coordinate,
+        "stuck_report_time": float(t[first]) if first is not None else None,
+        "final_error_others": (
+            float(np.delete(q_e, coordinate).max()) if coordinate >= 0 else None
+        ),
+        "authority_exceeded_fraction": float(exceeded.any(axis=1).mean()),
     }
 
 
