@@ -129,7 +129,8 @@ def test_scenario_yaml_round_trip_and_validation(tmp_path):
     with pytest.raises(ValueError, match="controller 'pid' is not one of"):
         LoadScenario(data="controller: pid\n")
     assert CONTROLLER_NAMES == (
-        "robust", "robust_continuous", "sampled_robust", "pd_like", "sliding_mode"
+        "robust", "robust_continuous", "sampled_robust", "bounded_robust", "pd_like",
+        "sliding_mode", "sampled_sliding_mode",
     )  # fmt: skip
 
 

@@ -107,7 +107,8 @@ def test_an_unknown_controller_is_refused_with_the_valid_names(tmp_path, capsys)
     # Called directly, before anything is simulated.
     with pytest.raises(ValueError, match=r"unknown controller 'pid'; the "
                        r"controllers are robust, robust_continuous, sampled_robust, "
-                       r"pd_like, sliding_mode"):  # fmt: skip
+                       r"bounded_robust, pd_like, sliding_mode, "
+                       r"sampled_sliding_mode"):  # fmt: skip
         run_study.run(scenario=Scenario(), out=tmp_path, options=QUIET,
                       controllers=["robust", "pid"])  # fmt: skip
     assert not (tmp_path / "runs").exists()
