@@ -10,6 +10,9 @@
 #   make monte-carlo  1000 runs of the Monte Carlo study (OUT/monte_carlo)
 #   make past-condition  30 drawn disturbances past the observer's condition
 #                     against brute force (OUT/past_condition)
+#   make actuator-comparison  (30), the bounded robust controller and the
+#                     sampled sliding mode on the same 1000 Monte Carlo rows
+#                     (OUT/actuator_comparison)
 #   make benchmark    the benchmark (OUT/benchmark)
 #   make docs         the pages' generated tables and figures from OUT
 #   make bit-identity BASE=REV  REV's runs against this tree's, bit for bit
@@ -24,7 +27,7 @@ JOBS ?= auto
 PYTEST := MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist loadgroup
 
 .PHONY: setup reproduce test test-fast wheel-check lint benchmark convergence \
-	settling monte-carlo past-condition docs bit-identity clean
+	settling monte-carlo past-condition actuator-comparison docs bit-identity clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -66,6 +69,9 @@ monte-carlo: setup
 
 past-condition: setup
 	$(BIN)/python -m studies.past_condition --out $(OUT)
+
+actuator-comparison: setup
+	$(BIN)/python -m studies.actuator_comparison --out $(OUT)
 
 # Rewrites the generated tables of README.md and docs/*.md from the studies'
 # outputs in $(OUT) and copies their figures to docs/figures (what is missing is

@@ -288,6 +288,9 @@ REGIONS: dict[str, Region] = {
     ),
     "monte_carlo": _Table("monte_carlo/summary.md", "make monte-carlo"),
     "past_condition": _Table("past_condition/summary.md", "make past-condition"),
+    "actuator_comparison": _Table(
+        "actuator_comparison/summary.md", "make actuator-comparison"
+    ),
     "benchmark": Region("benchmark/report.txt", "make benchmark", BuildBenchmark),
     "engine_overhead": Region(
         "engine_overhead/engine_overhead.json",
@@ -343,6 +346,14 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
             "worst_runs",
             "settling_time_scatter",
         )
+    ),
+    *(
+        (
+            f"actuator_comparison_{stem}.png",
+            f"actuator_comparison/figures/{stem}.png",
+            "make actuator-comparison",
+        )
+        for stem in ("settled_by_group", "settling_time_ecdf")
     ),
     *(
         (f"animation_{run}.png", f"animations/{run}.png", _ANIMATE)

@@ -189,6 +189,11 @@ def _CompareRows(a: Path, b: Path, differences: list[str]) -> int:
         for key in sorted(set(row_a) | set(row_b)):
             if key in UNCOMPARED or "wall" in key:
                 continue
+            if (key in row_a) != (key in row_b) and (row_a | row_b)[key] == "":
+                # A column one recording does not have and the other leaves
+                # empty (one a newer tree adds for other controllers) says
+                # nothing of these runs.
+                continue
             compared += 1
             if row_a.get(key) != row_b.get(key):
                 differences.append(

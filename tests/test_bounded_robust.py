@@ -376,3 +376,21 @@ def test_the_reallocated_torque_keeps_the_healthy_accelerations():
             rtol=1e-10, atol=1e-12,
         )  # fmt: skip
     assert np.array_equal(ReallocatedTorque(M, bias, tau, np.zeros(3, bool), held), tau)
+
+
+def test_the_spatial_free_floating_arm_stays_within_its_limits():
+    """The 7-coordinate free-floating benchmark (studies.beyond.spatial) behind
+    20 N m limits on every joint: the bounded command stays within them while
+    the error falls (measured: 0.37 rad at 1 s, 0.10 rad at 10 s), where (30)
+    commands up to 48,000 N m and reaches 6 rad."""
+    from studies.beyond.spatial import SpatialScenario
+
+    scenario = SpatialScenario(Scenario(), "free_floating", "bounded_robust")
+    n = len(scenario.q0)
+    scenario = OverrideScenario(
+        scenario, {"duration": 2.0, "actuator": {"torque_limit": [20.0] * n}}
+    )
+    result = SimulateClosedLoop(MakeClosedLoop(scenario))
+    assert np.all(np.abs(result.signals["tau"]) <= 20.0 * (1 + 1e-12))
+    error, t = _MaxError(result), np.asarray(result.t)
+    assert error[-1] < 0.95 * error[np.searchsorted(t, 1.0)]
