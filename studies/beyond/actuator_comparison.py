@@ -234,14 +234,17 @@ def WriteFigures(folder: Path, summary: dict, rows: dict[str, list[dict]]) -> li
         cells = [summary["groups"][g][name] for g in labels]
         x = np.arange(len(labels)) + (k - (len(names) - 1) / 2) * width
         y = [c["fraction"] or 0.0 for c in cells]
-        errors = np.array([[y_ - c["interval"][0], c["interval"][1] - y_]
-                           for y_, c in zip(y, cells, strict=True)]).T  # fmt: skip
+        # The interval's ends at 0 or 1 can fall a rounding off the fraction.
+        errors = np.clip(np.array(
+            [[y_ - c["interval"][0], c["interval"][1] - y_]
+             for y_, c in zip(y, cells, strict=True)]).T, 0.0, None)  # fmt: skip
         axis.bar(x, y, width, yerr=errors, capsize=2, label=name)
     axis.set_xticks(np.arange(len(labels)), labels, rotation=25, ha="right")
     axis.set_ylabel("settled fraction (1e-3 rad)")
     axis.set_ylim(0, 1.05)
-    axis.legend()
-    axis.set_title(f"{summary['runs']} Monte Carlo runs, the same rows per controller")
+    axis.legend(ncol=len(names), loc="lower center", bbox_to_anchor=(0.5, 1.0),
+                frameon=False, title=f"{summary['runs']} Monte Carlo runs, the "
+                "same rows per controller")  # fmt: skip
     figure.tight_layout()
     written = [figures / "settled_by_group.png"]
     _Save(figure, written[-1])
