@@ -1,6 +1,7 @@
-"""A bounded, rate-limited robust fixed-time controller with anti-windup and a
-stuck-actuator detector: the sampled-data law (30) of Yao (2022) made to
-survive real actuators (docs/bounded_robust.md).
+"""A bounded, rate-limited robust fixed-time controller with anti-windup and
+actuator-fault tolerance: the sampled-data law (30) of Yao (2022) made to
+survive real actuators (docs/bounded_robust.md; its equations in
+systems.bounded_robust_laws).
 
 The Monte Carlo study (docs/realistic_loop.md) found windup through the
 observer: the torque that the actuator does not apply appears in the lumped
@@ -9,63 +10,49 @@ controller changes three things and keeps the rest of
 `SampledRobustFixedTimeController` (the implicit observer step, the held
 torque, the gains):
 
-(a) Anti-windup. The observer's model is driven by the torque the actuator
-    applies, not by an unbounded command: the command itself respects the
-    limits given (b), so without a fault the actuator applies it exactly and
-    no deficit can enter the lumped disturbance; a coordinate whose actuator
-    stops following (a stuck actuator, (c)) drives the observer with the
-    measured applied torque (input ``tau_applied``: the actuator model's
-    output, or a measured torque). Over the interval (t_k, t_k+1) the drift is
+(a) Anti-windup. The observer's model is driven by the torque the actuators
+    applied (input ``tau_applied``: an actuator model's output, or a measured
+    torque), not by the command. Over the interval (t_k, t_k+1) the drift is
 
-        drift_k = M*_k^-1 (tau_o,k - C*_k v_k) - a_d,k
-                = drift_k(tau_c,k) + M*_k^-1 (tau_o,k - tau_c,k),
+        drift_k = M*_k^-1 (tau_a,k - C*_k v_k) - a_d,k
+                = drift_k(tau_c,k) + M*_k^-1 (tau_a,k - tau_c,k)
 
-    tau_o,i = tau_a,i for a stuck coordinate i, tau_c,i otherwise (the
-    observer input of a disturbance-observer-based controller is the plant
-    input: Chen, Yang, Guo and Li 2016, Sec. IV; the anti-windup principle that
-    the controller's states are driven by the input the plant receives:
-    Hippe 2006, Ch. 2-3; Galeani, Tarbouriech, Turner and Zaccarian 2009).
-    Loss of effectiveness and a bias are then the deficit tau_a - tau_c of a
-    bounded command, a bounded disturbance that deltahat estimates and the
-    law compensates within the slack of (b): absorbed, not wound up.
+    (`AppliedTorqueDrift`), so a deficit tau_a - tau_c never enters deltahat
+    (the observer input of a disturbance-observer-based controller is the
+    plant input: Chen, Yang, Guo and Li 2016, Sec. IV; the anti-windup
+    principle that the controller's states are driven by the input the plant
+    receives: Hippe 2006, Ch. 2-3; Galeani, Tarbouriech, Turner and Zaccarian
+    2009).
 
 (b) Bounded and rate-limited by design. With torque limits L (per
-    coordinate), the computed torque is split into its feedforward
-    tau_0 = M* (a_d - deltahat) + C* v and the feedback M* u; the slack
-    s_i = L_i - |tau_0,i| bounds the feedback, and u is the PD-like
-    acceleration of (17) with its position part and its velocity part each
-    saturated per coordinate at the level
+    coordinate), the torque is split into its feedforward tau_0 = M* (a_d -
+    deltahat) + C* v and the feedback M* u; the slack s_i = L_i - |tau_0,i|
+    bounds the feedback, and u is the PD-like acceleration of (17) with its
+    position part and its velocity part each saturated at the level A =
+    level_factor min_i s_i / M*_ii, u = -sat_A(P(q_e)) - sat_A(D(v_e)), the
+    feedback then scaled into the limits (`CalcBoundedTorque`, `ScaleFactor`),
+    so that |tau_c,i| <= L_i for any state whenever s > 0. Where some s_i <= 0
+    (output ``authority_exceeded``) the controller says so and clips the
+    command. Saturating the position and velocity parts separately keeps the
+    energy argument of saturated PD control (Hong, Xu and Huang 2002; Su,
+    Mueller and Zheng 2010; Teel 1992) for a constant level (docs page: what
+    it covers). With rate limits R the command moves from the last one by at
+    most R_i T per sample, (17)'s fractional powers are linear inside
+    `rate_layer` (`LinearLayerSig`) and the compensation uses deltahat
+    through a first-order filter of `rate_filter_time` (`FilteredEstimate`).
+    Without limits and faults the law is (30), sample for sample (the same
+    trajectory as `SampledRobustFixedTimeController`, bit for bit).
 
-        A = (1/2) min_i s_i / sum_j |M*_ij|,   u = -sat_A(P(q_e)) - sat_A(D(v_e)),
-
-    P(q) = k1 sig^a1(q) + h1 sig^b1(q), D(v) = k2 sig^a2(v) + h2 sig^b2(v)
-    (`CalcBoundedAcceleration`), so that |tau_c,i| <= L_i for any state
-    whenever s > 0 (`CalcBoundedTorque`; a closed form, checked by the
-    tests). Saturating the position and the velocity terms separately keeps
-    the energy argument of saturated PD control of manipulators (Hong, Xu and
-    Huang 2002; Su, Mueller and Zheng 2010): with a constant level A,
-    V = int_0^q sat_A(P) + |v|^2/2 has V' = -v sat_A(D(v)) <= 0 for the
-    error double integrator q'' = u, so the motion is bounded for any initial
-    error and reaches the unsaturated region |P(q_e)|, |D(v_e)| < A, where
-    the law is (17) itself and Theorem 1's fixed-time convergence applies
-    (the nested-saturation idea of Teel 1992 for bounded controls). The
-    region where the limits can hold the disturbance is s > 0, i.e.
-    |M* (a_d - deltahat) + C* v|_i < L_i: where it fails (output
-    ``authority_exceeded``), the controller says so and clips the command to
-    the limits. With rate limits R, the command then moves from the last
-    command by at most R_i T per sample (a rate-limited command, which the
-    actuator then follows exactly). Without limits the law is (30), sample
-    for sample (the same trajectory as `SampledRobustFixedTimeController`).
-
-(c) Faults. Loss of effectiveness and a bias are absorbed as disturbance
-    (a), where the slack of (b) suffices. A stuck actuator (applied torque
-    constant while the command moves) is detected: coordinate i is reported
-    stuck (output ``stuck``, latched) after `stuck_samples` consecutive
-    samples in which |tau_a,i change| <= `stuck_tolerance` while the command
-    changed by more than `stuck_command_change`; from then on its command is
-    held at the applied torque and the observer uses the applied torque for
-    it (a) (that coordinate is no longer controllable; the others keep their
-    law, without reallocation of the coupling yet).
+(c) Faults. From a coordinate's first departure of the applied torque from
+    its command, tau_a = e tau_c + b is fitted by weighted least squares
+    (`EstimateActuatorFault`) and the command is its inverse (tau - b) / e
+    within the deliverable limit e L - |b|: a loss of effectiveness and a
+    bias are absorbed (Zhang and Jiang 2008). A stuck actuator (applied
+    torque constant while the command moves, `stuck_samples` samples in a
+    row: `DetectStuck`) is reported (output ``stuck``, latched); its command
+    is held at its applied torque and the healthy coordinates' torques are
+    reallocated so that their accelerations are the law's
+    (`ReallocatedTorque`). The stuck coordinate is no longer controlled.
 
 References: Yao, Q. (2022), the paper reproduced here; Chen, W.-H., Yang, J.,
 Guo, L., Li, S. (2016), Disturbance-observer-based control and related
@@ -78,7 +65,9 @@ European Journal of Control 15(3-4), 418-440; Hong, Y., Xu, Y., Huang, J.
 saturated PID control for robot manipulators, IEEE Trans. Control Systems
 Technology 18(6), 1280-1288; Teel, A. R. (1992), Global stabilization and
 restricted tracking for multiple integrators with bounded controls, Systems &
-Control Letters 18(3), 165-171.
+Control Letters 18(3), 165-171; Zhang, Y., Jiang, J. (2008), Bibliographical
+review on reconfigurable fault-tolerant control systems, Annual Reviews in
+Control 32(2), 229-252.
 """
 
 import dataclasses
