@@ -242,6 +242,7 @@ _OUTPUTS = ("vhat_e", "deltahat", "tau_c", "stuck", "authority_exceeded",
 _MEMORY = (
     ("drift", 1), ("mass", -1), ("applied", 1), ("stuck_counter", 1),
     ("deltahat_filtered", 1), ("fault_active", 1), ("fault_sums", 5),
+    ("command_before", 1),
 )  # fmt: skip
 
 
@@ -401,6 +402,7 @@ class BoundedRobustFixedTimeController(LeafSystem):
             "vhat_e": self._Block(context, "vhat_e"), "deltahat": deltahat,
             "tau_c": tau_c, "drift": drift, "mass": M, "stuck": np.zeros(n),
             "stuck_counter": np.zeros(n), "applied": np.zeros(n),
+            "command_before": np.zeros(n),
             "authority_exceeded": exceeded,
             "deltahat_filtered": deltahat, "effectiveness": np.ones(n),
             "bias": np.zeros(n), "fault_active": np.zeros(n),
@@ -459,7 +461,10 @@ class BoundedRobustFixedTimeController(LeafSystem):
             self._design, counter=self._Block(context, "stuck_counter"),
             stuck=self._Block(context, "stuck"),
             previous_applied=self._Block(context, "applied"), applied=applied,
-            previous_command=tau_c_last, command=tau_c,
+            # applied and its predecessor came from the last command and the
+            # one before it (the actuator has not seen tau_c yet).
+            previous_command=self._Block(context, "command_before"),
+            command=tau_c_last,
         )  # fmt: skip
         if stuck.any():
             tau_c, drift_next = self._Reallocate(
@@ -468,6 +473,7 @@ class BoundedRobustFixedTimeController(LeafSystem):
         self._Write(discrete_state, {
             "vhat_e": vhat_e, "deltahat": deltahat, "tau_c": tau_c,
             "drift": drift_next, "mass": M, "applied": applied,
+            "command_before": tau_c_last,
             "stuck_counter": counter, "stuck": stuck, "authority_exceeded": exceeded,
             "deltahat_filtered": compensated, "fault_active": active.astype(float),
             "fault_sums": sums.Vector(), "effectiveness": effectiveness, "bias": bias,

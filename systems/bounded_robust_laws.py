@@ -85,9 +85,9 @@ def CalcBoundedTorque(
     level A = level_factor min_i s_i / M_ii, s = L - |tau_0|, tau_0 = M (a_d -
     deltahat) + bias, its feedback M u then scaled by the largest lambda in
     [0, 1] that keeps tau_0 + lambda M u within L (`ScaleFactor`), so |tau|
-    <= L whenever s > 0; where some s_i <= 0 the command is clipped to L and
-    that coordinate is flagged (1.0). torque_limit None: (30) (with the
-    layer, if any), no flags."""
+    <= L whenever s > 0; a coordinate with s_i <= 0 is flagged (1.0) and its
+    command clipped to L, the level and the scale then taken over the others.
+    torque_limit None: (30) (with the layer, if any), no flags."""
     n = len(q_e)
     if torque_limit is None:
         u = CalcBoundedAcceleration(p, q_e, v_e, np.inf, layer)
@@ -96,22 +96,32 @@ def CalcBoundedTorque(
         )
     feedforward = M @ (a_d - deltahat) + bias
     slack = torque_limit - np.abs(feedforward)
-    exceeded = (slack <= 0.0).astype(float)
-    level = level_factor * max(0.0, float(np.min(slack / np.diag(M))))
+    has_slack = slack > 0.0
+    # A coordinate the limits cannot hold is clipped; the level and the scale
+    # are the others' (else one such coordinate would stop every feedback).
+    authority = (slack / np.diag(M))[has_slack]
+    level = level_factor * float(authority.min()) if authority.size else 0.0
     feedback = M @ CalcBoundedAcceleration(p, q_e, v_e, level, layer)
-    tau = feedforward + ScaleFactor(feedforward, feedback, torque_limit) * feedback
-    return np.clip(tau, -torque_limit, torque_limit), exceeded
+    scale = ScaleFactor(feedforward, feedback, torque_limit, considered=has_slack)
+    tau = feedforward + scale * feedback
+    return np.clip(tau, -torque_limit, torque_limit), (~has_slack).astype(float)
 
 
 def ScaleFactor(
-    feedforward: np.ndarray, feedback: np.ndarray, torque_limit: np.ndarray
+    feedforward: np.ndarray,
+    feedback: np.ndarray,
+    torque_limit: np.ndarray,
+    considered: np.ndarray | None = None,
 ) -> float:
     """The largest lambda in [0, 1] with |feedforward + lambda feedback| <=
-    torque_limit per coordinate (0 where the feedforward alone exceeds it)."""
+    torque_limit for each `considered` coordinate (a mask; None: all), whose
+    feedforward must be within the limit."""
     room = np.where(feedback > 0.0, torque_limit - feedforward,
                     -torque_limit - feedforward)  # fmt: skip
     with np.errstate(divide="ignore", invalid="ignore"):
         ratios = np.where(feedback != 0.0, room / feedback, np.inf)
+    if considered is not None:
+        ratios = ratios[considered]
     return float(np.clip(np.min(ratios, initial=1.0), 0.0, 1.0))
 
 

@@ -394,3 +394,35 @@ def test_the_spatial_free_floating_arm_stays_within_its_limits():
     assert np.all(np.abs(result.signals["tau"]) <= 20.0 * (1 + 1e-12))
     error, t = _MaxError(result), np.asarray(result.t)
     assert error[-1] < 0.95 * error[np.searchsorted(t, 1.0)]
+
+
+def test_a_coordinate_out_of_authority_leaves_the_others_their_feedback():
+    """A bias of 16 N m on the last joint, beyond its 15 N m limit, from 0.5
+    s: that joint cannot be held, but the others keep their feedback
+    (measured: the base's error 0.20 -> 0.10 rad by 3 s, joint 1's 0.28 ->
+    0.32 rad; with the level of every coordinate set by the exceeded one, 0.19
+    and 0.78 rad)."""
+    result = _Run(
+        "bounded_robust", 3.0, actuator={"torque_limit": LIMITS},
+        fault={"start_time": 0.5, "bias": [0.0, 0.0, 16.0]},
+    )  # fmt: skip
+    t = np.asarray(result.t)
+    error = np.abs(result.signals["q"] - result.signals["q_d"])
+    assert result.signals["authority_exceeded"][:, 2].any()
+    start = np.searchsorted(t, 0.5) - 1
+    assert error[-1, 0] < 0.6 * error[start, 0]
+    assert error[-1, 1] < 0.4
+    assert np.all(np.abs(result.signals["tau"]) <= np.array(LIMITS) * (1 + 1e-12))
+
+
+def test_no_healthy_actuator_is_reported_stuck_even_after_one_sample():
+    """The detector pairs each applied torque with the command it came from:
+    with stuck_samples 1, commands held at a limit that start to move are no
+    stuck actuator (pairing the applied torque with the newest command
+    reported all three)."""
+    result = _Run(
+        "bounded_robust", 3.0,
+        actuator={"torque_limit": LIMITS, "rate_limit": RATE_LIMITS},
+        design={"stuck_samples": 1},
+    )  # fmt: skip
+    assert not np.asarray(result.signals["stuck"]).any()

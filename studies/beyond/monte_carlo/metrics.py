@@ -142,8 +142,12 @@ def _BoundedReports(t, signals) -> dict:
     return {
         "stuck_reported": coordinate,
         "stuck_report_time": float(t[first]) if first is not None else None,
+        # Over the coordinates never reported stuck (None: none such, or no
+        # report).
         "final_error_others": (
-            float(np.delete(q_e, coordinate).max()) if coordinate >= 0 else None
+            float(q_e[~stuck[-1]].max())
+            if coordinate >= 0 and not stuck[-1].all()
+            else None
         ),
         "authority_exceeded_fraction": float(exceeded.any(axis=1).mean()),
     }
