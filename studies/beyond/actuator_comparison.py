@@ -221,9 +221,11 @@ def ComparisonMarkdown(summary: dict, *, command: str) -> str:
 
 
 def WriteFigures(folder: Path, summary: dict, rows: dict[str, list[dict]]) -> list:
-    """figures/settled_by_group.png and figures/settling_time_ecdf.png in
-    `folder`; returns the paths written."""
+    """figures/settled_by_group and figures/settling_time_ecdf (.png, .pdf;
+    studies.paper.figures.SaveFigure) in `folder`; returns the paths written."""
     import matplotlib.pyplot as plt
+
+    from studies.paper.figures import SaveFigure
 
     figures = PrepareOutputFolder(folder / "figures")
     names = summary["controllers"]
@@ -246,8 +248,7 @@ def WriteFigures(folder: Path, summary: dict, rows: dict[str, list[dict]]) -> li
                 frameon=False, title=f"{summary['runs']} Monte Carlo runs, the "
                 "same rows per controller")  # fmt: skip
     figure.tight_layout()
-    written = [figures / "settled_by_group.png"]
-    _Save(figure, written[-1])
+    written = SaveFigure(figure, figures, "settled_by_group")
     figure, axis = plt.subplots(figsize=(6, 4))
     for name in names:
         times = np.sort([r["settling_time_1e-3"] for r in rows[name] if r["settled"]])
@@ -258,20 +259,7 @@ def WriteFigures(folder: Path, summary: dict, rows: dict[str, list[dict]]) -> li
     axis.set_ylabel("fraction of all runs settled")
     axis.legend()
     figure.tight_layout()
-    written.append(figures / "settling_time_ecdf.png")
-    _Save(figure, written[-1])
-    return written
-
-
-def _Save(figure, path: Path) -> None:
-    import io
-
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110)
-    plt.close(figure)
-    WriteAtomically(path, buffer.getvalue())
+    return written + SaveFigure(figure, figures, "settling_time_ecdf")
 
 
 def run(*, runs: int, seed: int, quick: bool, out: Path, workers: int | None = None,
