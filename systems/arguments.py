@@ -16,6 +16,8 @@ __all__ = [
     "IsFiniteNumber",
     "IsFinitePositive",
     "RequireFinitePositive",
+    "RequireFiniteNonnegative",
+    "RequireFraction",
     "RequireSamplingPeriod",
     "RequireSampledModelArguments",
     "RequirePositiveFields",
@@ -51,6 +53,22 @@ def RequireFinitePositive(
     name a unit, e.g. "a finite number of seconds > 0")."""
     if not IsFinitePositive(value):
         raise ValueError(f"{name}={value!r} must be {what}{hint}")
+    return value
+
+
+def RequireFiniteNonnegative(name: str, value):
+    """Returns `value` if it is a finite number >= 0; else raises a ValueError
+    naming it."""
+    if not (IsFiniteNumber(value) and value >= 0):
+        raise ValueError(f"{name}={value!r} must be a finite number >= 0")
+    return value
+
+
+def RequireFraction(name: str, value):
+    """Returns `value` if it is a number in (0, 1]; else raises a ValueError
+    naming it."""
+    if not (IsFiniteNumber(value) and 0 < value <= 1):
+        raise ValueError(f"{name}={value!r} must be a number in (0, 1]")
     return value
 
 

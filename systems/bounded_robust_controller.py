@@ -85,7 +85,9 @@ from pydrake.systems.framework import (
 from systems.actuator_model import ActuatorParameters
 from systems.arguments import (
     ObserverEstimateVector,
+    RequireFiniteNonnegative,
     RequireFinitePositive,
+    RequireFraction,
     RequireNumberList,
     RequirePerCoordinate,
     RequireSamplingPeriod,
@@ -119,18 +121,6 @@ __all__ = [
 ]
 
 
-def _RequireFraction(name: str, value) -> None:
-    if not (isinstance(value, float | int) and not isinstance(value, bool)
-            and 0.0 < value <= 1.0):  # fmt: skip
-        raise ValueError(f"{name}={value!r} must be a number in (0, 1]")
-
-
-def _RequireNonnegative(name: str, value) -> None:
-    if not (isinstance(value, float | int) and not isinstance(value, bool)
-            and np.isfinite(value) and value >= 0.0):  # fmt: skip
-        raise ValueError(f"{name}={value!r} must be a finite number >= 0")
-
-
 @dataclasses.dataclass
 class BoundedRobustDesign:
     """The bounded robust controller's design settings (its limits are given
@@ -141,6 +131,10 @@ class BoundedRobustDesign:
     # on the acceleration authority min_i s_i / M*_ii (module docstring (b)),
     # a finite number > 0.
     level_factor: float = 2.0
+    # Or a constant level (rad/s^2, finite >= 0; 0: the adaptive level above),
+    # the case the convergence argument covers (docs/bounded_robust.md; the
+    # region of attraction study computes one for given limits).
+    fixed_level: float = 0.0
     # With a rate limit only (module docstring (b)): the widths (rad, rad/s) of
     # the linear layers of (17)'s fractional powers sig^a1(q_e), sig^a2(v_e),
     # finite >= 0 (0: none) ...
@@ -184,9 +178,10 @@ class BoundedRobustDesign:
             raise ValueError(
                 f"{owner}.stuck_samples={self.stuck_samples!r} must be an integer >= 1"
             )
-        _RequireNonnegative(f"{owner}.rate_filter_time", self.rate_filter_time)
-        _RequireFraction(f"{owner}.fault_forgetting", self.fault_forgetting)
-        _RequireFraction(
+        RequireFiniteNonnegative(f"{owner}.rate_filter_time", self.rate_filter_time)
+        RequireFiniteNonnegative(f"{owner}.fixed_level", self.fixed_level)
+        RequireFraction(f"{owner}.fault_forgetting", self.fault_forgetting)
+        RequireFraction(
             f"{owner}.fault_min_effectiveness", self.fault_min_effectiveness
         )
         for name in ("level_factor", "fault_tolerance", "fault_prior_weight",
@@ -369,6 +364,7 @@ class BoundedRobustFixedTimeController(LeafSystem):
         tau, exceeded = CalcBoundedTorque(
             self._pd, M, bias, q - self._q_d.Eval(context), v_e, a_d, deltahat,
             limit, self._design.level_factor, self._layer,
+            self._design.fixed_level or None,
         )  # fmt: skip
         if active.any():
             tau = np.where(active, InvertActuator(tau, effectiveness, fault_bias), tau)

@@ -80,10 +80,12 @@ def CalcBoundedTorque(
     torque_limit: np.ndarray | None,
     level_factor: float = 2.0,
     layer: tuple[float, float] = (0.0, 0.0),
+    fixed_level: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(tau, authority_exceeded): (30) with `CalcBoundedAcceleration` at the
     level A = level_factor min_i s_i / M_ii, s = L - |tau_0|, tau_0 = M (a_d -
-    deltahat) + bias, its feedback M u then scaled by the largest lambda in
+    deltahat) + bias (or A = `fixed_level`, the constant level of the
+    convergence argument), its feedback M u then scaled by the largest lambda in
     [0, 1] that keeps tau_0 + lambda M u within L (`ScaleFactor`), so |tau|
     <= L whenever s > 0; a coordinate with s_i <= 0 is flagged (1.0) and its
     command clipped to L, the level and the scale then taken over the others.
@@ -99,8 +101,11 @@ def CalcBoundedTorque(
     has_slack = slack > 0.0
     # A coordinate the limits cannot hold is clipped; the level and the scale
     # are the others' (else one such coordinate would stop every feedback).
-    authority = (slack / np.diag(M))[has_slack]
-    level = level_factor * float(authority.min()) if authority.size else 0.0
+    if fixed_level is not None:
+        level = fixed_level
+    else:
+        authority = (slack / np.diag(M))[has_slack]
+        level = level_factor * float(authority.min()) if authority.size else 0.0
     feedback = M @ CalcBoundedAcceleration(p, q_e, v_e, level, layer)
     scale = ScaleFactor(feedforward, feedback, torque_limit, considered=has_slack)
     tau = feedforward + scale * feedback

@@ -119,6 +119,32 @@ def test_bounded_torque_without_limits_is_30():
     assert not exceeded.any()
 
 
+def test_a_fixed_level_replaces_the_adaptive_one():
+    """fixed_level A: the feedback is M sat_A-parts of (17) whatever the
+    slack, scaled by 1 where it fits (the constant level of the argument)."""
+    p = FixedTimePDParameters()
+    rng = np.random.default_rng(7)
+    L = np.array(LIMITS)
+    M, bias = _RandomSpd(rng) * 0.2, rng.normal(scale=0.5, size=3)
+    q_e, v_e = np.array([2.0, -1.5, 0.7]), np.array([0.3, 0.1, -0.4])
+    a_d, deltahat = np.zeros(3), rng.normal(scale=0.1, size=3)
+    for level in (1.0, 0.3, 0.05):
+        tau, _ = CalcBoundedTorque(
+            p, M, bias, q_e, v_e, a_d, deltahat, L, fixed_level=level
+        )
+        expected = (
+            M @ (a_d - deltahat)
+            + bias
+            + M @ CalcBoundedAcceleration(p, q_e, v_e, level)
+        )
+        assert np.all(np.abs(expected) < L)
+        np.testing.assert_allclose(tau, expected, rtol=1e-13)
+    adaptive, _ = CalcBoundedTorque(p, M, bias, q_e, v_e, a_d, deltahat, L)
+    assert not np.allclose(adaptive, tau)  # tau: the smallest level's
+    with pytest.raises(ValueError, match="fixed_level=-1.0"):
+        BoundedRobustDesign(fixed_level=-1.0)
+
+
 def test_scale_factor_and_rate_limit_closed_forms():
     L = np.array([10.0, 10.0])
     # 4 + lam 12 <= 10 -> 0.5; -2 - lam 4 >= -10 -> 2 (capped by the first).
