@@ -48,11 +48,13 @@ torque, the gains):
     (`EstimateActuatorFault`) and the command is its inverse (tau - b) / e
     within the deliverable limit e L - |b|: a loss of effectiveness and a
     bias are absorbed (Zhang and Jiang 2008). A stuck actuator (applied
-    torque constant while the command moves, `stuck_samples` samples in a
-    row: `DetectStuck`) is reported (output ``stuck``, latched); its command
-    is held at its applied torque and the healthy coordinates' torques are
-    reallocated so that their accelerations are the law's
-    (`ReallocatedTorque`). The stuck coordinate is no longer controlled.
+    torque constant over `stuck_samples` samples in a row while the commands
+    it came from spanned more than `stuck_command_change`: `DetectStuck`) is
+    reported (output ``stuck``, latched); its command is held at its applied
+    torque and the law's torque is reallocated to the healthy coordinates so
+    that their accelerations are the law's (`ReallocatedTorque`), before
+    each healthy one's fault estimate is inverted. The stuck coordinate is no
+    longer controlled.
 
 References: Yao, Q. (2022), the paper reproduced here; Chen, W.-H., Yang, J.,
 Guo, L., Li, S. (2016), Disturbance-observer-based control and related
@@ -153,8 +155,8 @@ class BoundedRobustDesign:
     fault_prior_weight: float = 1.0
     fault_min_effectiveness: float = 0.1
     # A coordinate is reported stuck after this many consecutive samples with
-    # its applied torque unchanged (within stuck_tolerance, N m) while its
-    # command changed by more than stuck_command_change (N m).
+    # its applied torque unchanged (within stuck_tolerance, N m) while the
+    # commands they came from spanned more than stuck_command_change (N m).
     stuck_samples: int = 20
     stuck_tolerance: float = 1e-9
     stuck_command_change: float = 1e-6
@@ -189,17 +191,30 @@ class BoundedRobustDesign:
             RequireFinitePositive(f"{owner}.{name}", getattr(self, name))
 
 
-def DetectStuck(design: "BoundedRobustDesign", *, counter, stuck, previous_applied,
-                applied, previous_command, command):  # fmt: skip
-    """(counter, stuck) after a sample: a coordinate's counter counts the
-    consecutive samples with its applied torque unchanged (within
-    stuck_tolerance) while its command moved (by more than
-    stuck_command_change); it is stuck (latched) from stuck_samples on."""
-    frozen = (np.abs(applied - previous_applied) <= design.stuck_tolerance) & (
-        np.abs(command - previous_command) > design.stuck_command_change
+def DetectStuck(design: "BoundedRobustDesign", *, counter, low, high, stuck,
+                previous_applied, applied, previous_command,
+                command):  # fmt: skip
+    """(counter, low, high, stuck) after a sample: a coordinate's counter
+    counts the consecutive samples with its applied torque unchanged (within
+    stuck_tolerance), [low, high] spans the commands those torques came from;
+    it is stuck (latched) once the counter reaches stuck_samples with the
+    span wider than stuck_command_change. The span, not each step: a command
+    that moves and then rests at its limit (the inverse of a vanishing
+    effectiveness estimate drives it there) still reveals the stuck
+    actuator; one that never moved (a bias beyond the limit) does not."""
+    frozen = np.abs(applied - previous_applied) <= design.stuck_tolerance
+    starts = frozen & (counter == 0.0)
+    low = np.where(
+        starts, np.minimum(previous_command, command), np.minimum(low, command)
+    )
+    high = np.where(
+        starts, np.maximum(previous_command, command), np.maximum(high, command)
     )
     counter = np.where(frozen, counter + 1.0, 0.0)
-    return counter, np.maximum(stuck, (counter >= design.stuck_samples).astype(float))
+    reached = (counter >= design.stuck_samples) & (
+        high - low > design.stuck_command_change
+    )
+    return counter, low, high, np.maximum(stuck, reached.astype(float))
 
 
 def EstimateActuatorFault(design: "BoundedRobustDesign", *, sums, was_active,
@@ -207,7 +222,9 @@ def EstimateActuatorFault(design: "BoundedRobustDesign", *, sums, was_active,
     """(effectiveness, bias, active, sums) after the pair (command, applied): a
     coordinate's fit starts at its first departure |applied - command| >
     fault_tolerance (1 + |command|) (its sums restart there, from the prior
-    alone); before it e = 1, b = 0 exactly."""
+    alone); before it e = 1, b = 0 exactly. The effectiveness is the fit's,
+    which may fall below fault_min_effectiveness (the controller inverts it
+    no lower than that)."""
     n = len(command)
     departs = np.abs(applied - command) > design.fault_tolerance * (
         1.0 + np.abs(command)
@@ -223,10 +240,12 @@ def EstimateActuatorFault(design: "BoundedRobustDesign", *, sums, was_active,
     starts = np.tile(active & ~was_active, 5)
     sums = ActuatorFaultSums.FromVector(np.where(starts, fresh.Vector(), sums.Vector()))
     effectiveness, bias = ActuatorFaultEstimate(sums, design.fault_prior_weight)
-    effectiveness = np.where(
-        active, np.maximum(effectiveness, design.fault_min_effectiveness), 1.0
+    return (
+        np.where(active, effectiveness, 1.0),
+        np.where(active, bias, 0.0),
+        active,
+        sums,
     )
-    return effectiveness, np.where(active, bias, 0.0), active, sums
 
 
 #: The controller's output blocks (one discrete-state group each, of size n).
@@ -236,6 +255,7 @@ _OUTPUTS = ("vhat_e", "deltahat", "tau_c", "stuck", "authority_exceeded",
 #: (n x n, row-major) at the last sample.
 _MEMORY = (
     ("drift", 1), ("mass", -1), ("applied", 1), ("stuck_counter", 1),
+    ("stuck_low", 1), ("stuck_high", 1),
     ("deltahat_filtered", 1), ("fault_active", 1), ("fault_sums", 5),
     ("command_before", 1),
 )  # fmt: skip
@@ -348,15 +368,21 @@ class BoundedRobustFixedTimeController(LeafSystem):
         context.SetDiscreteState(int(self._groups["vhat_e"]), values[:n])
         context.SetDiscreteState(int(self._groups["deltahat"]), values[n:])
 
-    def _Torque(self, context: Context, deltahat, v, v_e, previous, fault):
+    def _Torque(self, context: Context, deltahat, v, v_e, previous, fault,
+                stuck, applied):  # fmt: skip
         """(tau_c, drift, M*, authority exceeded) at the measurement, the
-        estimate to compensate and the fault estimate (effectiveness, bias,
-        active); `previous`: the last command (the stage at rest, 0, at
-        initialization)."""
+        estimate to compensate, the fault estimate (effectiveness, bias,
+        active) and the stuck coordinates (a mask) with the torque they apply;
+        `previous`: the last command (the stage at rest, 0, at
+        initialization). The law's torque is reallocated around the stuck
+        coordinates first, then each healthy one's is inverted through its
+        fault estimate (so that a fault elsewhere does not change the
+        accelerations the reallocation keeps)."""
         q = EvalFiniteInput(self, self._q, context)
         a_d = self._a_d.Eval(context)
         M, bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)
         effectiveness, fault_bias, active = fault
+        effectiveness = np.maximum(effectiveness, self._design.fault_min_effectiveness)
         limit = self._limit
         if limit is not None and active.any():
             limit = DeliverableLimit(limit, effectiveness, fault_bias)
@@ -366,11 +392,19 @@ class BoundedRobustFixedTimeController(LeafSystem):
             limit, self._design.level_factor, self._layer,
             self._design.fixed_level or None,
         )  # fmt: skip
-        if active.any():
-            tau = np.where(active, InvertActuator(tau, effectiveness, fault_bias), tau)
-            if self._limit is not None:
-                tau = np.clip(tau, -self._limit, self._limit)
+        if stuck.any():
+            tau = ReallocatedTorque(M, bias, tau, stuck, applied)
+        inverted = active & ~stuck
+        if inverted.any():
+            tau = np.where(
+                inverted, InvertActuator(tau, effectiveness, fault_bias), tau
+            )
+        if self._limit is not None and (active.any() or stuck.any()):
+            tau = np.clip(tau, -self._limit, self._limit)
         tau_c = RateLimitedCommand(tau, previous, self._max_step)
+        # A stuck coordinate's command is the torque it holds (unrate-limited:
+        # the actuator does not follow it anyway).
+        tau_c = np.where(stuck, applied, tau_c)
         # The drift with the command; the sample corrects it with the applied
         # torque (AppliedTorqueDrift).
         drift = Solve(M, tau_c - bias) - a_d
@@ -392,12 +426,14 @@ class BoundedRobustFixedTimeController(LeafSystem):
         deltahat = self._Block(context, "deltahat")
         fault = (np.ones(n), np.zeros(n), np.zeros(n, bool))
         tau_c, drift, M, exceeded = self._Torque(
-            context, deltahat, v, v_e, np.zeros(n), fault
-        )
+            context, deltahat, v, v_e, np.zeros(n), fault, np.zeros(n, bool),
+            np.zeros(n),
+        )  # fmt: skip
         self._Write(discrete_state, {
             "vhat_e": self._Block(context, "vhat_e"), "deltahat": deltahat,
             "tau_c": tau_c, "drift": drift, "mass": M, "stuck": np.zeros(n),
-            "stuck_counter": np.zeros(n), "applied": np.zeros(n),
+            "stuck_counter": np.zeros(n), "stuck_low": np.zeros(n),
+            "stuck_high": np.zeros(n), "applied": np.zeros(n),
             "command_before": np.zeros(n),
             "authority_exceeded": exceeded,
             "deltahat_filtered": deltahat, "effectiveness": np.ones(n),
@@ -406,25 +442,8 @@ class BoundedRobustFixedTimeController(LeafSystem):
         })  # fmt: skip
         return EventStatus.Succeeded()
 
-    def _Reallocate(self, context: Context, tau_c, drift, M, stuck, applied):
-        """(tau_c, drift) with the stuck coordinates' command held at their
-        applied torque and the healthy ones' reallocated (ReallocatedTorque:
-        their accelerations those of tau_c), within the limits and the rate
-        limit."""
-        q = EvalFiniteInput(self, self._q, context)
-        v = EvalFiniteInput(self, self._v, context)
-        bias = self._nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)[1]
-        held = ReallocatedTorque(M, bias, tau_c, stuck, applied)
-        if self._limit is not None:
-            held = np.clip(held, -self._limit, self._limit)
-        held = np.where(
-            stuck, applied,
-            RateLimitedCommand(held, self._Block(context, "tau_c"), self._max_step),
-        )  # fmt: skip
-        return held, AppliedTorqueDrift(drift, M, tau_c, held)
-
     def _Sample(self, context: Context, discrete_state: DiscreteValues):
-        n = self._n
+        n, design = self._n, self._design
         v = EvalFiniteInput(self, self._v, context)
         v_e = v - self._v_d.Eval(context)
         applied = self._tau_applied.Eval(context)
@@ -444,17 +463,16 @@ class BoundedRobustFixedTimeController(LeafSystem):
             self._filter_time,
         )  # fmt: skip
         effectiveness, bias, active, sums = EstimateActuatorFault(
-            self._design,
+            design,
             sums=ActuatorFaultSums.FromVector(self._Block(context, "fault_sums")),
             was_active=self._Block(context, "fault_active") > 0.0,
             command=tau_c_last,
             applied=applied,
         )
-        tau_c, drift_next, M, exceeded = self._Torque(
-            context, compensated, v, v_e, tau_c_last, (effectiveness, bias, active)
-        )
-        counter, stuck = DetectStuck(
-            self._design, counter=self._Block(context, "stuck_counter"),
+        counter, low, high, stuck = DetectStuck(
+            design, counter=self._Block(context, "stuck_counter"),
+            low=self._Block(context, "stuck_low"),
+            high=self._Block(context, "stuck_high"),
             stuck=self._Block(context, "stuck"),
             previous_applied=self._Block(context, "applied"), applied=applied,
             # applied and its predecessor came from the last command and the
@@ -462,15 +480,16 @@ class BoundedRobustFixedTimeController(LeafSystem):
             previous_command=self._Block(context, "command_before"),
             command=tau_c_last,
         )  # fmt: skip
-        if stuck.any():
-            tau_c, drift_next = self._Reallocate(
-                context, tau_c, drift_next, M, stuck > 0.0, applied
-            )
+        tau_c, drift_next, M, exceeded = self._Torque(
+            context, compensated, v, v_e, tau_c_last, (effectiveness, bias, active),
+            stuck > 0.0, applied,
+        )  # fmt: skip
         self._Write(discrete_state, {
             "vhat_e": vhat_e, "deltahat": deltahat, "tau_c": tau_c,
             "drift": drift_next, "mass": M, "applied": applied,
             "command_before": tau_c_last,
-            "stuck_counter": counter, "stuck": stuck, "authority_exceeded": exceeded,
+            "stuck_counter": counter, "stuck_low": low, "stuck_high": high,
+            "stuck": stuck, "authority_exceeded": exceeded,
             "deltahat_filtered": compensated, "fault_active": active.astype(float),
             "fault_sums": sums.Vector(), "effectiveness": effectiveness, "bias": bias,
         })  # fmt: skip

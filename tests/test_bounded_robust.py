@@ -21,6 +21,7 @@ from systems.actuator_model import ActuatorParameters
 from systems.bounded_robust_controller import (
     BoundedRobustDesign,
     BoundedRobustFixedTimeController,
+    DetectStuck,
 )
 from systems.bounded_robust_laws import (
     ActuatorFaultEstimate,
@@ -344,6 +345,11 @@ def test_a_stuck_actuator_is_detected_and_reported():
     assert not stuck[t < 1.0, 2].any() and stuck[-1, 2] == 1.0
     first = t[np.argmax(stuck[:, 2] > 0)]
     assert 1.0 < first <= 1.0 + 25e-3
+    # From the report on, its command is the torque it holds.
+    after = t >= first
+    tau, applied = result.signals["tau"], result.signals["tau_applied"]
+    np.testing.assert_array_equal(tau[after, 2], applied[after, 2])
+    assert np.ptp(applied[after, 2]) == 0.0 and np.ptp(tau[t < 1.0, 2]) > 1.0
 
 
 def test_a_lost_effectiveness_on_the_base_diverges_with_30_and_is_absorbed():
@@ -386,6 +392,33 @@ def test_a_rate_limit_behind_a_delay_needs_the_rate_design():
     assert _MaxError(with_design)[t > 8.5].max() < 1e-3
     step = np.abs(np.diff(with_design.signals["tau"], axis=0))
     assert np.all(step <= np.array(RATE_LIMITS) * 1e-3 * (1 + 1e-9))
+
+
+def test_the_stuck_detector_needs_a_frozen_torque_and_a_moving_command():
+    """DetectStuck on hand-made sequences (stuck_samples 3): coordinate 0's
+    applied torque frozen while its command moves, then rests (reported);
+    1's command and torque both constant (a bias beyond the limit: not
+    reported); 2's torque follows its command (not reported)."""
+    design = BoundedRobustDesign(stuck_samples=3)
+    commands = [[0.0, 5.0, 1.0], [2.0, 5.0, 2.0], [4.0, 5.0, 3.0], [4.0, 5.0, 4.0],
+                [4.0, 5.0, 5.0], [4.0, 5.0, 6.0]]  # fmt: skip
+    applied = [[1.0, 9.0, 1.0]] + [[1.5, 9.0, c[2]] for c in commands[1:]]
+    counter, low, high, stuck = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    reports = []
+    for k in range(1, len(commands)):
+        counter, low, high, stuck = DetectStuck(
+            design, counter=counter, low=low, high=high, stuck=stuck,
+            previous_applied=np.array(applied[k - 1]), applied=np.array(applied[k]),
+            previous_command=np.array(commands[k - 1]),
+            command=np.array(commands[k]),
+        )  # fmt: skip
+        reports.append(stuck.copy())
+    # Coordinate 0 frozen from the second pair on, its commands spanning
+    # [2, 4]; the third frozen sample reports it although its command rested.
+    assert [r[0] for r in reports] == [0.0, 0.0, 0.0, 1.0, 1.0]
+    assert not any(r[1:].any() for r in reports)
+    np.testing.assert_array_equal(counter, [4.0, 5.0, 0.0])
+    assert (low[0], high[0]) == (2.0, 4.0) and low[1] == high[1] == 5.0
 
 
 def test_the_reallocated_torque_keeps_the_healthy_accelerations():
@@ -435,6 +468,9 @@ def test_a_coordinate_out_of_authority_leaves_the_others_their_feedback():
     t = np.asarray(result.t)
     error = np.abs(result.signals["q"] - result.signals["q_d"])
     assert result.signals["authority_exceeded"][:, 2].any()
+    # Its command rests at the limit, its applied torque constant: no stuck
+    # actuator (the data cannot tell one, and the detector does not guess).
+    assert not np.asarray(result.signals["stuck"]).any()
     start = np.searchsorted(t, 0.5) - 1
     assert error[-1, 0] < 0.6 * error[start, 0]
     assert error[-1, 1] < 0.4
@@ -452,3 +488,90 @@ def test_no_healthy_actuator_is_reported_stuck_even_after_one_sample():
         design={"stuck_samples": 1},
     )  # fmt: skip
     assert not np.asarray(result.signals["stuck"]).any()
+
+
+def test_a_stuck_base_with_a_dead_estimate_is_reported_monte_carlo_row_39(tmp_path):
+    """Monte Carlo row 39 (seed 1): the base's actuator sticks at 17.2 N m at
+    5.18 s. Its fault estimate's effectiveness falls to 0, whose inverse
+    drives the command to its limit, where it stops moving: the detector
+    looks at the span of the commands over the frozen samples, and reports
+    the base (measured: at 5.201 s; requiring a change at every sample, not
+    by 5.6 s)."""
+    from studies.beyond.monte_carlo.configuration import LoadConfig
+    from studies.beyond.monte_carlo.sampling import SampleInputs
+    from studies.beyond.monte_carlo.scenario import RunScenario
+
+    config = LoadConfig()
+    inputs = SampleInputs(config, seed=1, index=39)
+    fault = inputs["fault"]
+    assert fault["kind"] == "stuck" and fault["coordinate"] == 0
+    scenario = RunScenario(
+        config, inputs, controller="bounded_robust", duration=5.6, models=tmp_path
+    )
+    result = SimulateClosedLoop(MakeClosedLoop(scenario))
+    stuck, t = np.asarray(result.signals["stuck"]), np.asarray(result.t)
+    assert not stuck[:, 1:].any()
+    assert stuck[-1, 0] == 1.0
+    first = t[np.argmax(stuck[:, 0] > 0)]
+    assert fault["start_time"] < first <= fault["start_time"] + 25e-3
+
+
+def test_the_reallocation_around_a_stuck_actuator_sees_a_fault_elsewhere():
+    """The controller stepped by hand: joint 1's actuator keeps half its
+    torque, joint 2's holds 3 N m. Once joint 2 is reported, the torque the
+    actuators apply gives the healthy coordinates the accelerations of the
+    law's torque (30) (reallocated before the fault estimate is inverted;
+    reallocating the inverted command doubled joint 1's share)."""
+    nominal = ReducedDynamics.FromSdf(PLANAR_NOMINAL_SDF)
+    pd = FixedTimePDParameters()
+    dut = BoundedRobustFixedTimeController(
+        nominal=nominal, pd_parameters=pd,
+        observer_parameters=FixedTimeObserverParameters(),
+        limits=ActuatorParameters(),
+    )  # fmt: skip
+    context = dut.CreateDefaultContext()
+    q_d, v_d, a_d = np.array([0.1, 0.2, -0.1]), np.zeros(3), np.zeros(3)
+    for name, value in (("q_d", q_d), ("v_d", v_d), ("a_d", a_d)):
+        dut.GetInputPort(name).FixValue(context, value)
+    period, held = dut.period(), 3.0
+
+    def Measure(k):
+        # A slow motion keeps every command moving.
+        t = k * period
+        q = q_d + 0.3 * np.array([np.cos(2 * t), np.sin(3 * t), np.cos(5 * t)])
+        v = 0.3 * np.array([-2 * np.sin(2 * t), 3 * np.cos(3 * t), -5 * np.sin(5 * t)])
+        dut.GetInputPort("q").FixValue(context, q)
+        dut.GetInputPort("v").FixValue(context, v)
+        return q, v
+
+    def Applied(tau_c):
+        return np.array([tau_c[0], 0.5 * tau_c[1], held])
+
+    Measure(0)
+    dut.get_tau_applied_input_port().FixValue(context, np.zeros(3))
+    dut.ExecuteInitializationEvents(context)
+    checked = 0
+    for k in range(1, 120):
+        applied = Applied(dut.get_tau_c_output_port().Eval(context))
+        q, v = Measure(k)
+        dut.get_tau_applied_input_port().FixValue(context, applied)
+        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+        stuck = dut.GetOutputPort("stuck").Eval(context)
+        assert not stuck[:2].any(), k
+        if stuck[2] == 0.0 or k < 60:
+            continue
+        tau_c = dut.get_tau_c_output_port().Eval(context)
+        assert tau_c[2] == held
+        M, bias = nominal.CalcMassMatrixAndBiasTermUnchecked(q, v)
+        deltahat = dut.GetOutputPort("deltahat").Eval(context)
+        tau_law, _ = CalcBoundedTorque(
+            pd, M, bias, q - q_d, v - v_d, a_d, deltahat, None
+        )
+        wanted = np.linalg.solve(M, tau_law - bias)[:2]
+        got = np.linalg.solve(M, Applied(tau_c) - bias)[:2]
+        # Measured: 1e-6 relative (the fault estimate's prior).
+        np.testing.assert_allclose(
+            got, wanted, rtol=1e-4, atol=1e-4 * abs(wanted).max()
+        )
+        checked += 1
+    assert checked >= 40
