@@ -13,6 +13,8 @@
 #   make actuator-comparison  (30), the bounded robust controller and the
 #                     sampled sliding mode on the same 1000 Monte Carlo rows
 #                     (OUT/actuator_comparison)
+#   make region-of-attraction  the bounded law's region of attraction with a
+#                     constant level, computed and simulated (OUT/region_of_attraction)
 #   make benchmark    the benchmark (OUT/benchmark)
 #   make docs         the pages' generated tables and figures from OUT
 #   make bit-identity BASE=REV  REV's runs against this tree's, bit for bit
@@ -27,7 +29,8 @@ JOBS ?= auto
 PYTEST := MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist loadgroup
 
 .PHONY: setup reproduce test test-fast wheel-check lint benchmark convergence \
-	settling monte-carlo past-condition actuator-comparison docs bit-identity clean
+	settling monte-carlo past-condition actuator-comparison region-of-attraction \
+	docs bit-identity clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -72,6 +75,9 @@ past-condition: setup
 
 actuator-comparison: setup
 	$(BIN)/python -m studies.actuator_comparison --out $(OUT)
+
+region-of-attraction: setup
+	$(BIN)/python -m studies.region_of_attraction --out $(OUT)
 
 # Rewrites the generated tables of README.md and docs/*.md from the studies'
 # outputs in $(OUT) and copies their figures to docs/figures (what is missing is

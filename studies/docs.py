@@ -291,6 +291,9 @@ REGIONS: dict[str, Region] = {
     "actuator_comparison": _Table(
         "actuator_comparison/summary.md", "make actuator-comparison"
     ),
+    "region_of_attraction": _Table(
+        "region_of_attraction/summary.md", "make region-of-attraction"
+    ),
     "benchmark": Region("benchmark/report.txt", "make benchmark", BuildBenchmark),
     "engine_overhead": Region(
         "engine_overhead/engine_overhead.json",
@@ -354,6 +357,14 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
             "make actuator-comparison",
         )
         for stem in ("settled_by_group", "settling_time_ecdf")
+    ),
+    *(
+        (
+            f"region_of_attraction_{stem}.png",
+            f"region_of_attraction/figures/{stem}.png",
+            "make region-of-attraction",
+        )
+        for stem in ("region", "runs")
     ),
     *(
         (f"animation_{run}.png", f"animations/{run}.png", _ANIMATE)
