@@ -231,6 +231,86 @@ def BuildClosedLoopSettling(out: Path) -> str:
     )
 
 
+#: The bounded controller's default Monte Carlo study and the command that
+#: writes it (its folder's name carries the configuration's hash).
+BOUNDED_STUDY = {"runs": 1000, "seed": 1, "controller": "bounded_robust"}
+BOUNDED_STUDY_COMMAND = (
+    "python -m studies.monte_carlo --runs 1000 --seed 1 --controller bounded_robust"
+)
+
+
+def _CsvRows(path: Path) -> list[dict]:
+    """runs.csv's rows with the columns the groups read typed back."""
+    with open(path, newline="") as file:
+        rows = list(csv.DictReader(file))
+    for row in rows:
+        for name in ("settled", "saturated", "rate_limited"):
+            row[name] = row[name] == "True"
+        row["stuck_reported"] = int(row["stuck_reported"] or -1)
+        row["fault_coordinate"] = int(row["fault_coordinate"] or -1)
+    return rows
+
+
+def BoundedStudyFolder(out: Path) -> Path:
+    """OUT/monte_carlo/<label> of BOUNDED_STUDY (the default file, full
+    horizon)."""
+    from studies.beyond.monte_carlo.configuration import LoadConfig
+    from studies.beyond.monte_carlo.layout import StudyNames
+
+    config = LoadConfig()
+    names = StudyNames(config, **BOUNDED_STUDY, duration=config.Horizon(quick=False))
+    return out / "monte_carlo" / names["label"]
+
+
+def BoundedMonteCarloTable(rows: list[dict]) -> str:
+    """The settled fraction (with its 95% Wilson interval) of the bounded
+    controller's rows per group of the actuator comparison whose test reads the
+    run's inputs alone, the failure rate with and without a stuck actuator, and
+    the stuck reports."""
+    from studies.beyond.actuator_comparison import GROUPS
+    from studies.beyond.monte_carlo.summary import WilsonInterval
+
+    def Cell(k, n):
+        low, high = WilsonInterval(k, n)
+        return f"{k}/{n} = {k / n:.3f} [{low:.3f}, {high:.3f}]" if n else "0/0"
+
+    lines = ["| group | settled | failure rate |", "|---|---:|---:|"]
+    for label, test in GROUPS:
+        if label.startswith("(30)"):
+            continue  # that group is the paper's controller's rows
+        members = [r for r in rows if test(r)]
+        k = sum(r["settled"] for r in members)
+        lines.append(f"| {label} | {Cell(k, len(members))} | "
+                     f"{Cell(len(members) - k, len(members))} |")  # fmt: skip
+    stuck = [r for r in rows if r["fault_kind"] == "stuck"]
+    right = sum(r["stuck_reported"] == r["fault_coordinate"] for r in stuck)
+    false = sum(r["stuck_reported"] != -1 for r in rows if r["fault_kind"] != "stuck")
+    lines += ["", f"Stuck actuators reported on the right coordinate: {right} of "
+              f"{len(stuck)}; reports in runs without one: {false}."]  # fmt: skip
+    return "\n".join(lines)
+
+
+def BuildBoundedMonteCarlo(out: Path) -> str:
+    """BOUNDED_STUDY's groups (BoundedMonteCarloTable) and throughput, from its
+    runs.csv and summary.json."""
+    folder = BoundedStudyFolder(out)
+    relative = folder.relative_to(out)
+    if not (folder / "runs.csv").is_file():
+        raise MissingSourceError(f"no {folder / 'runs.csv'}")
+    summary = _Json(out, f"{relative}/summary.json")
+    throughput = summary["throughput"]
+    return (
+        f"{summary['runs']} runs of `{BOUNDED_STUDY_COMMAND} --workers "
+        f"{throughput['workers']}` ({summary['duration']:g} s horizon), "
+        f"{throughput['study_wall_seconds'] / 60:.0f} min wall on "
+        f"{throughput['workers']} workers, {throughput['cpu_seconds_per_run']:.1f} s "
+        "CPU per run.\n\n"
+        + BoundedMonteCarloTable(_CsvRows(folder / "runs.csv"))
+        + "\n\n"
+        + _Caption(f"{relative}/runs.csv", BOUNDED_STUDY_COMMAND)
+    )
+
+
 def BuildEngineOverhead(out: Path) -> str:
     """The run engine's cost per trivial task, from
     OUT/engine_overhead/engine_overhead.json."""
@@ -290,6 +370,11 @@ REGIONS: dict[str, Region] = {
     "past_condition": _Table("past_condition/summary.md", "make past-condition"),
     "actuator_comparison": _Table(
         "actuator_comparison/summary.md", "make actuator-comparison"
+    ),
+    "bounded_monte_carlo": Region(
+        "monte_carlo/seed1_bounded_robust_1000runs_full_*/runs.csv",
+        BOUNDED_STUDY_COMMAND,
+        BuildBoundedMonteCarlo,
     ),
     "region_of_attraction": _Table(
         "region_of_attraction/summary.md", "make region-of-attraction"

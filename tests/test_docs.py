@@ -2,6 +2,7 @@
 pages are rewritten from the studies' output files, regions whose source is
 missing are kept, and malformed pages are refused before anything is written."""
 
+import json
 import re
 
 import matplotlib
@@ -279,3 +280,50 @@ def test_the_benchmark_region_is_the_report_the_benchmark_printed(tmp_path, caps
     docs.run(out=out, docs=[page], figures=None)
     region = Region(page.read_text(), "benchmark")
     assert region.lstrip("\n").startswith(f"```text\n{printed}\n```\n")
+
+
+def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
+    """Six hand-made rows of the bounded controller's study: the region's cells
+    are the counts by hand, with their Wilson intervals."""
+    import csv
+
+    from studies.beyond.monte_carlo.summary import WilsonInterval
+
+    def Row(settled, saturated=False, rate_limited=False, fault="none", **more):
+        return {"settled": settled, "saturated": saturated,
+                "rate_limited": rate_limited, "fault_kind": fault,
+                "stuck_reported": more.get("reported", -1),
+                "fault_coordinate": more.get("coordinate", "")}  # fmt: skip
+
+    rows = [Row(True, saturated=True), Row(False, saturated=True),
+            Row(True, rate_limited=True), Row(True),
+            Row(False, saturated=True, fault="stuck", coordinate=2, reported=2),
+            Row(False, fault="stuck", coordinate=0)]  # fmt: skip
+    out = tmp_path / "out"
+    folder = docs.BoundedStudyFolder(out)
+    folder.mkdir(parents=True)
+    with open(folder / "runs.csv", "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    throughput = {"workers": 2, "study_wall_seconds": 120.0, "cpu_seconds_per_run": 1}
+    summary = {"runs": 6, "duration": 30.0, "throughput": throughput}
+    (folder / "summary.json").write_text(json.dumps(summary))
+    page = tmp_path / "page.md"
+    page.write_text(Page(("bounded_monte_carlo", "old")))
+    docs.run(out=out, docs=[page], figures=None)
+    text = Region(page.read_text(), "bounded_monte_carlo")
+    cells = {c[0]: c[1:] for c in map(Cells, text.splitlines()) if len(c) == 3}
+
+    def Cell(k, n):
+        low, high = WilsonInterval(k, n)
+        return f"{k}/{n} = {k / n:.3f} [{low:.3f}, {high:.3f}]"
+
+    assert cells["all runs"] == [Cell(3, 6), Cell(3, 6)]
+    assert cells["no stuck actuator"] == [Cell(3, 4), Cell(1, 4)]
+    assert cells["torque limits drawn"] == [Cell(1, 3), Cell(2, 3)]
+    assert cells["rate limited"] == [Cell(1, 1), Cell(0, 1)]
+    assert cells["no limit, no fault"] == [Cell(1, 1), Cell(0, 1)]
+    assert "(30) reached a torque limit" not in cells
+    assert "right coordinate: 1 of 2; reports in runs without one: 0." in text
+    assert "2 min wall on 2 workers" in text
