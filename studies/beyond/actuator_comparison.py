@@ -147,6 +147,10 @@ def _Statistics(rows: list[dict]) -> dict:
         "stuck_others_final_error_median": _Median(
             r.get("final_error_others") for r in reported
         ),
+        "stuck_others_final_error_max": max(
+            (r["final_error_others"] for r in reported
+             if r.get("final_error_others") is not None), default=None,
+        ),
         "false_stuck_reports": sum(
             r.get("stuck_reported") not in (None, -1) for r in rows
             if r["fault_kind"] != "stuck"
@@ -208,12 +212,13 @@ def ComparisonMarkdown(summary: dict, *, command: str) -> str:
     for n in names:
         s = stats[n]
         if s["stuck_reported"] is not None:
-            others = _Number(s["stuck_others_final_error_median"], " rad", 4)
+            others = _Number(s["stuck_others_final_error_median"], " rad", 6)
+            largest = _Number(s["stuck_others_final_error_max"], " rad", 6)
             lines += ["", f"{n}: {s['stuck_reported']} of {s['stuck_runs']} stuck "
                       f"actuators reported ({s['stuck_reported_right']} on the right "
                       f"coordinate; the other coordinates' final error, median: "
-                      f"{others}); {s['false_stuck_reports']} reports in runs "
-                      "without one."]  # fmt: skip
+                      f"{others}, largest: {largest}); {s['false_stuck_reports']} "
+                      "reports in runs without one."]  # fmt: skip
     for n, counts in summary["run_by_run"].items():
         lines += ["", f"Run by run, {n} against (30): " + ", ".join(
             f"{label} {count}" for label, count in counts.items()) + "."]  # fmt: skip
