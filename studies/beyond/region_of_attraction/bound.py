@@ -28,11 +28,10 @@ on the boundary of the unit cube.
 import dataclasses
 
 import numpy as np
-from scipy.optimize import brentq, minimize
 
 from diagrams.scenario import Scenario
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
-from systems.fixed_time_laws import FixedTimePDParameters
+from systems.fixed_time_laws import FixedTimePDParameters, sig
 from systems.reduced_dynamics import ReducedDynamics
 
 __all__ = [
@@ -64,18 +63,14 @@ def PositionPart(p: FixedTimePDParameters, q) -> np.ndarray:
     """P(q) = k1 sig^a1(q) + h1 sig^b1(q), (17)'s position part."""
     alpha1, _, beta1, _ = p.Exponents()
     q = np.asarray(q, float)
-    return p.k1 * np.copysign(np.abs(q) ** alpha1, q) + p.h1 * np.copysign(
-        np.abs(q) ** beta1, q
-    )
+    return p.k1 * sig(q, alpha1) + p.h1 * sig(q, beta1)
 
 
 def VelocityPart(p: FixedTimePDParameters, v) -> np.ndarray:
     """D(v) = k2 sig^a2(v) + h2 sig^b2(v), (17)'s velocity part."""
     _, alpha2, _, beta2 = p.Exponents()
     v = np.asarray(v, float)
-    return p.k2 * np.copysign(np.abs(v) ** alpha2, v) + p.h2 * np.copysign(
-        np.abs(v) ** beta2, v
-    )
+    return p.k2 * sig(v, alpha2) + p.h2 * sig(v, beta2)
 
 
 def SaturationPoint(part, level: float) -> float:
@@ -86,7 +81,19 @@ def SaturationPoint(part, level: float) -> float:
     high = 1.0
     while part(high) < level:
         high *= 2.0
-    return float(brentq(lambda x: float(part(x)) - level, 0.0, high, xtol=1e-15))
+    return _IncreasingRoot(lambda x: float(part(x)) - level, high)
+
+
+def _IncreasingRoot(f, high: float) -> float:
+    """The root in [0, high] of an increasing f with f(0) <= 0 <= f(high), by
+    bisection to the last representable interval (no scipy: the core
+    installs without it)."""
+    low = 0.0
+    while True:
+        middle = 0.5 * (low + high)
+        if middle in (low, high):
+            return high
+        low, high = (middle, high) if f(middle) < 0.0 else (low, middle)
 
 
 def _UnsaturatedIntegral(p: FixedTimePDParameters, x) -> np.ndarray:
@@ -117,10 +124,7 @@ def InversePositionIntegral(p: FixedTimePDParameters, value: float, level: float
     high = 1.0
     while float(_UnsaturatedIntegral(p, high)) < value:
         high *= 2.0
-    return float(
-        brentq(lambda x: float(_UnsaturatedIntegral(p, x)) - value, 0.0, high,
-               xtol=1e-15)
-    )  # fmt: skip
+    return _IncreasingRoot(lambda x: float(_UnsaturatedIntegral(p, x)) - value, high)
 
 
 def Energy(p: FixedTimePDParameters, q_e, v_e, level: float) -> np.ndarray:
@@ -289,7 +293,14 @@ def RefineWorstPoint(grid: LevelGrid, vbar: float) -> dict:
     - vbar^2 |C(q, w) w|_i) / (2 sum_j |M_ij(q)|) over (q1, q2) and w on the
     cube's faces, from the grid's worst point (and each face's worst w there),
     with the check that q0 does not enter M and C there. Returns the refined
-    level, where, and the grid's."""
+    level, where, and the grid's. Needs scipy (the `region` extra)."""
+    try:
+        from scipy.optimize import minimize
+    except ImportError:
+        raise ImportError(
+            "the region of attraction's refinement needs scipy: pip install "
+            "'fixed-time-space-manipulator[region]'"
+        ) from None
     worst = LevelBound(grid, vbar)
     i = worst["coordinate"]
     actual = ReducedDynamics.FromSdf(PLANAR_ACTUAL_SDF)
