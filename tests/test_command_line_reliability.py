@@ -57,6 +57,10 @@ SEAMS = {script: ([], _PREPARE) for script in SCENARIO_STUDIES} | {
     "past_condition": ([], "studies.beyond.past_condition:RunTasks"),
     "beyond.past_condition": ([], "studies.beyond.past_condition:RunTasks"),
     "run_engine": ([], "studies.engine.overhead:PrepareOutputFolder"),
+    "region_of_attraction": (
+        ["--quick"],
+        "studies.beyond.region_of_attraction.study:PrepareOutputFolder",
+    ),
     "settling_closed_loop": (
         ["--quick"],
         "studies.beyond.settling.closed_loop:ClosedLoopTasks",
@@ -81,6 +85,7 @@ OUT_GUARDS = (
     | {
         "settling_time": None,
         "actuator_comparison": None,
+        "region_of_attraction": None,
         "monte_carlo": "studies.engine.run_engine:RunTasks",
     }
 )

@@ -331,9 +331,13 @@ def _WaitFor(condition, timeout: float) -> bool:
 @pytest.mark.parametrize("stop", ["SIGTERM", "SIGHUP", "SIGKILL"])
 def test_a_signal_to_a_study_ends_its_workers(tmp_path, stop):
     environment = dict(os.environ, PYTHONPATH=f"{ROOT / 'tests'}:{ROOT}")
+    # The signals at their default: a study leaves a handler set by someone
+    # else alone, and under nohup (the suite's launcher may be one) SIGHUP is
+    # ignored, as it should be.
     study = subprocess.Popen(
         [sys.executable, "-c", STUDY, str(tmp_path)],
         cwd=ROOT, env=environment, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_DFL),
     )  # fmt: skip
     try:
         assert _WaitFor(lambda: len(list(tmp_path.glob("*.pid"))) == 2, 60)

@@ -10,6 +10,7 @@ OUT/region_of_attraction/summary.md, summary.json and figures/ (about 75 s on
 one core; the runs are kept and reused, so a rerun resumes).
 """
 
+import dataclasses
 from pathlib import Path
 
 from studies.beyond.region_of_attraction.study import (
@@ -52,8 +53,7 @@ def main(argv=None):
     arguments = parser.parse_args(argv)
     options = QUICK if arguments.quick else RegionOptions()
     if arguments.limits is not None:
-        options = RegionOptions(**{**options.__dict__,
-                                   "limits": tuple(arguments.limits)})  # fmt: skip
+        options = dataclasses.replace(options, limits=tuple(arguments.limits))
     with CommandLineErrors(
         debug=arguments.debug,
         interrupted="interrupted; the runs that ended are kept (a rerun resumes)",
