@@ -353,9 +353,12 @@ def test_ctrl_c_of_the_settling_sweep_is_one_line_and_status_130(tmp_path):
     workers) once the sweep's runs are under way."""
     command = [sys.executable, "-m", "studies.settling_time", "--quick",
                "--workers", "2", "--out", str(tmp_path)]  # fmt: skip
+    # SIGINT at its default, as in a terminal: a suite started in the
+    # background of a non-interactive shell inherits it ignored.
     study = subprocess.Popen(
         command, cwd=PROJECT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     try:
         progress = [study.stderr.readline()]
