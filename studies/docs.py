@@ -46,6 +46,7 @@ __all__ = [
     "BOUNDED_STUDY_COMMAND",
     "BoundedStudyFolder",
     "BoundedMonteCarloTable",
+    "ReachedItsLimit",
     "BuildBoundedMonteCarlo",
     "BuildEngineOverhead",
     "BuildBenchmark",
@@ -256,6 +257,21 @@ def _CsvRows(path: Path) -> list[dict]:
     return rows
 
 
+def ReachedItsLimit(row: dict) -> bool:
+    """Whether a row's applied torque reached its torque limit on some
+    coordinate (the bounded controller's own reached limit: its command never
+    passes one)."""
+    if not row["saturated"]:
+        return False
+    count = sum(1 for key in row if re.fullmatch(r"torque_limit_\d+", key))
+    return any(
+        row[f"max_abs_tau_applied_{i}"] not in ("", None)
+        and float(row[f"max_abs_tau_applied_{i}"])
+        >= float(row[f"torque_limit_{i}"]) * (1 - 1e-9)
+        for i in range(count)
+    )
+
+
 def BoundedStudyFolder(out: Path) -> Path:
     """OUT/monte_carlo/<label> of BOUNDED_STUDY (the default file, full
     horizon)."""
@@ -269,9 +285,10 @@ def BoundedStudyFolder(out: Path) -> Path:
 
 def BoundedMonteCarloTable(rows: list[dict]) -> str:
     """The settled fraction (with its 95% Wilson interval) of the bounded
-    controller's rows per group of the actuator comparison whose test reads the
-    run's inputs alone, the failure rate with and without a stuck actuator, and
-    the stuck reports."""
+    controller's rows per group of the actuator comparison (the one where
+    (30) reached a limit, which needs the paper's controller's rows, replaced
+    by this controller's applied torque reaching one: `ReachedItsLimit`), the
+    failure rate with and without a stuck actuator, and the stuck reports."""
     from studies.beyond.actuator_comparison import GROUPS
     from studies.beyond.monte_carlo.summary import WilsonInterval
 
@@ -280,9 +297,13 @@ def BoundedMonteCarloTable(rows: list[dict]) -> str:
         return f"{k}/{n} = {k / n:.3f} [{low:.3f}, {high:.3f}]" if n else "0/0"
 
     lines = ["| group | settled | failure rate |", "|---|---:|---:|"]
+    groups = []
     for label, test in GROUPS:
         if label.startswith("(30)"):
-            continue  # that group is the paper's controller's rows
+            # That group is the paper's controller's rows; this one's own.
+            label, test = "its applied torque reached a limit", ReachedItsLimit
+        groups.append((label, test))
+    for label, test in groups:
         members = [r for r in rows if test(r)]
         k = sum(r["settled"] for r in members)
         lines.append(f"| {label} | {Cell(k, len(members))} | "

@@ -290,14 +290,21 @@ def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
     from studies.beyond.monte_carlo.summary import WilsonInterval
 
     def Row(settled, saturated=False, rate_limited=False, fault="none", **more):
+        # Limits [10, 20]; a row at its limit applied 20 N m on coordinate 1.
+        applied = more.get("applied", [5.0, 5.0])
         return {"settled": settled, "saturated": saturated,
                 "rate_limited": rate_limited, "fault_kind": fault,
                 "stuck_reported": more.get("reported", -1),
-                "fault_coordinate": more.get("coordinate", "")}  # fmt: skip
+                "fault_coordinate": more.get("coordinate", ""),
+                "torque_limit_0": 10.0 if saturated else "",
+                "torque_limit_1": 20.0 if saturated else "",
+                "max_abs_tau_applied_0": applied[0],
+                "max_abs_tau_applied_1": applied[1]}  # fmt: skip
 
-    rows = [Row(True, saturated=True), Row(False, saturated=True),
+    rows = [Row(True, saturated=True, applied=[5.0, 20.0]), Row(False, saturated=True),
             Row(True, rate_limited=True), Row(True),
-            Row(False, saturated=True, fault="stuck", coordinate=2, reported=2),
+            Row(False, saturated=True, fault="stuck", coordinate=2, reported=2,
+                applied=[10.0 * (1 - 1e-10), 1.0]),
             Row(False, fault="stuck", coordinate=0)]  # fmt: skip
     out = tmp_path / "out"
     folder = docs.BoundedStudyFolder(out)
@@ -325,5 +332,8 @@ def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
     assert cells["rate limited"] == [Cell(1, 1), Cell(0, 1)]
     assert cells["no limit, no fault"] == [Cell(1, 1), Cell(0, 1)]
     assert "(30) reached a torque limit" not in cells
+    # The first row and the stuck one (10 (1 - 1e-10) N m is within 1e-9 of
+    # its 10 N m limit).
+    assert cells["its applied torque reached a limit"] == [Cell(1, 2), Cell(1, 2)]
     assert "right coordinate: 1 of 2; reports in runs without one: 0." in text
     assert "2 min wall on 2 workers" in text
