@@ -287,6 +287,7 @@ def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
     are the counts by hand, with their Wilson intervals."""
     import csv
 
+    from studies.beyond.bounded_study import BoundedStudyFolder
     from studies.beyond.monte_carlo.summary import WilsonInterval
 
     def Row(settled, saturated=False, rate_limited=False, fault="none", **more):
@@ -307,7 +308,7 @@ def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
                 applied=[10.0 * (1 - 1e-10), 1.0]),
             Row(False, fault="stuck", coordinate=0)]  # fmt: skip
     out = tmp_path / "out"
-    folder = docs.BoundedStudyFolder(out)
+    folder = BoundedStudyFolder(out)
     folder.mkdir(parents=True)
     with open(folder / "runs.csv", "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
