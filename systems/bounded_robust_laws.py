@@ -18,6 +18,9 @@ from systems.small_linalg import Solve
 
 __all__ = [
     "LinearLayerSig",
+    "PositionPart",
+    "VelocityPart",
+    "SaturationLevel",
     "CalcBoundedAcceleration",
     "CalcBoundedTorque",
     "ScaleFactor",
@@ -45,6 +48,42 @@ def LinearLayerSig(x: np.ndarray, a: float, width: float) -> np.ndarray:
     return np.where(abs_x < width, width ** (a - 1.0) * x, powered)
 
 
+def PositionPart(p: FixedTimePDParameters, q_e, width: float = 0.0) -> np.ndarray:
+    """P(q) = k1 sig^a1(q) + h1 sig^b1(q), (17)'s position part, sig^a1 with
+    the linear layer of `width` (`LinearLayerSig`; 0: none)."""
+    alpha1, _, beta1, _ = p.Exponents()
+    q_e = np.asarray(q_e, float)
+    return p.k1 * LinearLayerSig(q_e, alpha1, width) + p.h1 * np.copysign(
+        np.abs(q_e) ** beta1, q_e
+    )
+
+
+def VelocityPart(p: FixedTimePDParameters, v_e, width: float = 0.0) -> np.ndarray:
+    """D(v) = k2 sig^a2(v) + h2 sig^b2(v), (17)'s velocity part, sig^a2 with
+    the linear layer of `width` (`LinearLayerSig`; 0: none)."""
+    _, alpha2, _, beta2 = p.Exponents()
+    v_e = np.asarray(v_e, float)
+    return p.k2 * LinearLayerSig(v_e, alpha2, width) + p.h2 * np.copysign(
+        np.abs(v_e) ** beta2, v_e
+    )
+
+
+def SaturationLevel(
+    M: np.ndarray,
+    slack: np.ndarray,
+    level_factor: float = 2.0,
+    fixed_level: float | None = None,
+) -> float:
+    """The level A of `CalcBoundedAcceleration`: `fixed_level`, or
+    level_factor min_i s_i / M_ii over the coordinates with slack s_i > 0 (0
+    if none has any): a coordinate the limits cannot hold does not stop the
+    others' feedback."""
+    if fixed_level is not None:
+        return fixed_level
+    authority = (slack / np.diag(M))[slack > 0.0]
+    return level_factor * float(authority.min()) if authority.size else 0.0
+
+
 def CalcBoundedAcceleration(
     p: FixedTimePDParameters,
     q_e: np.ndarray,
@@ -59,13 +98,8 @@ def CalcBoundedAcceleration(
     `layer` = (position, velocity). level inf and no layer: (17) bit for bit."""
     if level == np.inf and layer == (0.0, 0.0):
         return CalcFixedTimePDAcceleration(p, q_e, v_e)
-    alpha1, alpha2, beta1, beta2 = p.Exponents()
-    position = p.k1 * LinearLayerSig(q_e, alpha1, layer[0]) + p.h1 * np.copysign(
-        np.abs(q_e) ** beta1, q_e
-    )
-    velocity = p.k2 * LinearLayerSig(v_e, alpha2, layer[1]) + p.h2 * np.copysign(
-        np.abs(v_e) ** beta2, v_e
-    )
+    position = PositionPart(p, q_e, layer[0])
+    velocity = VelocityPart(p, v_e, layer[1])
     return -(np.clip(position, -level, level) + np.clip(velocity, -level, level))
 
 
@@ -101,11 +135,7 @@ def CalcBoundedTorque(
     has_slack = slack > 0.0
     # A coordinate the limits cannot hold is clipped; the level and the scale
     # are the others' (else one such coordinate would stop every feedback).
-    if fixed_level is not None:
-        level = fixed_level
-    else:
-        authority = (slack / np.diag(M))[has_slack]
-        level = level_factor * float(authority.min()) if authority.size else 0.0
+    level = SaturationLevel(M, slack, level_factor, fixed_level)
     feedback = M @ CalcBoundedAcceleration(p, q_e, v_e, level, layer)
     scale = ScaleFactor(feedforward, feedback, torque_limit, considered=has_slack)
     tau = feedforward + scale * feedback

@@ -29,8 +29,6 @@ from studies.beyond.region_of_attraction.bound import (
     LevelBound,
     LevelGrid,
     PositionIntegral,
-    PositionPart,
-    VelocityPart,
 )
 from studies.beyond.region_of_attraction.runs import (
     ArrivalFrom,
@@ -40,6 +38,7 @@ from studies.beyond.region_of_attraction.runs import (
 )
 from studies.beyond.region_of_attraction.study import ComputeRegion
 from studies.beyond.settling.theory import ScalarLaw, SimulateSettling
+from systems.bounded_robust_laws import PositionPart, VelocityPart
 from systems.fixed_time_laws import FixedTimePDParameters
 
 P = FixedTimePDParameters()

@@ -31,13 +31,12 @@ import numpy as np
 
 from diagrams.scenario import Scenario
 from models import PLANAR_ACTUAL_SDF, PLANAR_NOMINAL_SDF
-from systems.fixed_time_laws import FixedTimePDParameters, sig
+from systems.bounded_robust_laws import PositionPart, VelocityPart
+from systems.fixed_time_laws import FixedTimePDParameters
 from systems.reduced_dynamics import ReducedDynamics
 
 __all__ = [
     "LIMITS",
-    "PositionPart",
-    "VelocityPart",
     "SaturationPoint",
     "PositionIntegral",
     "InversePositionIntegral",
@@ -57,20 +56,6 @@ __all__ = [
 #: Case 1's torque limits at the low end of the Monte Carlo study's ranges
 #: (studies/beyond/monte_carlo/monte_carlo.yaml), as in tests/test_bounded_robust.py.
 LIMITS = (40.0, 30.0, 15.0)
-
-
-def PositionPart(p: FixedTimePDParameters, q) -> np.ndarray:
-    """P(q) = k1 sig^a1(q) + h1 sig^b1(q), (17)'s position part."""
-    alpha1, _, beta1, _ = p.Exponents()
-    q = np.asarray(q, float)
-    return p.k1 * sig(q, alpha1) + p.h1 * sig(q, beta1)
-
-
-def VelocityPart(p: FixedTimePDParameters, v) -> np.ndarray:
-    """D(v) = k2 sig^a2(v) + h2 sig^b2(v), (17)'s velocity part."""
-    _, alpha2, _, beta2 = p.Exponents()
-    v = np.asarray(v, float)
-    return p.k2 * sig(v, alpha2) + p.h2 * sig(v, beta2)
 
 
 def SaturationPoint(part, level: float) -> float:

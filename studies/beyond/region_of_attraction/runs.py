@@ -21,19 +21,20 @@ import numpy as np
 from diagrams.closed_loop import MakeClosedLoop, SimulateClosedLoop
 from diagrams.scenario import OverrideScenario, Scenario
 from models import PLANAR_NOMINAL_SDF
-from studies.beyond.region_of_attraction.bound import (
-    Energy,
-    PositionPart,
-    SaturationPoint,
-    VelocityPart,
-)
+from studies.beyond.region_of_attraction.bound import Energy, SaturationPoint
 from studies.beyond.settling.theory import (
     ARRIVAL_RATIO,
     FirstHittingTime,
     ScalarLaw,
     SimulateScalarError,
 )
-from systems.bounded_robust_laws import CalcBoundedAcceleration, ScaleFactor
+from systems.bounded_robust_laws import (
+    CalcBoundedAcceleration,
+    PositionPart,
+    SaturationLevel,
+    ScaleFactor,
+    VelocityPart,
+)
 from systems.fixed_time_laws import FixedTimePDParameters
 from systems.reduced_dynamics import ReducedDynamics
 
@@ -100,10 +101,7 @@ def LawAlongRun(p: FixedTimePDParameters, signals: dict, *, limits,
         M, bias = nominal.CalcMassMatrixAndBiasTerm(q[k], v[k])
         feedforward = -M @ deltahat[k] + bias
         slack = limits - np.abs(feedforward)
-        if fixed_level > 0.0:
-            level[k] = fixed_level
-        else:
-            level[k] = level_factor * max(float((slack / np.diag(M)).min()), 0.0)
+        level[k] = SaturationLevel(M, slack, level_factor, fixed_level or None)
         feedback = M @ CalcBoundedAcceleration(p, q_e[k], v_e[k], level[k])
         unscaled[k] = (
             slack.min() > 0.0 and ScaleFactor(feedforward, feedback, limits) == 1.0

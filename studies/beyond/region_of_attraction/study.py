@@ -36,10 +36,8 @@ from studies.beyond.region_of_attraction.bound import (
     LargestVelocityBound,
     LevelBound,
     LevelGrid,
-    PositionPart,
     RefineWorstPoint,
     SaturationPoint,
-    VelocityPart,
 )
 from studies.beyond.region_of_attraction.runs import (
     OBSERVER_TOLERANCE,
@@ -55,6 +53,7 @@ from studies.engine.run_store import (
     PrepareOutputFolder,
     WriteAtomically,
 )
+from systems.bounded_robust_laws import PositionPart, VelocityPart
 from systems.fixed_time_laws import FixedTimePDParameters
 
 __all__ = [
