@@ -41,6 +41,7 @@ __all__ = [
     "GROUPS",
     "Compare",
     "ComparisonMarkdown",
+    "FractionCell",
     "WriteFigures",
     "run",
     "main",
@@ -173,6 +174,12 @@ def _Cell(fraction: dict) -> str:
         return "-"
     low, high = fraction["interval"]
     return f"{fraction['k']}/{fraction['n']} = {fraction['fraction']:.3f} [{low:.3f}, {high:.3f}]"  # noqa: E501
+
+
+def FractionCell(k: int, n: int) -> str:
+    """k/n with its 95% Wilson interval as the comparison's tables show it
+    ("-" for an empty group)."""
+    return _Cell(_Fraction(k, n))
 
 
 def _Number(value, unit: str = "", digits: int = 2) -> str:

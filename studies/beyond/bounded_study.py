@@ -67,12 +67,7 @@ def BoundedMonteCarloTable(rows: list[dict]) -> str:
     (30) reached a limit, which needs the paper's controller's rows, replaced
     by this controller's applied torque reaching one: `ReachedItsLimit`), the
     failure rate with and without a stuck actuator, and the stuck reports."""
-    from studies.beyond.actuator_comparison import GROUPS
-    from studies.beyond.monte_carlo.summary import WilsonInterval
-
-    def Cell(k, n):
-        low, high = WilsonInterval(k, n)
-        return f"{k}/{n} = {k / n:.3f} [{low:.3f}, {high:.3f}]" if n else "0/0"
+    from studies.beyond.actuator_comparison import GROUPS, FractionCell
 
     lines = ["| group | settled | failure rate |", "|---|---:|---:|"]
     groups = []
@@ -84,8 +79,8 @@ def BoundedMonteCarloTable(rows: list[dict]) -> str:
     for label, test in groups:
         members = [r for r in rows if test(r)]
         k = sum(r["settled"] for r in members)
-        lines.append(f"| {label} | {Cell(k, len(members))} | "
-                     f"{Cell(len(members) - k, len(members))} |")  # fmt: skip
+        lines.append(f"| {label} | {FractionCell(k, len(members))} | "
+                     f"{FractionCell(len(members) - k, len(members))} |")  # fmt: skip
     stuck = [r for r in rows if r["fault_kind"] == "stuck"]
     right = sum(r["stuck_reported"] == r["fault_coordinate"] for r in stuck)
     false = sum(r["stuck_reported"] != -1 for r in rows if r["fault_kind"] != "stuck")
