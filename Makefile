@@ -15,6 +15,9 @@
 #                     (OUT/actuator_comparison)
 #   make region-of-attraction  the bounded law's region of attraction with a
 #                     constant level, computed and simulated (OUT/region_of_attraction)
+#   make spatial-limits  (30), the bounded robust controller and the sampled
+#                     sliding mode on the spatial benchmark behind torque and
+#                     rate limits, 60 s (OUT/tables/spatial_limits.md)
 #   make benchmark    the benchmark (OUT/benchmark)
 #   make docs         the pages' generated tables and figures from OUT
 #   make bit-identity BASE=REV  REV's runs against this tree's, bit for bit
@@ -30,7 +33,7 @@ PYTEST := MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist loadgroup
 
 .PHONY: setup reproduce test test-fast wheel-check lint benchmark convergence \
 	settling monte-carlo past-condition actuator-comparison region-of-attraction \
-	docs bit-identity clean
+	spatial-limits docs bit-identity clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -78,6 +81,9 @@ actuator-comparison: setup
 
 region-of-attraction: setup
 	$(BIN)/python -m studies.region_of_attraction --out $(OUT)
+
+spatial-limits: setup
+	$(BIN)/python -m studies.spatial_limits --duration 60 --out $(OUT)
 
 # Rewrites the generated tables of README.md and docs/*.md from the studies'
 # outputs in $(OUT) and copies their figures to docs/figures (what is missing is

@@ -169,6 +169,10 @@ def AnalyzeRun(
         metrics["max_abs_tau_applied"] = (
             np.abs(signals["tau_applied"]).max(axis=0).tolist()
         )
+    for flag in ("authority_exceeded", "stuck"):  # the bounded controller's reports
+        if flag in signals:
+            raised = (np.asarray(signals[flag]) > 0.0).any(axis=0)
+            metrics[f"{flag}_coordinates"] = np.flatnonzero(raised).tolist()
     if "observer_condition" in signals:
         metrics["observer_condition_violations"] = ObserverConditionViolations(
             t, signals["observer_condition"]

@@ -28,10 +28,13 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from studies.beyond.bounded_study import (
+    BOUNDED_STUDY,
     BOUNDED_STUDY_COMMAND,
+    PAPER_STUDY,
+    PAPER_STUDY_COMMAND,
     BoundedMonteCarloTable,
-    BoundedStudyFolder,
     CsvRows,
+    StudyFolder,
 )
 from studies.engine.command_line import CommandLineErrors, StudyParser
 from studies.engine.run_store import WriteAtomically
@@ -240,22 +243,34 @@ def BuildClosedLoopSettling(out: Path) -> str:
 
 def BuildBoundedMonteCarlo(out: Path) -> str:
     """The bounded controller's default study's groups and throughput
-    (studies.beyond.bounded_study), from its runs.csv and summary.json."""
-    folder = BoundedStudyFolder(out)
+    (studies.beyond.bounded_study), from its runs.csv and summary.json, with
+    the paper's controller's study of the same rows beside it where that
+    study's runs.csv is there."""
+    folder, paper = StudyFolder(out, BOUNDED_STUDY), StudyFolder(out, PAPER_STUDY)
     relative = folder.relative_to(out)
     if not (folder / "runs.csv").is_file():
         raise MissingSourceError(f"no {folder / 'runs.csv'}")
     summary = _Json(out, f"{relative}/summary.json")
     throughput = summary["throughput"]
+    paper_rows, captions = (
+        None,
+        [_Caption(f"{relative}/runs.csv", BOUNDED_STUDY_COMMAND)],
+    )
+    if (paper / "runs.csv").is_file():
+        paper_rows = CsvRows(paper / "runs.csv")
+        captions.append(
+            _Caption(f"{paper.relative_to(out)}/runs.csv", PAPER_STUDY_COMMAND)
+            .replace("*Generated from", "*The (30) column from")
+        )  # fmt: skip
     return (
         f"{summary['runs']} runs of `{BOUNDED_STUDY_COMMAND} --workers "
         f"{throughput['workers']}` ({summary['duration']:g} s horizon), "
         f"{throughput['study_wall_seconds'] / 60:.0f} min wall on "
         f"{throughput['workers']} workers, {throughput['cpu_seconds_per_run']:.1f} s "
         "CPU per run.\n\n"
-        + BoundedMonteCarloTable(CsvRows(folder / "runs.csv"))
+        + BoundedMonteCarloTable(CsvRows(folder / "runs.csv"), paper_rows)
         + "\n\n"
-        + _Caption(f"{relative}/runs.csv", BOUNDED_STUDY_COMMAND)
+        + " ".join(captions)
     )
 
 

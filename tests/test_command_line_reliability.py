@@ -37,6 +37,7 @@ SCENARIO_STUDIES = (
     "run",
     "sampled_data",
     "spatial",
+    "spatial_limits",
 )
 _PREPARE = "studies.engine.command_line:PrepareOutputFolder"
 #: script -> (its arguments, the seam its work starts at: where Ctrl-C is

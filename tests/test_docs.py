@@ -282,59 +282,119 @@ def test_the_benchmark_region_is_the_report_the_benchmark_printed(tmp_path, caps
     assert region.lstrip("\n").startswith(f"```text\n{printed}\n```\n")
 
 
-def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
-    """Six hand-made rows of the bounded controller's study: the region's cells
-    are the counts by hand, with their Wilson intervals."""
+def _BoundedRow(index, settled, saturated=False, rate_limited=False, fault="none",
+                **more):  # fmt: skip
+    """One hand-made row of a Monte Carlo study's runs.csv. Limits [10, 20]; a
+    row at its limit applied 20 N m on coordinate 1."""
+    applied = more.get("applied", [5.0, 5.0])
+    return {"run_index": index, "settled": settled, "saturated": saturated,
+            "saturation_reached": more.get("reached", False),
+            "rate_limited": rate_limited, "fault_kind": fault,
+            "stuck_reported": more.get("reported", -1),
+            "fault_coordinate": more.get("coordinate", ""),
+            "q0_0": more.get("q0", 0.1),
+            "torque_limit_0": 10.0 if saturated else "",
+            "torque_limit_1": 20.0 if saturated else "",
+            "max_abs_tau_applied_0": applied[0],
+            "max_abs_tau_applied_1": applied[1]}  # fmt: skip
+
+
+def _WriteStudy(out, study, rows):
     import csv
 
-    from studies.beyond.bounded_study import BoundedStudyFolder
-    from studies.beyond.monte_carlo.summary import WilsonInterval
+    from studies.beyond.bounded_study import StudyFolder
 
-    def Row(settled, saturated=False, rate_limited=False, fault="none", **more):
-        # Limits [10, 20]; a row at its limit applied 20 N m on coordinate 1.
-        applied = more.get("applied", [5.0, 5.0])
-        return {"settled": settled, "saturated": saturated,
-                "rate_limited": rate_limited, "fault_kind": fault,
-                "stuck_reported": more.get("reported", -1),
-                "fault_coordinate": more.get("coordinate", ""),
-                "torque_limit_0": 10.0 if saturated else "",
-                "torque_limit_1": 20.0 if saturated else "",
-                "max_abs_tau_applied_0": applied[0],
-                "max_abs_tau_applied_1": applied[1]}  # fmt: skip
-
-    rows = [Row(True, saturated=True, applied=[5.0, 20.0]), Row(False, saturated=True),
-            Row(True, rate_limited=True), Row(True),
-            Row(False, saturated=True, fault="stuck", coordinate=2, reported=2,
-                applied=[10.0 * (1 - 1e-10), 1.0]),
-            Row(False, fault="stuck", coordinate=0)]  # fmt: skip
-    out = tmp_path / "out"
-    folder = BoundedStudyFolder(out)
+    folder = StudyFolder(out, study)
     folder.mkdir(parents=True)
     with open(folder / "runs.csv", "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
     throughput = {"workers": 2, "study_wall_seconds": 120.0, "cpu_seconds_per_run": 1}
-    summary = {"runs": 6, "duration": 30.0, "throughput": throughput}
+    summary = {"runs": len(rows), "duration": 30.0, "throughput": throughput}
     (folder / "summary.json").write_text(json.dumps(summary))
+
+
+def _BoundedRegionCells(tmp_path, out):
     page = tmp_path / "page.md"
     page.write_text(Page(("bounded_monte_carlo", "old")))
     docs.run(out=out, docs=[page], figures=None)
     text = Region(page.read_text(), "bounded_monte_carlo")
-    cells = {c[0]: c[1:] for c in map(Cells, text.splitlines()) if len(c) == 3}
+    cells = {c[0]: c[1:] for c in map(Cells, text.splitlines()) if len(c) == 4}
+    return text, cells
 
-    def Cell(k, n):
-        low, high = WilsonInterval(k, n)
-        return f"{k}/{n} = {k / n:.3f} [{low:.3f}, {high:.3f}]"
 
-    assert cells["all runs"] == [Cell(3, 6), Cell(3, 6)]
-    assert cells["no stuck actuator"] == [Cell(3, 4), Cell(1, 4)]
-    assert cells["torque limits drawn"] == [Cell(1, 3), Cell(2, 3)]
-    assert cells["rate limited"] == [Cell(1, 1), Cell(0, 1)]
-    assert cells["no limit, no fault"] == [Cell(1, 1), Cell(0, 1)]
+def _WilsonCell(k, n):
+    from studies.beyond.monte_carlo.summary import WilsonInterval
+
+    low, high = WilsonInterval(k, n)
+    return f"{k}/{n} = {k / n:.3f} [{low:.3f}, {high:.3f}]"
+
+
+#: Six rows of the bounded controller's study.
+_BOUNDED_ROWS = [
+    _BoundedRow(0, True, saturated=True, applied=[5.0, 20.0]),
+    _BoundedRow(1, False, saturated=True),
+    _BoundedRow(2, True, rate_limited=True),
+    _BoundedRow(3, True),
+    _BoundedRow(4, False, saturated=True, fault="stuck", coordinate=2, reported=2,
+                applied=[10.0 * (1 - 1e-10), 1.0]),
+    _BoundedRow(5, False, fault="stuck", coordinate=0),
+]  # fmt: skip
+
+
+def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
+    """Six hand-made rows of the bounded controller's study: the region's cells
+    are the counts by hand, with their Wilson intervals; without the paper's
+    controller's study its column is empty and its group absent."""
+    from studies.beyond.bounded_study import BOUNDED_STUDY
+
+    out = tmp_path / "out"
+    _WriteStudy(out, BOUNDED_STUDY, _BOUNDED_ROWS)
+    text, cells = _BoundedRegionCells(tmp_path, out)
+    Cell = _WilsonCell
+    assert cells["all runs"] == ["-", Cell(3, 6), Cell(3, 6)]
+    assert cells["no stuck actuator"] == ["-", Cell(3, 4), Cell(1, 4)]
+    assert cells["torque limits drawn"] == ["-", Cell(1, 3), Cell(2, 3)]
+    assert cells["rate limited"] == ["-", Cell(1, 1), Cell(0, 1)]
+    assert cells["no limit, no fault"] == ["-", Cell(1, 1), Cell(0, 1)]
     assert "(30) reached a torque limit" not in cells
     # The first row and the stuck one (10 (1 - 1e-10) N m is within 1e-9 of
     # its 10 N m limit).
-    assert cells["its applied torque reached a limit"] == [Cell(1, 2), Cell(1, 2)]
+    assert cells["its applied torque reached a limit"] == ["-", Cell(1, 2), Cell(1, 2)]
     assert "right coordinate: 1 of 2; reports in runs without one: 0." in text
     assert "2 min wall on 2 workers" in text
+
+
+def test_the_bounded_monte_carlo_region_reads_the_paper_rows_of_the_same_runs(
+    tmp_path,
+):
+    """With the paper's controller's study of the same rows, its settled
+    fractions stand beside the bounded ones and the group where (30) reached a
+    limit is the bounded rows of the indices where the paper's row says so;
+    rows of one index drawn from different inputs are refused by name."""
+    import shutil
+
+    from studies.beyond.bounded_study import BOUNDED_STUDY, PAPER_STUDY, StudyFolder
+
+    # (30) reached a limit in runs 0, 1 and 4, settled in 2 and 3 only.
+    reached = {0, 1, 4}
+    paper = [{**row, "settled": row["run_index"] in (2, 3),
+              "saturation_reached": row["run_index"] in reached}
+             for row in _BOUNDED_ROWS]  # fmt: skip
+    out = tmp_path / "out"
+    _WriteStudy(out, BOUNDED_STUDY, _BOUNDED_ROWS)
+    _WriteStudy(out, PAPER_STUDY, paper)
+    text, cells = _BoundedRegionCells(tmp_path, out)
+    Cell = _WilsonCell
+    assert cells["all runs"] == [Cell(2, 6), Cell(3, 6), Cell(3, 6)]
+    assert cells["(30) reached a torque limit"] == [Cell(0, 3), Cell(1, 3), Cell(2, 3)]
+    assert cells["its applied torque reached a limit"] == [
+        Cell(0, 2), Cell(1, 2), Cell(1, 2)]  # fmt: skip
+    assert "The (30) column from `OUT/monte_carlo/seed1_sampled_robust_" in text
+
+    paper[3]["q0_0"] = 0.2
+    shutil.rmtree(StudyFolder(out, PAPER_STUDY))
+    _WriteStudy(out, PAPER_STUDY, paper)
+    with pytest.raises(ValueError, match=r"run 3: q0_0 is '0.2' in the paper"):
+        _BoundedRegionCells(tmp_path, out)

@@ -1,6 +1,9 @@
 """The bounded robust controller's default Monte Carlo study as the docs
 show it (studies.docs, region bounded_monte_carlo): its folder, its rows'
-groups with their settled fractions and failure rates, its stuck reports."""
+groups with their settled fractions and failure rates, its stuck reports,
+and, where the paper's controller's study of the same rows is there, that
+controller's settled fractions beside them and the group where (30) reached
+a torque limit."""
 
 import csv
 import re
@@ -9,9 +12,13 @@ from pathlib import Path
 __all__ = [
     "BOUNDED_STUDY",
     "BOUNDED_STUDY_COMMAND",
+    "PAPER_STUDY",
+    "PAPER_STUDY_COMMAND",
+    "DifferentRowsError",
     "CsvRows",
     "ReachedItsLimit",
     "BoundedStudyFolder",
+    "StudyFolder",
     "BoundedMonteCarloTable",
 ]
 
@@ -21,6 +28,24 @@ BOUNDED_STUDY = {"runs": 1000, "seed": 1, "controller": "bounded_robust"}
 BOUNDED_STUDY_COMMAND = (
     "python -m studies.monte_carlo --runs 1000 --seed 1 --controller bounded_robust"
 )
+#: The paper's controller (30) on the same rows (same seed, same file).
+PAPER_STUDY = {**BOUNDED_STUDY, "controller": "sampled_robust"}
+PAPER_STUDY_COMMAND = (
+    "python -m studies.monte_carlo --runs 1000 --seed 1 --controller sampled_robust"
+)
+
+#: The columns a run's inputs are drawn into (its run index and the sampled
+#: plant, initial state, disturbance, actuators, sensors and fault): two
+#: studies' rows of one index compare only where these agree.
+_INPUT_COLUMNS = re.compile(
+    r"run_index|seed|duration|plant_.*|[qv]0_\d+|disturbance_.*|torque_limit_\d+"
+    r"|rate_limit_\d+|sensor_.*|fault_(kind|coordinate|size|start_time)"
+    r"|saturated|rate_limited"
+)
+
+
+class DifferentRowsError(ValueError):
+    """Two studies' rows of one index were drawn from different inputs."""
 
 
 def CsvRows(path: Path) -> list[dict]:
@@ -28,7 +53,7 @@ def CsvRows(path: Path) -> list[dict]:
     with open(path, newline="") as file:
         rows = list(csv.DictReader(file))
     for row in rows:
-        for name in ("settled", "saturated", "rate_limited"):
+        for name in ("settled", "saturated", "saturation_reached", "rate_limited"):
             row[name] = row[name] == "True"
         row["stuck_reported"] = int(row["stuck_reported"] or -1)
         row["fault_coordinate"] = int(row["fault_coordinate"] or -1)
@@ -50,36 +75,80 @@ def ReachedItsLimit(row: dict) -> bool:
     )
 
 
-def BoundedStudyFolder(out: Path) -> Path:
-    """OUT/monte_carlo/<label> of BOUNDED_STUDY (the default file, full
-    horizon)."""
+def StudyFolder(out: Path, study: dict) -> Path:
+    """OUT/monte_carlo/<label> of `study` (BOUNDED_STUDY or PAPER_STUDY: the
+    default file, full horizon)."""
     from studies.beyond.monte_carlo.configuration import LoadConfig
     from studies.beyond.monte_carlo.layout import StudyNames
 
     config = LoadConfig()
-    names = StudyNames(config, **BOUNDED_STUDY, duration=config.Horizon(quick=False))
+    names = StudyNames(config, **study, duration=config.Horizon(quick=False))
     return out / "monte_carlo" / names["label"]
 
 
-def BoundedMonteCarloTable(rows: list[dict]) -> str:
+def BoundedStudyFolder(out: Path) -> Path:
+    """OUT/monte_carlo/<label> of BOUNDED_STUDY."""
+    return StudyFolder(out, BOUNDED_STUDY)
+
+
+def _PaperByIndex(rows: list[dict], paper_rows: list[dict]) -> dict:
+    """The paper's controller's rows by run index, each checked to hold the
+    same inputs as the bounded controller's row of its index."""
+    by_index = {r["run_index"]: r for r in paper_rows}
+    if set(by_index) != {r["run_index"] for r in rows}:
+        raise DifferentRowsError(
+            f"the paper's controller's study has {len(by_index)} run indices and "
+            f"the bounded controller's {len(rows)}, not the same ones: expected "
+            "the two studies of one seed and run count"
+        )
+    for row in rows:
+        paper = by_index[row["run_index"]]
+        for key in filter(_INPUT_COLUMNS.fullmatch, row):
+            if paper.get(key) != row[key]:
+                raise DifferentRowsError(
+                    f"run {row['run_index']}: {key} is {paper.get(key)!r} in the "
+                    f"paper's controller's row and {row[key]!r} in the bounded "
+                    "controller's: expected the same inputs for the same index"
+                )
+    return by_index
+
+
+def BoundedMonteCarloTable(
+    rows: list[dict], paper_rows: list[dict] | None = None
+) -> str:
     """The settled fraction (with its 95% Wilson interval) of the bounded
-    controller's rows per group of the actuator comparison (the one where
-    (30) reached a limit, which needs the paper's controller's rows, replaced
-    by this controller's applied torque reaching one: `ReachedItsLimit`), the
-    failure rate with and without a stuck actuator, and the stuck reports."""
+    controller's rows per group of the actuator comparison, its failure rate,
+    and its stuck reports. With `paper_rows` (the paper's controller's study
+    of the same rows, checked to hold the same inputs index by index) that
+    controller's settled fraction per group beside them, and the group where
+    (30) reached a torque limit; the group where this controller's own
+    applied torque reached one (`ReachedItsLimit`) is there either way."""
     from studies.beyond.actuator_comparison import GROUPS, FractionCell
 
-    lines = ["| group | settled | failure rate |", "|---|---:|---:|"]
+    paper = None if paper_rows is None else _PaperByIndex(rows, paper_rows)
     groups = []
     for label, test in GROUPS:
         if label.startswith("(30)"):
-            # That group is the paper's controller's rows; this one's own.
+            # That group is read from the paper's controller's rows.
+            if paper is not None:
+                groups.append((label, lambda r, t=test: t(paper[r["run_index"]])))
             label, test = "its applied torque reached a limit", ReachedItsLimit
         groups.append((label, test))
+    lines = [
+        "| group | (30) settled | settled | failure rate |",
+        "|---|---:|---:|---:|",
+    ]
     for label, test in groups:
         members = [r for r in rows if test(r)]
         k = sum(r["settled"] for r in members)
-        lines.append(f"| {label} | {FractionCell(k, len(members))} | "
+        reference = (
+            "-"
+            if paper is None
+            else FractionCell(
+                sum(paper[r["run_index"]]["settled"] for r in members), len(members)
+            )
+        )
+        lines.append(f"| {label} | {reference} | {FractionCell(k, len(members))} | "
                      f"{FractionCell(len(members) - k, len(members))} |")  # fmt: skip
     stuck = [r for r in rows if r["fault_kind"] == "stuck"]
     right = sum(r["stuck_reported"] == r["fault_coordinate"] for r in stuck)
