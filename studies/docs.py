@@ -241,6 +241,20 @@ def BuildClosedLoopSettling(out: Path) -> str:
     )
 
 
+def _StudyTiming(summary: dict, rows: list[dict]) -> str:
+    """ "96 min wall on 2 workers, 8.8 s CPU per run": a rerun that reuses
+    records measures no wall time of theirs (said so), their CPU time travels
+    with each record."""
+    throughput = summary["throughput"]
+    wall, computed = throughput["study_wall_seconds"] / 60, throughput["runs_computed"]
+    cpu = [float(r["cpu_seconds"]) for r in rows if r.get("cpu_seconds")]
+    done = "" if computed == summary["runs"] else f"{computed} of them computed in "
+    reused = "" if computed == summary["runs"] else ", the others reused"
+    return f"{done}{wall:.0f} min wall on {throughput['workers']} workers{reused}" + (
+        f", {sum(cpu) / len(cpu):.1f} s CPU per run" if cpu else ""
+    )
+
+
 def BuildBoundedMonteCarlo(out: Path) -> str:
     """The bounded controller's default study's groups and throughput
     (studies.beyond.bounded_study), from its runs.csv and summary.json, with
@@ -251,11 +265,8 @@ def BuildBoundedMonteCarlo(out: Path) -> str:
     if not (folder / "runs.csv").is_file():
         raise MissingSourceError(f"no {folder / 'runs.csv'}")
     summary = _Json(out, f"{relative}/summary.json")
-    throughput = summary["throughput"]
-    paper_rows, captions = (
-        None,
-        [_Caption(f"{relative}/runs.csv", BOUNDED_STUDY_COMMAND)],
-    )
+    rows, paper_rows = CsvRows(folder / "runs.csv"), None
+    captions = [_Caption(f"{relative}/runs.csv", BOUNDED_STUDY_COMMAND)]
     if (paper / "runs.csv").is_file():
         paper_rows = CsvRows(paper / "runs.csv")
         captions.append(
@@ -264,11 +275,9 @@ def BuildBoundedMonteCarlo(out: Path) -> str:
         )  # fmt: skip
     return (
         f"{summary['runs']} runs of `{BOUNDED_STUDY_COMMAND} --workers "
-        f"{throughput['workers']}` ({summary['duration']:g} s horizon), "
-        f"{throughput['study_wall_seconds'] / 60:.0f} min wall on "
-        f"{throughput['workers']} workers, {throughput['cpu_seconds_per_run']:.1f} s "
-        "CPU per run.\n\n"
-        + BoundedMonteCarloTable(CsvRows(folder / "runs.csv"), paper_rows)
+        f"{summary['throughput']['workers']}` ({summary['duration']:g} s horizon), "
+        f"{_StudyTiming(summary, rows)}.\n\n"
+        + BoundedMonteCarloTable(rows, paper_rows)
         + "\n\n"
         + " ".join(captions)
     )
@@ -322,6 +331,7 @@ REGIONS: dict[str, Region] = {
     "sampled_data": _Table("tables/sampled_data.md"),
     "spatial_free_flying": _Table("tables/spatial_free_flying.md"),
     "spatial_free_floating": _Table("tables/spatial_free_floating.md"),
+    "spatial_limits": _Table("tables/spatial_limits.md", "make spatial-limits"),
     "convergence": Region(
         "convergence/summary.json", "make convergence", BuildConvergenceOverview
     ),
@@ -372,6 +382,14 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
             "spatial_free_floating_errors",
             "spatial_free_floating_torques",
             "spatial_free_floating_base",
+        )
+    ),
+    *(
+        (f"{stem}.png", f"figures/{stem}.png", "make spatial-limits")
+        for stem in (
+            "spatial_limits_free_floating_errors",
+            "spatial_limits_free_flying_errors",
+            "spatial_limits_beyond_authority_errors",
         )
     ),
     ("convergence.png", "convergence/figures/convergence.png", "make convergence"),

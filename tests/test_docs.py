@@ -287,7 +287,8 @@ def _BoundedRow(index, settled, saturated=False, rate_limited=False, fault="none
     """One hand-made row of a Monte Carlo study's runs.csv. Limits [10, 20]; a
     row at its limit applied 20 N m on coordinate 1."""
     applied = more.get("applied", [5.0, 5.0])
-    return {"run_index": index, "settled": settled, "saturated": saturated,
+    return {"run_index": index, "cpu_seconds": 1.0 + index % 2,
+            "settled": settled, "saturated": saturated,
             "saturation_reached": more.get("reached", False),
             "rate_limited": rate_limited, "fault_kind": fault,
             "stuck_reported": more.get("reported", -1),
@@ -299,7 +300,7 @@ def _BoundedRow(index, settled, saturated=False, rate_limited=False, fault="none
             "max_abs_tau_applied_1": applied[1]}  # fmt: skip
 
 
-def _WriteStudy(out, study, rows):
+def _WriteStudy(out, study, rows, computed=None):
     import csv
 
     from studies.beyond.bounded_study import StudyFolder
@@ -310,7 +311,8 @@ def _WriteStudy(out, study, rows):
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    throughput = {"workers": 2, "study_wall_seconds": 120.0, "cpu_seconds_per_run": 1}
+    computed = len(rows) if computed is None else computed
+    throughput = {"workers": 2, "study_wall_seconds": 120.0, "runs_computed": computed}
     summary = {"runs": len(rows), "duration": 30.0, "throughput": throughput}
     (folder / "summary.json").write_text(json.dumps(summary))
 
@@ -347,7 +349,9 @@ def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
     """Six hand-made rows of the bounded controller's study: the region's cells
     are the counts by hand, with their Wilson intervals; without the paper's
     controller's study its column is empty and its group absent."""
-    from studies.beyond.bounded_study import BOUNDED_STUDY
+    import shutil
+
+    from studies.beyond.bounded_study import BOUNDED_STUDY, StudyFolder
 
     out = tmp_path / "out"
     _WriteStudy(out, BOUNDED_STUDY, _BOUNDED_ROWS)
@@ -363,7 +367,13 @@ def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
     # its 10 N m limit).
     assert cells["its applied torque reached a limit"] == ["-", Cell(1, 2), Cell(1, 2)]
     assert "right coordinate: 1 of 2; reports in runs without one: 0." in text
-    assert "2 min wall on 2 workers" in text
+    assert "horizon), 2 min wall on 2 workers, 1.5 s CPU per run." in text
+
+    # Rerun, reusing four records: the wall time is this run's, and said so.
+    shutil.rmtree(StudyFolder(out, BOUNDED_STUDY))
+    _WriteStudy(out, BOUNDED_STUDY, _BOUNDED_ROWS, computed=2)
+    text, _ = _BoundedRegionCells(tmp_path, out)
+    assert "2 of them computed in 2 min wall on 2 workers, the others reused" in text
 
 
 def test_the_bounded_monte_carlo_region_reads_the_paper_rows_of_the_same_runs(

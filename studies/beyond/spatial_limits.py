@@ -6,10 +6,10 @@ The runs are the spatial study's (studies.beyond.spatial: the capture move from
 case 1's initial error pattern, the scaled disturbance, the nominal/actual model
 error) with an actuator model per case of CASES: a torque limit per coordinate
 (the base's attitude axes and the arm's joints) and a rate limit RATE_FACTOR
-times it per second (the full torque in 1/RATE_FACTOR s). `tight` gives the
-arm the free-floating case's joint limit on the free-flying benchmark, where
-the base's coupling loads need more: the bounded controller says so on the
-coordinates it cannot hold (`authority_exceeded`), and only it runs there.
+times it per second (the full torque in 1/RATE_FACTOR s). `beyond_authority`
+gives the free-flying arm 5 N m, below the 6 N m the scaled disturbance
+reaches on its second joint: no controller can hold that, the bounded one says
+so (`authority_exceeded`), and only it runs there.
 
 The horizon is the scenario's duration (`--duration`; `make spatial-limits`
 gives 60 s, the move's 20 s and the bounded law's slower arrival under the
@@ -99,13 +99,13 @@ class LimitsCase:
 
 #: The free-floating arm behind 20 N m (a third of (30)'s unlimited peak, 60
 #: N m); the free-flying base behind 200 N m (an eighth of its 1,673 N m) with
-#: the arm behind 40 N m; and `tight`, that base with the 20 N m arm.
+#: the arm behind 40 N m; and `beyond_authority`, that base with a 5 N m arm.
 CASES = {
     "free_floating": LimitsCase(mode="free_floating", base_limit=None,
                                 joint_limit=20.0),
     "free_flying": LimitsCase(mode="free_flying", base_limit=200.0, joint_limit=40.0),
-    "tight": LimitsCase(mode="free_flying", base_limit=200.0, joint_limit=20.0,
-                        controllers=("bounded_robust",)),
+    "beyond_authority": LimitsCase(mode="free_flying", base_limit=200.0,
+                                   joint_limit=5.0, controllers=("bounded_robust",)),
 }  # fmt: skip
 
 RUNS = {
