@@ -4,8 +4,10 @@
 `SimulationResult.t` and `.signals`, or a stored run's arrays) and the
 `TrackingMetrics` integrals at the end (`ReadTrackingIntegrals`); it returns
 the metrics dict `SimulateClosedLoop` reports: iae_q, iae_v, itae_q, itae_v,
-settling times, the final |q_e|, max |tau|, and, when `observer_condition` was
-logged, the observer-condition violations. `ReadLogs` and
+settling times, the final |q_e|, max |tau|, and, when logged, max |tau
+applied| (an actuator model), the coordinates the bounded controller reported
+beyond its authority or stuck (`authority_exceeded_coordinates`,
+`stuck_coordinates`) and the observer-condition violations. `ReadLogs` and
 `ReadTrackingIntegrals` take them out of a simulated context. A stored run
 (studies' runs/*.npz: t, q, v, q_d, v_d, tau) is analysed the same way without
 re-simulating: `AnalyzeRun(run["t"], run)` (no IAE/ITAE, which need the
@@ -157,8 +159,9 @@ def AnalyzeRun(
     integrals: dict | None = None,
 ) -> dict:
     """The metrics of one run from its logs: `t` (N,), `signals` with at least
-    q, q_d, v, v_d, tau ((N, n) each; observer_condition if logged) and the
-    TrackingMetrics `integrals` (IAE/ITAE, copied first; omitted if None)."""
+    q, q_d, v, v_d, tau ((N, n) each; tau_applied, authority_exceeded, stuck
+    and observer_condition if logged) and the TrackingMetrics `integrals`
+    (IAE/ITAE, copied first; omitted if None)."""
     metrics = {key: list(value) for key, value in (integrals or {}).items()}
     q_e, v_e = signals["q"] - signals["q_d"], signals["v"] - signals["v_d"]
     for label, threshold in SETTLING_THRESHOLDS.items():

@@ -242,17 +242,19 @@ def BuildClosedLoopSettling(out: Path) -> str:
 
 
 def _StudyTiming(summary: dict, rows: list[dict]) -> str:
-    """ "96 min wall on 2 workers, 8.8 s CPU per run": a rerun that reuses
-    records measures no wall time of theirs (said so), their CPU time travels
+    """ "96 min wall on 2 workers, 8.8 s CPU per run": a rerun that reused
+    records measured no wall time of theirs (said so); their CPU time travels
     with each record."""
-    throughput = summary["throughput"]
-    wall, computed = throughput["study_wall_seconds"] / 60, throughput["runs_computed"]
+    wall = summary["throughput"]["study_wall_seconds"] / 60
+    workers = summary["throughput"]["workers"]
+    reused = sum(r.get("reused") == "True" for r in rows)
     cpu = [float(r["cpu_seconds"]) for r in rows if r.get("cpu_seconds")]
-    done = "" if computed == summary["runs"] else f"{computed} of them computed in "
-    reused = "" if computed == summary["runs"] else ", the others reused"
-    return f"{done}{wall:.0f} min wall on {throughput['workers']} workers{reused}" + (
-        f", {sum(cpu) / len(cpu):.1f} s CPU per run" if cpu else ""
-    )
+    if reused == len(rows):
+        timing = "every run reused from an earlier study (no wall time measured)"
+    else:
+        timing = f"{wall:.0f} min wall on {workers} workers"
+        timing += f" ({reused} runs reused from an earlier study)" if reused else ""
+    return timing + (f", {sum(cpu) / len(cpu):.1f} s CPU per run" if cpu else "")
 
 
 def BuildBoundedMonteCarlo(out: Path) -> str:

@@ -300,3 +300,18 @@ def test_the_metrics_are_an_analysis_of_the_logs_alone():
     logs_only = AnalyzeRun(result.t, result.signals)
     assert "iae_q" not in logs_only
     assert logs_only["max_abs_tau"] == result.metrics["max_abs_tau"]
+
+
+def test_the_metrics_name_the_coordinates_the_bounded_controller_reported():
+    """Hand-made logs of four samples on three coordinates: a coordinate is
+    named once its flag is raised at any sample (the logged flags are 0/1
+    floats), and the metrics are absent where the flags were not logged."""
+    t = np.arange(4) * 0.1
+    zeros = np.zeros((4, 3))
+    signals = {"q": zeros, "q_d": zeros, "v": zeros, "v_d": zeros, "tau": zeros}
+    exceeded, stuck = zeros.copy(), zeros.copy()
+    exceeded[2, 0], exceeded[1, 2], stuck[3, 1] = 1.0, 1.0, 1.0
+    metrics = AnalyzeRun(t, signals | {"authority_exceeded": exceeded, "stuck": stuck})
+    assert metrics["authority_exceeded_coordinates"] == [0, 2]
+    assert metrics["stuck_coordinates"] == [1]
+    assert "stuck_coordinates" not in AnalyzeRun(t, signals)

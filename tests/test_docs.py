@@ -288,7 +288,9 @@ def _BoundedRow(index, settled, saturated=False, rate_limited=False, fault="none
     row at its limit applied 20 N m on coordinate 1."""
     applied = more.get("applied", [5.0, 5.0])
     return {"run_index": index, "cpu_seconds": 1.0 + index % 2,
-            "settled": settled, "saturated": saturated,
+            "status": more.get("status", "ok"), "reused": more.get("reused", False),
+            "plant_model": f"plant_{index}.sdf", "settled": settled,
+            "saturated": saturated,
             "saturation_reached": more.get("reached", False),
             "rate_limited": rate_limited, "fault_kind": fault,
             "stuck_reported": more.get("reported", -1),
@@ -300,7 +302,7 @@ def _BoundedRow(index, settled, saturated=False, rate_limited=False, fault="none
             "max_abs_tau_applied_1": applied[1]}  # fmt: skip
 
 
-def _WriteStudy(out, study, rows, computed=None):
+def _WriteStudy(out, study, rows):
     import csv
 
     from studies.beyond.bounded_study import StudyFolder
@@ -311,8 +313,7 @@ def _WriteStudy(out, study, rows, computed=None):
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    computed = len(rows) if computed is None else computed
-    throughput = {"workers": 2, "study_wall_seconds": 120.0, "runs_computed": computed}
+    throughput = {"workers": 2, "study_wall_seconds": 120.0}
     summary = {"runs": len(rows), "duration": 30.0, "throughput": throughput}
     (folder / "summary.json").write_text(json.dumps(summary))
 
@@ -369,11 +370,25 @@ def test_the_bounded_monte_carlo_region_counts_the_rows_groups(tmp_path):
     assert "right coordinate: 1 of 2; reports in runs without one: 0." in text
     assert "horizon), 2 min wall on 2 workers, 1.5 s CPU per run." in text
 
-    # Rerun, reusing four records: the wall time is this run's, and said so.
+    # Rerun, reusing four records, then all: the wall time is that run's, and
+    # said so; the CPU time travels with each record.
+    for reused, said in (
+        (4, "2 min wall on 2 workers (4 runs reused from an earlier study), 1.5 s"),
+        (6, "every run reused from an earlier study (no wall time measured), 1.5 s"),
+    ):
+        rows = [{**row, "reused": row["run_index"] < reused} for row in _BOUNDED_ROWS]
+        shutil.rmtree(StudyFolder(out, BOUNDED_STUDY))
+        _WriteStudy(out, BOUNDED_STUDY, rows)
+        assert said in _BoundedRegionCells(tmp_path, out)[0]
+
+    # A run that could not run is no result: left out, and counted.
+    rows = [{**row, "status": "not_run" if row["run_index"] == 3 else "ok"}
+            for row in _BOUNDED_ROWS]  # fmt: skip
     shutil.rmtree(StudyFolder(out, BOUNDED_STUDY))
-    _WriteStudy(out, BOUNDED_STUDY, _BOUNDED_ROWS, computed=2)
-    text, _ = _BoundedRegionCells(tmp_path, out)
-    assert "2 of them computed in 2 min wall on 2 workers, the others reused" in text
+    _WriteStudy(out, BOUNDED_STUDY, rows)
+    text, cells = _BoundedRegionCells(tmp_path, out)
+    assert cells["all runs"] == ["-", Cell(2, 5), Cell(3, 5)]
+    assert "Left out: 1 runs that could not run" in text
 
 
 def test_the_bounded_monte_carlo_region_reads_the_paper_rows_of_the_same_runs(
@@ -385,12 +400,20 @@ def test_the_bounded_monte_carlo_region_reads_the_paper_rows_of_the_same_runs(
     rows of one index drawn from different inputs are refused by name."""
     import shutil
 
-    from studies.beyond.bounded_study import BOUNDED_STUDY, PAPER_STUDY, StudyFolder
+    from studies.beyond.bounded_study import (
+        BOUNDED_STUDY,
+        PAPER_STUDY,
+        DifferentRowsError,
+        StudyFolder,
+    )
 
-    # (30) reached a limit in runs 0, 1 and 4, settled in 2 and 3 only.
+    # (30) reached a limit in runs 0, 1 and 4, settled in 2 and 3 only; its
+    # outputs (CPU time, the plant file written once a run is built) differ.
     reached = {0, 1, 4}
     paper = [{**row, "settled": row["run_index"] in (2, 3),
-              "saturation_reached": row["run_index"] in reached}
+              "saturation_reached": row["run_index"] in reached,
+              "cpu_seconds": 7.0, "plant_model": "" if row["run_index"] == 1
+              else row["plant_model"]}
              for row in _BOUNDED_ROWS]  # fmt: skip
     out = tmp_path / "out"
     _WriteStudy(out, BOUNDED_STUDY, _BOUNDED_ROWS)
@@ -403,8 +426,21 @@ def test_the_bounded_monte_carlo_region_reads_the_paper_rows_of_the_same_runs(
         Cell(0, 2), Cell(1, 2), Cell(1, 2)]  # fmt: skip
     assert "The (30) column from `OUT/monte_carlo/seed1_sampled_robust_" in text
 
-    paper[3]["q0_0"] = 0.2
+    # A run the paper's study could not run is left out of both columns.
+    paper[2]["status"] = "not_run"
     shutil.rmtree(StudyFolder(out, PAPER_STUDY))
     _WriteStudy(out, PAPER_STUDY, paper)
-    with pytest.raises(ValueError, match=r"run 3: q0_0 is '0.2' in the paper"):
-        _BoundedRegionCells(tmp_path, out)
+    text, cells = _BoundedRegionCells(tmp_path, out)
+    assert cells["all runs"] == [Cell(1, 5), Cell(2, 5), Cell(3, 5)]
+    assert "Left out: 1 runs that could not run" in text
+
+    for change, refused in (
+        (lambda rows: rows[3].update(q0_0=0.2), r"run 3: q0_0 is '0.2' in the paper"),
+        (lambda rows: rows.pop(4), r"indices .*\(missing: \[4\], extra: \[\]\)"),
+    ):  # fmt: skip
+        changed = [dict(row) for row in paper]
+        change(changed)
+        shutil.rmtree(StudyFolder(out, PAPER_STUDY))
+        _WriteStudy(out, PAPER_STUDY, changed)
+        with pytest.raises(DifferentRowsError, match=refused):
+            _BoundedRegionCells(tmp_path, out)

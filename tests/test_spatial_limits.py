@@ -5,7 +5,6 @@ stays within them."""
 
 import csv
 import dataclasses
-import re
 
 import numpy as np
 import pytest
@@ -13,6 +12,8 @@ import pytest
 from diagrams.scenario import DumpScenario, Scenario
 from studies.beyond import spatial_limits
 from studies.beyond.spatial import SpatialScenario
+from studies.beyond.spatial_limits import RATE_FACTOR
+from studies.engine import common
 from studies.engine.simulation import RunOptions
 
 
@@ -50,18 +51,23 @@ def test_a_case_refuses_limits_that_do_not_fit_its_mode():
         spatial_limits.LimitsCase(
             mode="free_floating", base_limit=None, joint_limit=0.0
         )
+    with pytest.raises(ValueError, match=r"mode='floating' is not one of"):
+        spatial_limits.LimitsCase(mode="floating", base_limit=None, joint_limit=5)
+    with pytest.raises(ValueError, match=r"controllers=\('robust',\): expected one"):
+        spatial_limits.LimitsCase(mode="free_floating", base_limit=None,
+                                  joint_limit=5, controllers=("robust",))  # fmt: skip
     with pytest.raises(ValueError, match=r"case='loose' is not one of"):
         spatial_limits.LimitedScenario(Scenario(), "loose", "bounded_robust")
 
 
 def test_the_study_writes_its_table_and_figures_from_a_short_run(tmp_path):
     """Half a second of every run: the table has a row per run; the bounded
-    command stays within every limit, (30)'s passes them (its applied torque
-    is clipped to them), and on the free-flying benchmark (30)'s error has
-    already grown past 1 rad from the initial 0.4 rad while the bounded
-    controller's has fallen (measured: 1.03 and 0.386 rad); the bounded
-    controller reports the coordinates a 5 N m arm cannot hold (measured: q4
-    and q6)."""
+    command stays within every torque and rate limit, (30)'s and the sliding
+    mode's pass the torque limits (their applied torque is clipped to them),
+    and on the free-flying benchmark (30)'s error has already grown past 2.5
+    times the initial one while the bounded controller's has fallen (measured:
+    1.03 and 0.386 rad from 0.4); the bounded controller reports the
+    coordinates a 5 N m arm cannot hold (measured: q4 and q6)."""
     records = spatial_limits.run(
         scenario=Scenario(duration=0.5), out=tmp_path,
         options=RunOptions(progress=False, summary=False),
@@ -71,25 +77,32 @@ def test_the_study_writes_its_table_and_figures_from_a_short_run(tmp_path):
         rows = {(r["case"], r["controller"]): r for r in csv.DictReader(file)}
     assert set(rows) == set(spatial_limits.RUNS.values())
     for (case, controller), row in rows.items():
-        limits = spatial_limits.CASES[case].TorqueLimits()
+        limits = np.asarray(spatial_limits.CASES[case].TorqueLimits())
         record = records[f"spatial_limits_{case}_{controller}"]
-        applied = np.asarray(record["max_abs_tau_applied"])
-        assert np.all(applied <= np.asarray(limits) * (1 + 1e-12))
+        assert np.all(np.asarray(record["max_abs_tau_applied"]) <= limits * (1 + 1e-12))
         commanded = np.asarray(record["max_abs_tau"])
         if controller == "bounded_robust":
-            assert np.all(commanded <= np.asarray(limits) * (1 + 1e-12))
-            assert re.fullmatch(r"none|q\d+( q\d+)*", row["authority exceeded on"])
+            assert np.all(commanded <= limits * (1 + 1e-12))
+            # Without a fault the command is what is applied: between two
+            # logged times t0 < t1 (one or more samples of T apart) it moves
+            # by at most R (t1 - t0 + T).
+            run = common.LoadRun(tmp_path, record)
+            step = np.abs(np.diff(run["tau"], axis=0))
+            T = Scenario().WithController("bounded_robust").controller.sampling_period
+            allowed = np.outer(np.diff(run["t"]) + T, RATE_FACTOR * limits)
+            assert np.all(step <= allowed * (1 + 1e-9))
+            assert step.max() > 0.5 * (RATE_FACTOR * limits * T).min()
         else:
-            assert np.any(commanded > 2 * np.asarray(limits))
+            assert np.any(commanded > limits)
             assert row["authority exceeded on"] == "n/a"
-    # The 5 N m arm cannot hold the scaled disturbance's 6 N m on joint 2
-    # (q4): said from the first half second; the others have the authority.
     exceeded = {key: row["authority exceeded on"] for key, row in rows.items()}
-    assert "q4" in exceeded[("beyond_authority", "bounded_robust")].split()
+    assert exceeded[("beyond_authority", "bounded_robust")] == "q4 q6"
     assert exceeded[("free_flying", "bounded_robust")] == "none"
     assert exceeded[("free_floating", "bounded_robust")] == "none"
     final = {key: float(row["final max |q_e| (rad)"]) for key, row in rows.items()}
-    assert final[("free_flying", "sampled_robust")] > 1.0
-    assert final[("free_flying", "bounded_robust")] < 0.4
+    dut = spatial_limits.LimitedScenario(Scenario(), "free_flying", "bounded_robust")
+    initial = np.abs(np.asarray(dut.q0) - np.asarray(dut.desired.offset)).max()
+    assert final[("free_flying", "sampled_robust")] > 2.5 * initial
+    assert final[("free_flying", "bounded_robust")] < initial
     for case in spatial_limits.CASES:
         assert (tmp_path / "figures" / f"spatial_limits_{case}_errors.png").exists()

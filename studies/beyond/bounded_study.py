@@ -37,11 +37,15 @@ PAPER_STUDY_COMMAND = (
 #: The columns a run's inputs are drawn into (its run index and the sampled
 #: plant, initial state, disturbance, actuators, sensors and fault): two
 #: studies' rows of one index compare only where these agree.
+#: (plant_model, the actual plant's file, is written only once a run's
+#: scenario is built: an output.)
 _INPUT_COLUMNS = re.compile(
-    r"run_index|seed|duration|plant_.*|[qv]0_\d+|disturbance_.*|torque_limit_\d+"
-    r"|rate_limit_\d+|sensor_.*|fault_(kind|coordinate|size|start_time)"
-    r"|saturated|rate_limited"
+    r"run_index|seed|duration|plant_(?!model$).+|[qv]0_\d+|disturbance_.*"
+    r"|torque_limit_\d+|rate_limit_\d+|sensor_.*"
+    r"|fault_(kind|coordinate|size|start_time)|saturated|rate_limited"
 )
+#: A row's status when its environment failed (it is no result: left out).
+_NOT_RUN = "not_run"
 
 
 class DifferentRowsError(ValueError):
@@ -57,6 +61,7 @@ def CsvRows(path: Path) -> list[dict]:
             row[name] = row[name] == "True"
         row["stuck_reported"] = int(row["stuck_reported"] or -1)
         row["fault_coordinate"] = int(row["fault_coordinate"] or -1)
+        row["run_index"] = int(row["run_index"])
     return rows
 
 
@@ -95,11 +100,13 @@ def _PaperByIndex(rows: list[dict], paper_rows: list[dict]) -> dict:
     """The paper's controller's rows by run index, each checked to hold the
     same inputs as the bounded controller's row of its index."""
     by_index = {r["run_index"]: r for r in paper_rows}
-    if set(by_index) != {r["run_index"] for r in rows}:
+    own = {r["run_index"] for r in rows}
+    if set(by_index) != own:
+        missing, extra = sorted(own - set(by_index)), sorted(set(by_index) - own)
         raise DifferentRowsError(
-            f"the paper's controller's study has {len(by_index)} run indices and "
-            f"the bounded controller's {len(rows)}, not the same ones: expected "
-            "the two studies of one seed and run count"
+            "the paper's controller's study has other run indices than the "
+            f"bounded controller's (missing: {missing[:3]}, extra: {extra[:3]}): "
+            "expected the two studies of one seed and run count"
         )
     for row in rows:
         paper = by_index[row["run_index"]]
@@ -122,10 +129,18 @@ def BoundedMonteCarloTable(
     of the same rows, checked to hold the same inputs index by index) that
     controller's settled fraction per group beside them, and the group where
     (30) reached a torque limit; the group where this controller's own
-    applied torque reached one (`ReachedItsLimit`) is there either way."""
+    applied torque reached one (`ReachedItsLimit`) is there either way. Runs
+    that could not run (status not_run) in either study are left out, and
+    counted."""
     from studies.beyond.actuator_comparison import GROUPS, FractionCell
 
     paper = None if paper_rows is None else _PaperByIndex(rows, paper_rows)
+    # Runs whose environment failed (in either study) are no result, as in the
+    # Monte Carlo summary and the actuator comparison.
+    left_out = {r["run_index"] for r in rows if r["status"] == _NOT_RUN} | {
+        i for i, r in (paper or {}).items() if r["status"] == _NOT_RUN
+    }
+    rows = [r for r in rows if r["run_index"] not in left_out]
     groups = []
     for label, test in GROUPS:
         if label.startswith("(30)"):
@@ -155,4 +170,7 @@ def BoundedMonteCarloTable(
     false = sum(r["stuck_reported"] != -1 for r in rows if r["fault_kind"] != "stuck")
     lines += ["", f"Stuck actuators reported on the right coordinate: {right} of "
               f"{len(stuck)}; reports in runs without one: {false}."]  # fmt: skip
+    if left_out:
+        lines[-1] += (f" Left out: {len(left_out)} runs that could not run (their "
+                      "environment failed).")  # fmt: skip
     return "\n".join(lines)

@@ -17,9 +17,9 @@ rate limits).
 
 Writes runs spatial_limits_<case>_<controller>.npz with their metrics.json
 entries, figures spatial_limits_<case>_errors.png/.pdf and the table
-tables/spatial_limits.{csv,md} (settling times, final and largest error, peak
-command and applied torque, the coordinates whose authority the bounded
-controller reported exceeded).
+tables/spatial_limits.{csv,md} (settling times, final error, peak command and
+applied torque, the coordinates whose authority the bounded controller
+reported exceeded).
 """
 
 import dataclasses
@@ -27,7 +27,7 @@ from pathlib import Path
 
 from diagrams.scenario import Scenario
 from studies.beyond.spatial import FIXED as SPATIAL_FIXED
-from studies.beyond.spatial import SpatialScenario
+from studies.beyond.spatial import MODES, SpatialScenario
 from studies.engine.command_line import RunFromCommandLine
 from studies.engine.common import LoadRun, RunStudy
 from studies.engine.scenarios import FixedSettings
@@ -80,6 +80,13 @@ class LimitsCase:
     controllers: tuple[str, ...] = CONTROLLERS
 
     def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"mode={self.mode!r} is not one of {MODES}")
+        if not self.controllers or not set(self.controllers) <= set(CONTROLLERS):
+            raise ValueError(
+                f"controllers={self.controllers!r}: expected one or more of "
+                f"{CONTROLLERS}"
+            )
         if (self.base_limit is None) != (self.mode == "free_floating"):
             raise ValueError(
                 f"base_limit={self.base_limit!r} with mode={self.mode!r}: expected "
@@ -96,10 +103,16 @@ class LimitsCase:
         base = [] if self.base_limit is None else [self.base_limit] * 3
         return base + [self.joint_limit] * 7
 
+    def Describe(self) -> str:
+        """ "base 200 N m, arm 40 N m" (the figures' titles)."""
+        base = "" if self.base_limit is None else f"base {self.base_limit:g} N m, "
+        return f"{base}arm {self.joint_limit:g} N m"
 
-#: The free-floating arm behind 20 N m (a third of (30)'s unlimited peak, 60
-#: N m); the free-flying base behind 200 N m (an eighth of its 1,673 N m) with
-#: the arm behind 40 N m; and `beyond_authority`, that base with a 5 N m arm.
+
+#: The free-floating arm behind 20 N m (a third of the event-driven (30)'s
+#: peak without limits in the spatial study, 60 N m); the free-flying base
+#: behind 200 N m (an eighth of its 1,673 N m) with the arm behind 40 N m; and
+#: `beyond_authority`, that base with a 5 N m arm.
 CASES = {
     "free_floating": LimitsCase(mode="free_floating", base_limit=None,
                                 joint_limit=20.0),
@@ -158,6 +171,8 @@ TABLE_HEADER = [
 
 
 def TableRows(records: dict[str, dict]) -> list[list]:
+    """The table's rows (TABLE_HEADER), one per run of `records` in RUNS'
+    order."""
     rows = []
     for name, (case, controller) in RUNS.items():
         if name not in records:
@@ -176,10 +191,12 @@ def TableRows(records: dict[str, dict]) -> list[list]:
 
 
 def WriteTables(out: Path, records: dict[str, dict]) -> None:
+    """OUT/tables/spatial_limits.{csv,md}."""
     WriteTable(out / "tables", "spatial_limits", TABLE_HEADER, TableRows(records))
 
 
 def WriteFigures(out: Path, records: dict[str, dict]) -> None:
+    """OUT/figures/spatial_limits_<case>_errors: each case's runs' error norms."""
     for case, limits in CASES.items():
         runs = {
             controller: LoadRun(out, records[name])
@@ -190,9 +207,8 @@ def WriteFigures(out: Path, records: dict[str, dict]) -> None:
             continue
         SaveFigure(
             PlotErrorNorms(runs, _STYLES, _LABELS,
-                           title=f"Spatial benchmark, {case.replace('_', '-')}: "
-                           f"torque limits {limits.TorqueLimits()[0]:g}/"
-                           f"{limits.joint_limit:g} N m, rates x{RATE_FACTOR:g}/s"),
+                           title=f"Spatial benchmark, {case.replace('_', ' ')}: "
+                           f"{limits.Describe()}, rate limits x{RATE_FACTOR:g}/s"),
             out / "figures", f"spatial_limits_{case}_errors",
         )  # fmt: skip
 
