@@ -13,6 +13,7 @@ from systems.fixed_time_laws import (
     CalcFixedTimePDAcceleration,
     CalcRobustTorque,
     FixedTimePDParameters,
+    sig,
 )
 from systems.small_linalg import Solve
 
@@ -42,30 +43,30 @@ def LinearLayerSig(x: np.ndarray, a: float, width: float) -> np.ndarray:
     the slope of sig^a is unbounded at 0; the layer bounds it by width^(a-1),
     so that measurement noise and a torque-rate limit see a finite gain."""
     abs_x = np.abs(x)
-    powered = np.copysign(abs_x**a, x)
+    powered = sig(x, a, abs_x)
     if width == 0.0:
         return powered
     return np.where(abs_x < width, width ** (a - 1.0) * x, powered)
+
+
+def _PowerPair(k, a, h, b, x, width: float) -> np.ndarray:
+    """k sig^a(x) + h sig^b(x), sig^a with the linear layer of `width`."""
+    x = np.asarray(x, float)
+    return k * LinearLayerSig(x, a, width) + h * sig(x, b)
 
 
 def PositionPart(p: FixedTimePDParameters, q_e, width: float = 0.0) -> np.ndarray:
     """P(q) = k1 sig^a1(q) + h1 sig^b1(q), (17)'s position part, sig^a1 with
     the linear layer of `width` (`LinearLayerSig`; 0: none)."""
     alpha1, _, beta1, _ = p.Exponents()
-    q_e = np.asarray(q_e, float)
-    return p.k1 * LinearLayerSig(q_e, alpha1, width) + p.h1 * np.copysign(
-        np.abs(q_e) ** beta1, q_e
-    )
+    return _PowerPair(p.k1, alpha1, p.h1, beta1, q_e, width)
 
 
 def VelocityPart(p: FixedTimePDParameters, v_e, width: float = 0.0) -> np.ndarray:
     """D(v) = k2 sig^a2(v) + h2 sig^b2(v), (17)'s velocity part, sig^a2 with
     the linear layer of `width` (`LinearLayerSig`; 0: none)."""
     _, alpha2, _, beta2 = p.Exponents()
-    v_e = np.asarray(v_e, float)
-    return p.k2 * LinearLayerSig(v_e, alpha2, width) + p.h2 * np.copysign(
-        np.abs(v_e) ** beta2, v_e
-    )
+    return _PowerPair(p.k2, alpha2, p.h2, beta2, v_e, width)
 
 
 def SaturationLevel(
