@@ -247,7 +247,7 @@ def _StudyTiming(summary: dict, rows: list[dict]) -> str:
     with each record."""
     wall = summary["throughput"]["study_wall_seconds"] / 60
     workers = summary["throughput"]["workers"]
-    reused = sum(r.get("reused") == "True" for r in rows)
+    reused = sum(r["reused"] for r in rows)
     cpu = [float(r["cpu_seconds"]) for r in rows if r.get("cpu_seconds")]
     if reused == len(rows):
         timing = "every run reused from an earlier study (no wall time measured)"
@@ -271,10 +271,10 @@ def BuildBoundedMonteCarlo(out: Path) -> str:
     captions = [_Caption(f"{relative}/runs.csv", BOUNDED_STUDY_COMMAND)]
     if (paper / "runs.csv").is_file():
         paper_rows = CsvRows(paper / "runs.csv")
+        source = f"OUT/{paper.relative_to(out)}/runs.csv"
         captions.append(
-            _Caption(f"{paper.relative_to(out)}/runs.csv", PAPER_STUDY_COMMAND)
-            .replace("*Generated from", "*The (30) column from")
-        )  # fmt: skip
+            f"*The (30) column from `{source}`, which `{PAPER_STUDY_COMMAND}` writes.*"
+        )
     return (
         f"{summary['runs']} runs of `{BOUNDED_STUDY_COMMAND} --workers "
         f"{summary['throughput']['workers']}` ({summary['duration']:g} s horizon), "

@@ -26,7 +26,7 @@ from diagrams.controller_variants import (
     SampledRobust,
     SampledSlidingMode,
 )
-from studies.beyond.monte_carlo.summary import WilsonInterval
+from studies.beyond.monte_carlo.summary import NOT_RUN, WilsonInterval
 from studies.engine.command_line import (
     AddQuietAndDebugArguments,
     CommandLineErrors,
@@ -95,7 +95,7 @@ def Compare(rows: dict[str, list[dict]]) -> dict:
     by_index = {name: {r["run_index"]: r for r in rows[name]} for name in rows}
     common = sorted(
         i for i in set.intersection(*(set(b) for b in by_index.values()))
-        if all(by_index[name][i]["status"] != "not_run" for name in rows)
+        if all(by_index[name][i]["status"] != NOT_RUN for name in rows)
     )  # fmt: skip
     inputs = {i: by_index[REFERENCE][i] for i in common}
     summary = {"runs": len(common), "controllers": list(rows), "groups": {}}

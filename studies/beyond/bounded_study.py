@@ -9,6 +9,8 @@ import csv
 import re
 from pathlib import Path
 
+from studies.beyond.monte_carlo.summary import NOT_RUN
+
 __all__ = [
     "BOUNDED_STUDY",
     "BOUNDED_STUDY_COMMAND",
@@ -17,7 +19,6 @@ __all__ = [
     "DifferentRowsError",
     "CsvRows",
     "ReachedItsLimit",
-    "BoundedStudyFolder",
     "StudyFolder",
     "BoundedMonteCarloTable",
 ]
@@ -44,8 +45,6 @@ _INPUT_COLUMNS = re.compile(
     r"|torque_limit_\d+|rate_limit_\d+|sensor_.*"
     r"|fault_(kind|coordinate|size|start_time)|saturated|rate_limited"
 )
-#: A row's status when its environment failed (it is no result: left out).
-_NOT_RUN = "not_run"
 
 
 class DifferentRowsError(ValueError):
@@ -57,7 +56,13 @@ def CsvRows(path: Path) -> list[dict]:
     with open(path, newline="") as file:
         rows = list(csv.DictReader(file))
     for row in rows:
-        for name in ("settled", "saturated", "saturation_reached", "rate_limited"):
+        for name in (
+            "settled",
+            "saturated",
+            "saturation_reached",
+            "rate_limited",
+            "reused",
+        ):
             row[name] = row[name] == "True"
         row["stuck_reported"] = int(row["stuck_reported"] or -1)
         row["fault_coordinate"] = int(row["fault_coordinate"] or -1)
@@ -89,11 +94,6 @@ def StudyFolder(out: Path, study: dict) -> Path:
     config = LoadConfig()
     names = StudyNames(config, **study, duration=config.Horizon(quick=False))
     return out / "monte_carlo" / names["label"]
-
-
-def BoundedStudyFolder(out: Path) -> Path:
-    """OUT/monte_carlo/<label> of BOUNDED_STUDY."""
-    return StudyFolder(out, BOUNDED_STUDY)
 
 
 def _PaperByIndex(rows: list[dict], paper_rows: list[dict]) -> dict:
@@ -137,8 +137,8 @@ def BoundedMonteCarloTable(
     paper = None if paper_rows is None else _PaperByIndex(rows, paper_rows)
     # Runs whose environment failed (in either study) are no result, as in the
     # Monte Carlo summary and the actuator comparison.
-    left_out = {r["run_index"] for r in rows if r["status"] == _NOT_RUN} | {
-        i for i, r in (paper or {}).items() if r["status"] == _NOT_RUN
+    left_out = {r["run_index"] for r in rows if r["status"] == NOT_RUN} | {
+        i for i, r in (paper or {}).items() if r["status"] == NOT_RUN
     }
     rows = [r for r in rows if r["run_index"] not in left_out]
     groups = []

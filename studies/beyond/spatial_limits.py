@@ -26,8 +26,8 @@ import dataclasses
 from pathlib import Path
 
 from diagrams.scenario import Scenario
+from studies.beyond.spatial import CAPTURE, MODES, SpatialScenario
 from studies.beyond.spatial import FIXED as SPATIAL_FIXED
-from studies.beyond.spatial import MODES, SpatialScenario
 from studies.engine.command_line import RunFromCommandLine
 from studies.engine.common import LoadRun, RunStudy
 from studies.engine.scenarios import FixedSettings
@@ -101,7 +101,7 @@ class LimitsCase:
         """One limit per coordinate: the base's three attitude axes (if
         actuated), then the arm's seven joints."""
         base = [] if self.base_limit is None else [self.base_limit] * 3
-        return base + [self.joint_limit] * 7
+        return base + [self.joint_limit] * len(CAPTURE)
 
     def Describe(self) -> str:
         """ "base 200 N m, arm 40 N m" (the figures' titles)."""

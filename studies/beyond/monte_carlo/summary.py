@@ -7,6 +7,10 @@ import re
 
 import numpy as np
 
+# NOT_RUN: the status of a run that could not run because of its environment
+# (the wall limit, I/O, memory, a lost worker): no part of the failure rate.
+from studies.engine.workers import NOT_RUN
+
 __all__ = [
     "NOT_RUN",
     "Z95",
@@ -17,9 +21,6 @@ __all__ = [
     "SummaryMarkdown",
 ]
 
-#: The status of a run that could not run because of its environment (the
-#: wall limit, I/O, memory, a lost worker): no part of the failure rate.
-NOT_RUN = "not_run"
 #: 1.96: the two-sided 95% normal quantile of the Wilson interval.
 Z95 = 1.959963984540054
 
